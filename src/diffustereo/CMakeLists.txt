@@ -1,0 +1,7 @@
+# Modules, low to high: util -> geometry -> io -> render -> exe.
+include_directories(${CMAKE_SOURCE_DIR}/src)
+add_subdirectory(util)
+add_subdirectory(geometry)
+add_subdirectory(io)
+add_subdirectory(render)
+add_subdirectory(exe)

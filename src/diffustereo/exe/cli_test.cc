@@ -1,0 +1,167 @@
+// Runs the built CLI on bad and good inputs: it must exit non-zero with one
+// clear message naming the file, never abort or crash.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "diffustereo/geometry/primitives.h"
+#include "diffustereo/io/capture.h"
+#include "diffustereo/io/colmap.h"
+#include "diffustereo/io/npy.h"
+#include "diffustereo/util/file.h"
+
+namespace diffustereo {
+namespace {
+
+struct Result {
+  int exit_code = -1;  // -1: killed by a signal
+  std::string output;  // stdout + stderr
+};
+
+Result RunCli(const std::string& args) {
+  const std::string command =
+      std::string(DIFFUSTEREO_CLI) + " " + args + " 2>&1";
+  FILE* pipe = popen(command.c_str(), "r");
+  Result result;
+  std::array<char, 4096> buffer;
+  size_t n;
+  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0)
+    result.output.append(buffer.data(), n);
+  const int status = pclose(pipe);
+  if (WIFEXITED(status)) result.exit_code = WEXITSTATUS(status);
+  return result;
+}
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() /
+                       ("ds_cli_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+Rig SmallRig() {
+  RingRigOptions options;
+  options.num_cameras = 4;
+  options.width = 32;
+  options.height = 24;
+  return MakeRingRig(options);
+}
+
+void ExpectCleanFailure(const Result& r, const std::string& must_contain) {
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("error: "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(must_contain), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("terminate called"), std::string::npos) << r.output;
+}
+
+TEST(Cli, InfoOnMissingCaptureFails) {
+  ExpectCleanFailure(RunCli("info /nonexistent/capture"),
+                     "/nonexistent/capture");
+}
+
+TEST(Cli, InfoOnBrokenJsonNamesTheFile) {
+  const fs::path dir = TempDir("broken");
+  WriteFileAtomic(dir / "cameras.json", std::string("{\"cameras\": [ {"));
+  ExpectCleanFailure(RunCli("info " + dir.string()),
+                     (dir / "cameras.json").string());
+}
+
+TEST(Cli, InfoOnNonRotationNamesCamera) {
+  const fs::path dir = TempDir("rotation");
+  Rig rig = SmallRig();
+  rig.cameras[2].R.row(1) *= 1.01;
+  WriteCamerasJson(rig, dir / "cameras.json");
+  const Result r = RunCli("info " + dir.string());
+  ExpectCleanFailure(r, "not a rotation");
+  EXPECT_NE(r.output.find(rig.cameras[2].name), std::string::npos);
+}
+
+TEST(Cli, InfoReportsPairsAndWritesJson) {
+  const fs::path dir = TempDir("info");
+  WriteCamerasJson(SmallRig(), dir / "cameras.json");
+  const Result r = RunCli("info " + dir.string() + " --json " +
+                          (dir / "info.json").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("cam00        cam03"), std::string::npos) << r.output;
+  const std::string json = ReadFile(dir / "info.json");
+  EXPECT_NE(json.find("\"pairs\""), std::string::npos);
+  EXPECT_NE(json.find("\"angle_deg\""), std::string::npos);
+}
+
+TEST(Cli, ImportColmapWithWrongImageSizeNamesTheImage) {
+  const fs::path src = TempDir("colmap_src");
+  const Rig rig = SmallRig();
+  WriteColmapText(rig, src);
+  fs::create_directories(src / "images");
+  for (const Camera& c : rig.cameras)
+    cv::imwrite((src / "images" / (c.name + ".png")).string(),
+                cv::Mat::zeros(c.height, c.width + 1, CV_8UC3));
+  const fs::path out = TempDir("colmap_out") / "capture";
+  const Result r =
+      RunCli("import --format colmap " + src.string() + " -o " + out.string());
+  ExpectCleanFailure(r, "cam00.png");
+  // Nothing that looks like a finished capture.
+  EXPECT_FALSE(fs::exists(out / "cameras.json"));
+}
+
+TEST(Cli, ImportColmapUnknownModelFails) {
+  const fs::path src = TempDir("colmap_model");
+  WriteFileAtomic(src / "cameras.txt",
+                  std::string("1 FISHEYE_XYZ 32 24 10 10 16 12\n"));
+  WriteFileAtomic(src / "images.txt", std::string(""));
+  ExpectCleanFailure(RunCli("import --format colmap " + src.string() + " -o " +
+                            (src / "out").string()),
+                     "FISHEYE_XYZ");
+}
+
+TEST(Cli, ImportDiffuStereoTruncatedNpyFails) {
+  const fs::path src = TempDir("ds_npy");
+  fs::create_directories(src / "img" / "s1");
+  fs::create_directories(src / "parameter" / "s1");
+  cv::imwrite((src / "img" / "s1" / "0.png").string(),
+              cv::Mat::zeros(24, 32, CV_8UC3));
+  const double K[9] = {30, 0, 16, 0, 30, 12, 0, 0, 1};
+  WriteNpyFloat64(src / "parameter" / "s1" / "0_intrinsic.npy", K, {3, 3});
+  const fs::path extrinsic = src / "parameter" / "s1" / "0_extrinsic.npy";
+  const double Rt[12] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 2};
+  WriteNpyFloat64(extrinsic, Rt, {3, 4});
+  const std::string bytes = ReadFile(extrinsic);
+  WriteFileAtomic(extrinsic, bytes.substr(0, bytes.size() - 20));
+  ExpectCleanFailure(RunCli("import --format diffustereo " + src.string() +
+                            " -o " + (src / "out").string()),
+                     "0_extrinsic.npy");
+}
+
+TEST(Cli, UnknownCommandAndMissingArgumentsDoNotCrash) {
+  const Result unknown = RunCli("frobnicate");
+  EXPECT_NE(unknown.exit_code, 0);
+  EXPECT_NE(unknown.exit_code, -1);
+  const Result missing = RunCli("import --format colmap");
+  EXPECT_NE(missing.exit_code, 0);
+  EXPECT_NE(missing.exit_code, -1);
+}
+
+TEST(Cli, ExportColmapRoundTrips) {
+  const fs::path dir = TempDir("export");
+  const Rig rig = SmallRig();
+  WriteCamerasJson(rig, dir / "capture" / "cameras.json");
+  const Result r =
+      RunCli("export --format colmap " + (dir / "capture").string() + " -o " +
+             (dir / "colmap").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const ColmapModel model = ReadColmapText(dir / "colmap");
+  ASSERT_EQ(model.rig.cameras.size(), rig.cameras.size());
+  for (size_t i = 0; i < rig.cameras.size(); ++i) {
+    EXPECT_LT((model.rig.cameras[i].K - rig.cameras[i].K).norm(), 1e-9);
+    EXPECT_LT((model.rig.cameras[i].R - rig.cameras[i].R).norm(), 1e-9);
+    EXPECT_LT((model.rig.cameras[i].t - rig.cameras[i].t).norm(), 1e-9);
+  }
+}
+
+}  // namespace
+}  // namespace diffustereo

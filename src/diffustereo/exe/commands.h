@@ -1,0 +1,14 @@
+// Subcommands of the `diffustereo` CLI: each registers its options on a
+// CLI11 subcommand and calls a library function.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace diffustereo {
+
+void RegisterImportCommand(CLI::App& app);
+void RegisterExportCommand(CLI::App& app);
+void RegisterInfoCommand(CLI::App& app);
+void RegisterDemoCommand(CLI::App& app);
+
+}  // namespace diffustereo

@@ -1,0 +1,18 @@
+#include "diffustereo/exe/data_dir.h"
+
+#include <cstdlib>
+
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+
+std::filesystem::path DataDir() {
+  const char* env = std::getenv("DIFFUSTEREO_DATA");
+  const std::filesystem::path dir = env && *env ? env : DIFFUSTEREO_DATA_DIR;
+  std::error_code ec;
+  if (!std::filesystem::is_directory(dir, ec))
+    Fail("{}: data directory not found (set DIFFUSTEREO_DATA)", dir.string());
+  return dir;
+}
+
+}  // namespace diffustereo

@@ -1,0 +1,85 @@
+#include "diffustereo/geometry/rig.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+
+#include "diffustereo/geometry/primitives.h"
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+namespace {
+
+TEST(Rig, RingOrderAnglesAndBaselines) {
+  RingRigOptions options;
+  options.num_cameras = 8;
+  options.radius_m = 2.5;
+  Rig rig = MakeRingRig(options);
+  // Shuffle the file order: the ring order must not depend on it.
+  std::mt19937 rng(3);
+  std::shuffle(rig.cameras.begin(), rig.cameras.end(), rng);
+  const RingLayout layout = ComputeRingLayout(rig);
+
+  // Cameras at height 1.3 look at (0, 0.95, 0): the axes meet there.
+  EXPECT_LT((layout.subject_center - options.target).norm(), 1e-9);
+  EXPECT_LT((layout.up - Eigen::Vector3d::UnitY()).norm(), 1e-9);
+  ASSERT_EQ(layout.order.size(), 8u);
+  EXPECT_EQ(layout.order[0], 0);
+  // Consecutive azimuths 45 degrees apart, names following the ring.
+  const int first = std::stoi(rig.cameras[layout.order[0]].name.substr(3));
+  for (int k = 0; k < 8; ++k) {
+    EXPECT_NEAR(layout.azimuth_deg[layout.order[k]], 45.0 * k, 1e-9);
+    const int id = std::stoi(rig.cameras[layout.order[k]].name.substr(3));
+    EXPECT_EQ(id, (first + k) % 8);
+  }
+
+  const auto pairs = NeighbourPairs(rig, layout);
+  ASSERT_EQ(pairs.size(), 16u);
+  const double elevation = std::atan2(1.3 - 0.95, 2.5);
+  // Two directions at 45 degrees azimuth and the same elevation.
+  const double expected_angle =
+      std::acos(std::cos(elevation) * std::cos(elevation) * std::cos(M_PI / 4) +
+                std::sin(elevation) * std::sin(elevation)) *
+      180 / M_PI;
+  const double expected_baseline = 2 * 2.5 * std::sin(M_PI / 8);
+  for (const CameraPair& p : pairs) {
+    EXPECT_NE(p.m, p.n);
+    EXPECT_NEAR(p.angle_deg, expected_angle, 1e-9);
+    EXPECT_NEAR(p.baseline_m, expected_baseline, 1e-9);
+  }
+}
+
+TEST(Rig, ExtraCamerasAtGivenAngles) {
+  RingRigOptions options;
+  options.num_cameras = 4;
+  options.height_m = options.target.y();  // level: angle == azimuth
+  options.extra_azimuths_deg = {20, 30, 45};
+  const Rig rig = MakeRingRig(options);
+  ASSERT_EQ(rig.cameras.size(), 7u);
+  const RingLayout layout = ComputeRingLayout(rig);
+  for (int i = 0; i < 3; ++i) {
+    const Camera& extra = rig.cameras[4 + i];
+    EXPECT_NEAR(AngleBetweenDeg(rig.cameras[0], extra, layout.subject_center),
+                options.extra_azimuths_deg[i], 1e-9);
+  }
+}
+
+TEST(Rig, TwoCamerasGiveOnePairEach) {
+  RingRigOptions options;
+  options.num_cameras = 2;
+  const Rig rig = MakeRingRig(options);
+  const auto pairs = NeighbourPairs(rig, ComputeRingLayout(rig));
+  ASSERT_EQ(pairs.size(), 2u);
+  EXPECT_NEAR(pairs[0].baseline_m, 5.0, 1e-9);
+}
+
+TEST(Rig, CheckRejectsDuplicateNames) {
+  Rig rig = MakeRingRig(RingRigOptions{});
+  rig.cameras[1].name = rig.cameras[0].name;
+  EXPECT_THROW(rig.Check(), Error);
+  EXPECT_THROW(Rig{}.Check(), Error);
+}
+
+}  // namespace
+}  // namespace diffustereo

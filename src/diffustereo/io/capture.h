@@ -1,0 +1,60 @@
+// The capture directory, the unit every command reads (DESIGN.md §2):
+//
+//   CAPTURE/cameras.json          the rig (schema in the README)
+//   CAPTURE/images/<name>.png|jpg colour images
+//   CAPTURE/masks/<name>.png      255 = person
+//   CAPTURE/gt/mesh.ply           optional ground-truth mesh
+//   CAPTURE/gt/depth/<name>.tiff  optional ground-truth depth, float32 metres
+#pragma once
+
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "diffustereo/geometry/rig.h"
+
+namespace diffustereo {
+
+// cameras.json <-> Rig. Reading throws Error naming the file and the camera on
+// broken JSON, wrong types, missing keys, or a camera failing Camera::Check.
+Rig ReadCamerasJson(const std::filesystem::path& path);
+Rig ParseCamerasJson(const std::string& text, const std::string& what);
+void WriteCamerasJson(const Rig& rig, const std::filesystem::path& path);
+
+struct Capture {
+  std::filesystem::path dir;
+  Rig rig;  // as in cameras.json (distortion kept)
+
+  std::filesystem::path CamerasPath() const { return dir / "cameras.json"; }
+  // Existing image/mask of camera `name` (any of .png .jpg .jpeg), or ""
+  // if there is none.
+  std::filesystem::path FindImage(const std::string& name) const;
+  std::filesystem::path FindMask(const std::string& name) const;
+  std::filesystem::path GtMeshPath() const { return dir / "gt" / "mesh.ply"; }
+  // Existing GT depth (.tiff .tif .npy), or "".
+  std::filesystem::path FindGtDepth(const std::string& name) const;
+
+  // Colour image (BGR8) / mask (0 or 255) / GT depth of camera `index`,
+  // undistorted when the camera has distortion, so that it matches
+  // rig.cameras[index].Undistorted(). Throws Error if the file is missing,
+  // undecodable, or its size differs from cameras.json.
+  cv::Mat LoadImage(int index) const;
+  cv::Mat LoadMask(int index) const;
+  cv::Mat LoadGtDepth(int index) const;
+
+  // The rig after undistortion: what the loaded images obey.
+  Rig UndistortedRig() const;
+};
+
+// Reads DIR/cameras.json; images and masks are found on demand.
+Capture ReadCapture(const std::filesystem::path& dir);
+
+// Paths where a writer puts camera `name`'s files.
+std::filesystem::path ImageWritePath(const std::filesystem::path& dir,
+                                     const std::string& name);
+std::filesystem::path MaskWritePath(const std::filesystem::path& dir,
+                                    const std::string& name);
+std::filesystem::path GtDepthWritePath(const std::filesystem::path& dir,
+                                       const std::string& name);
+
+}  // namespace diffustereo

@@ -1,0 +1,348 @@
+#include "diffustereo/io/diffustereo_layout.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "diffustereo/io/capture.h"
+#include "diffustereo/io/image.h"
+#include "diffustereo/io/npy.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+#include "diffustereo/util/log.h"
+
+namespace diffustereo {
+
+namespace {
+
+// Extensions Capture::FindImage / FindMask look for.
+const std::vector<std::string> kCaptureExtensions = {".png", ".jpg", ".jpeg"};
+
+bool IsDirectory(const fs::path& p) {
+  std::error_code ec;
+  return fs::is_directory(p, ec);
+}
+
+bool IsFile(const fs::path& p) {
+  std::error_code ec;
+  return fs::is_regular_file(p, ec);
+}
+
+void RemoveIfExists(const fs::path& p) {
+  std::error_code ec;
+  fs::remove(p, ec);
+  if (ec) Fail("{}: cannot remove stale file ({})", p.string(), ec.message());
+}
+
+// An old cameras.json would make a half-finished import look complete.
+void PrepareOutput(const fs::path& out_dir) {
+  std::error_code ec;
+  if (fs::exists(out_dir, ec) && !IsDirectory(out_dir))
+    Fail("{}: output exists and is not a directory", out_dir.string());
+  fs::create_directories(out_dir, ec);
+  if (ec)
+    Fail("{}: cannot create output directory ({})", out_dir.string(),
+         ec.message());
+  RemoveIfExists(out_dir / "cameras.json");
+}
+
+// `dir`/<stem><ext> for the first existing extension, or "".
+fs::path FindByStem(const fs::path& dir, const std::string& stem) {
+  for (const char* ext : {".png", ".jpg", ".jpeg", ".PNG", ".JPG", ".JPEG"}) {
+    const fs::path p = dir / (stem + ext);
+    if (IsFile(p)) return p;
+  }
+  return {};
+}
+
+// Decodes `source` (Error if it cannot), checks its size against `camera`
+// when `size_from` names where the expected size comes from, and puts it at
+// OUT/images/<name>.<ext>. Returns the decoded image.
+cv::Mat ImportImage(const fs::path& source, const Camera& camera,
+                    const char* size_from, const fs::path& out_dir) {
+  const cv::Mat image = ReadColorImage(source);
+  if (size_from != nullptr &&
+      (image.cols != camera.width || image.rows != camera.height))
+    Fail("{}: image is {}x{} but {} says camera '{}' is {}x{}", source.string(),
+         image.cols, image.rows, size_from, camera.name, camera.width,
+         camera.height);
+  const std::string ext = LowerExtension(source);
+  const bool keep_bytes =
+      std::find(kCaptureExtensions.begin(), kCaptureExtensions.end(), ext) !=
+      kCaptureExtensions.end();
+  // Capture only looks for lower-case .png/.jpg/.jpeg: other formats are
+  // re-encoded losslessly as PNG.
+  const fs::path target = fs::path(ImageWritePath(out_dir, camera.name))
+                              .replace_extension(keep_bytes ? ext : ".png");
+  if (keep_bytes) {
+    WriteFileAtomic(target, ReadFile(source));
+  } else {
+    WriteImageAtomic(target, image);
+  }
+  // A stale image of another extension could be found before this one.
+  for (const std::string& other : kCaptureExtensions) {
+    const fs::path p = fs::path(target).replace_extension(other);
+    if (p != target) RemoveIfExists(p);
+  }
+  return image;
+}
+
+// Thresholds `source` (empty: none) to 0/255 and writes OUT/masks/<name>.png.
+// Returns whether a mask was written.
+bool ImportMask(const fs::path& source, const Camera& camera,
+                const fs::path& out_dir, const std::string& looked_for) {
+  const fs::path target = MaskWritePath(out_dir, camera.name);
+  if (source.empty()) {
+    LogWarning("camera '{}': no mask (looked for {}); continuing without",
+               camera.name, looked_for);
+    // Do not leave a previous import's mask behind for this camera.
+    for (const std::string& ext : kCaptureExtensions)
+      RemoveIfExists(fs::path(target).replace_extension(ext));
+    return false;
+  }
+  const cv::Mat mask = ReadMaskImage(source);
+  if (mask.cols != camera.width || mask.rows != camera.height)
+    Fail("{}: mask is {}x{} but camera '{}' is {}x{}", source.string(),
+         mask.cols, mask.rows, camera.name, camera.width, camera.height);
+  WriteImageAtomic(target, mask);
+  for (const std::string& ext : kCaptureExtensions)
+    if (ext != ".png") RemoveIfExists(fs::path(target).replace_extension(ext));
+  return true;
+}
+
+std::string ShapeString(const std::vector<size_t>& shape) {
+  std::string s = "(";
+  for (size_t i = 0; i < shape.size(); ++i)
+    s += (i ? ", " : "") + std::to_string(shape[i]);
+  return s + (shape.size() == 1 ? ",)" : ")");
+}
+
+bool IsInteger(const std::string& s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) {
+    return std::isdigit(c);
+  });
+}
+
+// "2" < "10" for integer names.
+bool NumericLess(const std::string& a, const std::string& b) {
+  const std::string sa = a.substr(std::min(a.find_first_not_of('0'), a.size()));
+  const std::string sb = b.substr(std::min(b.find_first_not_of('0'), b.size()));
+  if (sa.size() != sb.size()) return sa.size() < sb.size();
+  if (sa != sb) return sa < sb;
+  return a < b;
+}
+
+std::string JoinQuoted(const std::vector<std::string>& names) {
+  std::string s;
+  for (const std::string& n : names) s += (s.empty() ? "'" : ", '") + n + "'";
+  return s;
+}
+
+fs::path FindColmapModel(const fs::path& src) {
+  const std::vector<fs::path> candidates = {src, src / "sparse" / "0",
+                                            src / "sparse"};
+  for (const fs::path& dir : candidates)
+    if (IsFile(dir / "cameras.txt") && IsFile(dir / "images.txt")) return dir;
+  // Let ReadColmapText explain a half or binary model.
+  for (const fs::path& dir : candidates)
+    if (IsFile(dir / "cameras.txt") || IsFile(dir / "images.txt") ||
+        IsFile(dir / "cameras.bin"))
+      return dir;
+  Fail("{}: no COLMAP text model (cameras.txt + images.txt) in {}, {} or {}",
+       src.string(), candidates[0].string(), candidates[1].string(),
+       candidates[2].string());
+}
+
+}  // namespace
+
+void ImportColmap(const fs::path& src, const fs::path& out_dir) {
+  const fs::path model_dir = FindColmapModel(src);
+  const ColmapModel model = ReadColmapText(model_dir);
+  const fs::path cameras_txt = model_dir / "cameras.txt";
+  const std::string size_from = cameras_txt.string();
+  PrepareOutput(out_dir);
+
+  int masks = 0;
+  for (size_t i = 0; i < model.rig.cameras.size(); ++i) {
+    const Camera& camera = model.rig.cameras[i];
+    const std::string& name = model.image_names[i];
+    const fs::path image_path = src / "images" / name;
+    if (!IsFile(image_path))
+      Fail("{}: image '{}' of {} not found (camera '{}')", image_path.string(),
+           name, (model_dir / "images.txt").string(), camera.name);
+    ImportImage(image_path, camera, size_from.c_str(), out_dir);
+
+    const fs::path mask_dir = src / "masks";
+    const fs::path name_path(name);
+    const std::string without_ext =
+        (name_path.parent_path() / name_path.stem()).string();
+    std::vector<fs::path> candidates;
+    for (const std::string& ext : kCaptureExtensions)
+      candidates.push_back(mask_dir / (without_ext + ext));
+    candidates.push_back(mask_dir / (name + ".png"));
+    candidates.push_back(mask_dir / name);
+    for (const std::string& ext : kCaptureExtensions)
+      candidates.push_back(mask_dir / (camera.name + ext));
+    fs::path mask_path;
+    for (const fs::path& c : candidates)
+      if (IsFile(c)) {
+        mask_path = c;
+        break;
+      }
+    masks += ImportMask(mask_path, camera, out_dir,
+                        (mask_dir / without_ext).string() + ".png|jpg")
+                 ? 1
+                 : 0;
+  }
+  WriteCamerasJson(model.rig, out_dir / "cameras.json");
+  LogInfo("imported {} cameras ({} with masks) from {} into {}",
+          model.rig.cameras.size(), masks, model_dir.string(),
+          out_dir.string());
+}
+
+void ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
+                       const ImportOptions& options) {
+  const fs::path img_root = src / "img";
+  if (!IsDirectory(img_root))
+    Fail(
+        "{}: not found; expected the DiffuStereo layout img/<subject>/"
+        "<view>.jpg|png, mask/<subject>/..., parameter/<subject>/"
+        "<view>_intrinsic.npy|_extrinsic.npy",
+        img_root.string());
+  std::vector<std::string> subjects;
+  for (const auto& entry : fs::directory_iterator(img_root))
+    if (entry.is_directory())
+      subjects.push_back(entry.path().filename().string());
+  std::sort(subjects.begin(), subjects.end());
+  if (subjects.empty())
+    Fail("{}: no subject folders (expected img/<subject>/<view>.jpg|png)",
+         img_root.string());
+  std::string subject = options.subject;
+  if (subject.empty()) {
+    if (subjects.size() > 1)
+      Fail("{}: {} subjects ({}); choose one with --subject", src.string(),
+           subjects.size(), JoinQuoted(subjects));
+    subject = subjects[0];
+  } else if (std::find(subjects.begin(), subjects.end(), subject) ==
+             subjects.end()) {
+    Fail("{}: no subject '{}' (found {})", img_root.string(), subject,
+         JoinQuoted(subjects));
+  }
+
+  const fs::path img_dir = img_root / subject;
+  const fs::path mask_dir = src / "mask" / subject;
+  const fs::path param_dir = src / "parameter" / subject;
+  if (!IsDirectory(param_dir))
+    Fail(
+        "{}: not found; expected <view>_intrinsic.npy and "
+        "<view>_extrinsic.npy for subject '{}'",
+        param_dir.string(), subject);
+  if (!IsDirectory(mask_dir))
+    LogWarning("{}: no mask folder; importing without masks",
+               mask_dir.string());
+
+  const std::string kIntrinsic = "_intrinsic.npy";
+  std::vector<std::string> views;
+  for (const auto& entry : fs::directory_iterator(param_dir)) {
+    const std::string file = entry.path().filename().string();
+    if (entry.is_regular_file() && file.size() > kIntrinsic.size() &&
+        file.compare(file.size() - kIntrinsic.size(), kIntrinsic.size(),
+                     kIntrinsic) == 0)
+      views.push_back(file.substr(0, file.size() - kIntrinsic.size()));
+  }
+  if (views.empty())
+    Fail("{}: no <view>_intrinsic.npy files", param_dir.string());
+  if (std::all_of(views.begin(), views.end(), IsInteger)) {
+    std::sort(views.begin(), views.end(), NumericLess);
+  } else {
+    std::sort(views.begin(), views.end());
+  }
+
+  PrepareOutput(out_dir);
+  Rig rig;
+  int masks = 0;
+  for (const std::string& view : views) {
+    const fs::path intrinsic_path = param_dir / (view + kIntrinsic);
+    const fs::path extrinsic_path = param_dir / (view + "_extrinsic.npy");
+    RequireFile(extrinsic_path,
+                fmt::format("extrinsic of view '{}' (3x4 world->camera [R|t], "
+                            "beside {})",
+                            view, intrinsic_path.filename().string()));
+    const NpyArray intrinsic = ReadNpy(intrinsic_path);
+    if (intrinsic.shape != std::vector<size_t>{3, 3})
+      Fail("{}: expected a 3x3 intrinsic matrix, got shape {}",
+           intrinsic_path.string(), ShapeString(intrinsic.shape));
+    const NpyArray extrinsic = ReadNpy(extrinsic_path);
+    const bool is_3x4 = extrinsic.shape == std::vector<size_t>{3, 4};
+    const bool is_4x4 = extrinsic.shape == std::vector<size_t>{4, 4};
+    if (is_4x4) {
+      const double* last = extrinsic.data.data() + 12;
+      if (last[0] != 0 || last[1] != 0 || last[2] != 0 || last[3] != 1)
+        Fail(
+            "{}: expected a 3x4 world->camera [R|t] matrix, or 4x4 with "
+            "last row [0 0 0 1]; got shape (4, 4) with last row [{} {} {} "
+            "{}]",
+            extrinsic_path.string(), last[0], last[1], last[2], last[3]);
+    } else if (!is_3x4) {
+      Fail(
+          "{}: expected a 3x4 world->camera [R|t] matrix (or 4x4 with last "
+          "row [0 0 0 1]), got shape {}",
+          extrinsic_path.string(), ShapeString(extrinsic.shape));
+    }
+
+    const fs::path image_path = FindByStem(img_dir, view);
+    if (image_path.empty())
+      Fail("{}: no image for view '{}' (has {}; looked for {}.jpg|png)",
+           img_dir.string(), view, intrinsic_path.filename().string(), view);
+
+    Camera camera;
+    camera.name = view;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) {
+        camera.K(r, c) = intrinsic.data[3 * r + c];
+        camera.R(r, c) = extrinsic.data[4 * r + c];
+      }
+    for (int r = 0; r < 3; ++r) camera.t[r] = extrinsic.data[4 * r + 3];
+    // The size comes from the image itself.
+    const cv::Mat image = ReadColorImage(image_path);
+    camera.width = image.cols;
+    camera.height = image.rows;
+    try {
+      camera.Check();
+    } catch (const Error& e) {
+      Fail("{} / {}: {}", intrinsic_path.string(),
+           extrinsic_path.filename().string(), e.what());
+    }
+    ImportImage(image_path, camera, nullptr, out_dir);
+    const fs::path mask_path = FindByStem(mask_dir, view);
+    masks += ImportMask(mask_path, camera, out_dir,
+                        (mask_dir / view).string() + ".jpg|png")
+                 ? 1
+                 : 0;
+    rig.cameras.push_back(camera);
+  }
+
+  // Images without parameters are not cameras: say so rather than drop them
+  // silently.
+  for (const auto& entry : fs::directory_iterator(img_dir)) {
+    const std::string stem = entry.path().stem().string();
+    const std::string ext = LowerExtension(entry.path());
+    if (entry.is_regular_file() &&
+        std::find(kCaptureExtensions.begin(), kCaptureExtensions.end(), ext) !=
+            kCaptureExtensions.end() &&
+        std::find(views.begin(), views.end(), stem) == views.end())
+      LogWarning("{}: no {}{} in {}; ignored", entry.path().string(), stem,
+                 kIntrinsic, param_dir.string());
+  }
+
+  rig.Check();
+  WriteCamerasJson(rig, out_dir / "cameras.json");
+  LogInfo(
+      "imported {} cameras ({} with masks) of subject '{}' from {} into "
+      "{}",
+      rig.cameras.size(), masks, subject, src.string(), out_dir.string());
+}
+
+}  // namespace diffustereo

@@ -1,0 +1,49 @@
+// Importers: build a capture directory (capture.h) from the formats users
+// bring (DESIGN.md §2): a COLMAP text model, or the DiffuStereo /
+// DeepMultiCap dataset layout
+//
+//   SRC/img/<subject>/<view>.jpg|png
+//   SRC/mask/<subject>/<view>.jpg|png          (JPEG masks are thresholded)
+//   SRC/parameter/<subject>/<view>_intrinsic.npy  3x3 K, float64 or float32
+//   SRC/parameter/<subject>/<view>_extrinsic.npy  3x4 world->camera [R|t]
+//                                                  (or 4x4 with [0 0 0 1])
+//
+// Both write OUT/images/<name>.<ext> (the source bytes as they are for
+// .png/.jpg/.jpeg, re-encoded as PNG otherwise), OUT/masks/<name>.png (0/255)
+// and, last, OUT/cameras.json, so an interrupted import never looks complete
+// (an old cameras.json in OUT is removed first). Distortion is kept in
+// cameras.json; Capture undistorts at load.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+#include "diffustereo/io/colmap.h"
+
+namespace diffustereo {
+
+struct ImportOptions {
+  // DiffuStereo layout: which subject (a folder of SRC/img). Empty: the only
+  // one; Error listing them if there are several.
+  std::string subject;
+};
+
+// From a COLMAP text model: cameras.txt + images.txt in SRC/, SRC/sparse/0/ or
+// SRC/sparse/ (first found), images in SRC/images/<NAME>, optional masks in
+// SRC/masks/<stem>.png|jpg|jpeg or SRC/masks/<NAME>.png. Camera names as in
+// ReadColmapText. Throws Error naming the file for a missing or undecodable
+// image or a size that differs from cameras.txt; a missing mask only warns.
+void ImportColmap(const std::filesystem::path& src,
+                  const std::filesystem::path& out_dir);
+
+// From the DiffuStereo layout above. Cameras are the views with an
+// <view>_intrinsic.npy, named <view>, ordered numerically when all names are
+// integers, else lexicographically; width and height come from the image.
+// Throws Error naming the file for a view without image or extrinsic, a
+// parameter of the wrong shape, or a mask of the wrong size; a missing mask
+// only warns.
+void ImportDiffuStereo(const std::filesystem::path& src,
+                       const std::filesystem::path& out_dir,
+                       const ImportOptions& options);
+
+}  // namespace diffustereo
