@@ -1,7 +1,8 @@
-# Modules, low to high: util -> geometry -> io -> render -> exe.
+# Modules, low to high: util -> geometry -> io -> render -> synth -> exe.
 include_directories(${CMAKE_SOURCE_DIR}/src)
 add_subdirectory(util)
 add_subdirectory(geometry)
 add_subdirectory(io)
 add_subdirectory(render)
+add_subdirectory(synth)
 add_subdirectory(exe)

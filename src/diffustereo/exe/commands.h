@@ -10,5 +10,6 @@ void RegisterImportCommand(CLI::App& app);
 void RegisterExportCommand(CLI::App& app);
 void RegisterInfoCommand(CLI::App& app);
 void RegisterDemoCommand(CLI::App& app);
+void RegisterSynthCommands(CLI::App& app);
 
 }  // namespace diffustereo

@@ -11,12 +11,14 @@ int main(int argc, char** argv) {
   CLI::App app{
       "diffustereo: multi-view human reconstruction with diffusion stereo"};
   app.require_subcommand(1);
+  app.fallthrough();  // -q also after the subcommand
   app.set_version_flag("--version", "diffustereo 0.1.0");
   bool quiet = false;
   app.add_flag("-q,--quiet", quiet, "Only print warnings and errors");
   RegisterImportCommand(app);
   RegisterExportCommand(app);
   RegisterInfoCommand(app);
+  RegisterSynthCommands(app);
   RegisterDemoCommand(app);
   app.parse_complete_callback([&] {
     if (quiet) SetLogLevel(LogLevel::kWarning);

@@ -1,5 +1,6 @@
-// Renders a mesh from a rig into a capture directory (DESIGN.md §2): colour
-// images, masks, ground-truth depth and mesh, cameras.json written last.
+// Colour rendering (supersampled Lambert + optional Blinn-Phong) and writing
+// a rendered rig as a capture directory (DESIGN.md §2): images, masks,
+// ground-truth depth and mesh, cameras.json last.
 #pragma once
 
 #include <Eigen/Core>
@@ -14,33 +15,65 @@
 
 namespace diffustereo {
 
-struct ShadingOptions {
-  // Directional lights (unit vectors towards the light, world) and their
-  // intensities; plus ambient.
-  std::vector<Eigen::Vector3d> light_directions = {
-      Eigen::Vector3d(0.3, 0.8, 0.5).normalized(),
-      Eigen::Vector3d(-0.6, 0.3, -0.4).normalized()};
-  std::vector<double> light_intensities = {0.75, 0.35};
+struct Light {
+  Eigen::Vector3d direction_to_light = Eigen::Vector3d::UnitY();  // world
+  double intensity = 1.0;
+};
+
+struct Lighting {
+  std::vector<Light> lights = {
+      {Eigen::Vector3d(0.3, 0.8, 0.5).normalized(), 0.75},
+      {Eigen::Vector3d(-0.6, 0.3, -0.4).normalized(), 0.35}};
   double ambient = 0.25;
-  Eigen::Vector3d background_rgb{0.05, 0.05, 0.05};   // in [0, 1]
-  Eigen::Vector3d default_albedo_rgb{0.7, 0.7, 0.7};  // without colours
+  double specular = 0.0;  // Blinn-Phong weight; 0 = Lambertian only
+  double shininess = 20.0;
   void Check() const;
 };
 
-// 8-bit BGR image of the rendered view: Lambert shading of the mesh albedo
-// (vertex colours, else texture via UVs, else default_albedo).
-cv::Mat ShadeView(const RenderedView& view, const TriangleMesh& mesh,
-                  const ShadingOptions& options);
+// Albedo (linear RGB in [0, 1]) of a hit: geometry id, triangle, barycentrics.
+using AlbedoFunction = std::function<Eigen::Vector3d(int geometry, int triangle,
+                                                     double u, double v)>;
 
-struct CaptureWriteOptions {
-  ShadingOptions shading;
-  bool write_gt = true;  // gt/mesh.ply and gt/depth/
-  // Called after each view with (views done, total).
-  std::function<void(int, int)> progress;
+// Vertex colours, else the texture via UVs, else grey.
+AlbedoFunction MeshAlbedo(const TriangleMesh& mesh);
+
+struct ColorRenderOptions {
+  int supersample = 2;  // s x s stratified samples per pixel
+  Lighting lighting;
+  int num_threads = 0;
+  void Check() const;
 };
 
-// Renders every camera of `rig` and writes the capture into `dir`.
-void RenderCapture(const TriangleMesh& mesh, const Rig& rig,
+// 8-bit BGR (sRGB-encoded) image; `background` (H x W BGR8, may be empty =
+// black) shows where rays miss, blended at silhouettes.
+cv::Mat RenderColor(const RayCaster& caster, const Camera& camera,
+                    const AlbedoFunction& albedo,
+                    const ColorRenderOptions& options,
+                    const cv::Mat& background = cv::Mat());
+
+enum class Backdrop { kPlain, kRandom };
+
+struct CaptureWriteOptions {
+  ColorRenderOptions color;
+  Backdrop backdrop = Backdrop::kPlain;
+  Eigen::Vector3d backdrop_rgb{0.35, 0.35, 0.37};
+  double noise_sigma = 0.0;    // sensor noise, 8-bit levels
+  double blur_sigma_px = 0.0;  // optical blur
+  uint64_t seed = 0;           // noise and random backdrop
+  bool write_gt = true;        // gt/mesh.ply and gt/depth/
+  // Rig written to cameras.json (e.g. with calibration error); empty = the
+  // rendered rig.
+  Rig written_rig;
+  // Called after each view with (views done, total).
+  std::function<void(int, int)> progress;
+  void Check() const;
+};
+
+// Renders every camera of `rig` against `caster` (whose geometry 0 is
+// `mesh`) and writes the capture into `dir`. Throws Error, before writing
+// anything, if a camera does not see the mesh.
+void RenderCapture(const RayCaster& caster, const TriangleMesh& mesh,
+                   const AlbedoFunction& albedo, const Rig& rig,
                    const std::filesystem::path& dir,
                    const CaptureWriteOptions& options = {});
 

@@ -328,10 +328,10 @@ RayHit RayCaster::Impl::Trace(const Eigen::Vector3d& origin_world,
 }
 
 RayHit RayCaster::Cast(const Eigen::Vector3d& origin,
-                       const Eigen::Vector3d& direction,
-                       double max_distance_m) const {
+                       const Eigen::Vector3d& direction, double max_distance_m,
+                       bool smooth_normal) const {
   return impl_->Trace(origin, direction.normalized(), max_distance_m, true,
-                      false);
+                      smooth_normal);
 }
 
 RenderedView RayCaster::Render(const Camera& camera,

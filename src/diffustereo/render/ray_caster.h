@@ -59,9 +59,10 @@ class RayCaster {
   // Builds the acceleration structure. Queries before Commit throw.
   void Commit();
 
+  // `smooth_normal`: interpolate the mesh's vertex normals when it has them.
   RayHit Cast(const Eigen::Vector3d& origin_in_world,
               const Eigen::Vector3d& unit_direction_in_world,
-              double max_distance_m = 1e30) const;
+              double max_distance_m = 1e30, bool smooth_normal = false) const;
 
   // Renders the maps of `camera`, with its distortion when it has some.
   RenderedView Render(const Camera& camera,

@@ -1,4 +1,4 @@
-#include "diffustereo/exe/data_dir.h"
+#include "diffustereo/util/data_dir.h"
 
 #include <cstdlib>
 

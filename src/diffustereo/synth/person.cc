@@ -1,0 +1,490 @@
+#include "diffustereo/synth/person.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+
+#include "diffustereo/geometry/subdivision.h"
+#include "diffustereo/synth/noise.h"
+#include "diffustereo/synth/random.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/threads.h"
+
+namespace diffustereo {
+
+void PersonOptions::Check() const {
+  if (subdivisions < 0 || subdivisions > 3)
+    Fail("person: subdivisions must be within 0..3, got {}", subdivisions);
+  if (!(min_height_m > 0.5 && max_height_m >= min_height_m &&
+        max_height_m < 2.5))
+    Fail("person: height range [{}, {}] m is not plausible", min_height_m,
+         max_height_m);
+}
+
+namespace {
+
+double Smoothstep(double e0, double e1, double x) {
+  const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
+  return t * t * (3 - 2 * t);
+}
+
+// Body parts that garments are defined on (skinning-weight groups).
+enum Part { kTorso, kNeck, kHead, kArm, kHand, kHips, kLeg, kFoot, kNumParts };
+
+// Part of each bone: that of its nearest "key" ancestor.
+std::vector<int> BoneParts(const BodyModel& body) {
+  const std::vector<std::pair<std::string, Part>> keys = {
+      {"root", kTorso},       {"neck01", kNeck},      {"head", kHead},
+      {"shoulder01.L", kArm}, {"shoulder01.R", kArm}, {"wrist.L", kHand},
+      {"wrist.R", kHand},     {"pelvis.L", kHips},    {"pelvis.R", kHips},
+      {"upperleg01.L", kLeg}, {"upperleg01.R", kLeg}, {"foot.L", kFoot},
+      {"foot.R", kFoot}};
+  std::vector<int> key_part(body.bones().size(), -1);
+  for (const auto& [name, part] : keys) {
+    const int b = body.BoneIndex(name);
+    if (b < 0) Fail("body model: skeleton has no bone '{}'", name);
+    key_part[b] = part;
+  }
+  std::vector<int> parts(body.bones().size(), kTorso);
+  for (size_t b = 0; b < body.bones().size(); ++b) {
+    int a = static_cast<int>(b);
+    while (a >= 0 && key_part[a] < 0) a = body.bones()[a].parent;
+    parts[b] = a >= 0 ? key_part[a] : kTorso;
+  }
+  return parts;
+}
+
+// Position along a joint chain j0 -> j1 -> j2 in [0, 2] (0 at j0).
+double ChainCoordinate(const Eigen::Vector3d& p, const Eigen::Vector3d& j0,
+                       const Eigen::Vector3d& j1, const Eigen::Vector3d& j2) {
+  auto along = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                   double* dist) {
+    const Eigen::Vector3d ab = b - a;
+    const double t = std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0);
+    *dist = (a + t * ab - p).norm();
+    return t;
+  };
+  double d0, d1;
+  const double t0 = along(j0, j1, &d0), t1 = along(j1, j2, &d1);
+  return d0 <= d1 ? t0 : 1.0 + t1;
+}
+
+struct Garment {
+  bool present = false;
+  std::string kind;
+  double thickness_m = 0;       // offset of the garment from the skin
+  double fold_amplitude_m = 0;  // large folds
+  double fold_wavelength_m = 0.05;
+  double wrinkle_amplitude_m = 0.001;
+  double wrinkle_wavelength_m = 0.01;
+  uint32_t seed = 0;
+};
+
+// Fold displacement (metres) at rest point p: ridged anisotropic noise whose
+// short wavelength runs along `axis` (limbs: rings around the limb) or across
+// it (torso: vertical drapes).
+double Folds(const Garment& g, const Eigen::Vector3d& p,
+             const Eigen::Vector3d& axis, bool rings, double bunching) {
+  const Eigen::Vector3d along = axis * p.dot(axis);
+  const Eigen::Vector3d across = p - along;
+  const double short_scale = 1.0 / g.fold_wavelength_m;
+  const double long_scale = short_scale / 3.5;
+  const Eigen::Vector3d q = rings ? along * short_scale + across * long_scale
+                                  : along * long_scale + across * short_scale;
+  const double ridge = 1.0 - std::abs(GradientNoise(q, g.seed));
+  const double big = g.fold_amplitude_m * bunching * (ridge * ridge - 0.45);
+  const double small =
+      g.wrinkle_amplitude_m *
+      GradientNoise(p / g.wrinkle_wavelength_m + Eigen::Vector3d(3.1, 0, 0),
+                    g.seed + 1);
+  return big + small;
+}
+
+Eigen::Matrix3d Rotation(const Eigen::Vector3d& axis, double degrees) {
+  return Eigen::AngleAxisd(degrees * M_PI / 180.0, axis.normalized())
+      .toRotationMatrix();
+}
+
+// Signed axis such that a positive rotation moves `bone_dir` towards
+// `toward`.
+Eigen::Vector3d OrientAxis(Eigen::Vector3d axis, const Eigen::Vector3d& dir,
+                           const Eigen::Vector3d& toward) {
+  axis.normalize();
+  return axis.cross(dir).dot(toward) >= 0 ? axis : -axis;
+}
+
+}  // namespace
+
+Eigen::Vector3d Person::Albedo(int face, double u, double v) const {
+  const Eigen::Vector3d p =
+      (1 - u - v) * texture_points.row(mesh.faces(face, 0)).transpose() +
+      u * texture_points.row(mesh.faces(face, 1)).transpose() +
+      v * texture_points.row(mesh.faces(face, 2)).transpose();
+  // The region whose vertices carry most barycentric weight: hems cut
+  // straight through triangles instead of following their edges.
+  const double w[3] = {1 - u - v, u, v};
+  double by_region[kNumRegions] = {};
+  for (int k = 0; k < 3; ++k)
+    by_region[vertex_region[mesh.faces(face, k)]] += w[k];
+  const int region = static_cast<int>(
+      std::max_element(by_region, by_region + kNumRegions) - by_region);
+  return materials[region].Albedo(p);
+}
+
+TriangleMesh Person::ColoredMesh() const {
+  TriangleMesh out = mesh;
+  out.vertex_colors.resize(mesh.NumVertices(), 3);
+  for (int v = 0; v < mesh.NumVertices(); ++v)
+    out.vertex_colors.row(v) =
+        materials[vertex_region[v]].Albedo(texture_points.row(v).transpose());
+  return out;
+}
+
+Person GeneratePerson(const BodyModel& body, uint64_t seed,
+                      const PersonOptions& options) {
+  options.Check();
+  Random rng(seed);
+  Random shape_rng = rng.Fork(), pose_rng = rng.Fork(), cloth_rng = rng.Fork(),
+         look_rng = rng.Fork();
+
+  // --- Shape: sex, ethnicity mix, muscle, weight, height.
+  const double male = shape_rng.Bernoulli(0.5) ? shape_rng.Uniform(0.75, 1.0)
+                                               : shape_rng.Uniform(0.0, 0.25);
+  double eth[3] = {shape_rng.Uniform(), shape_rng.Uniform(),
+                   shape_rng.Uniform()};
+  const double eth_sum = eth[0] + eth[1] + eth[2] + 1e-9;
+  const char* kEthnic[3] = {"african", "asian", "caucasian"};
+  std::map<std::string, double> weights;
+  for (int e = 0; e < 3; ++e) {
+    weights[fmt::format("{}-male-young", kEthnic[e])] = male * eth[e] / eth_sum;
+    weights[fmt::format("{}-female-young", kEthnic[e])] =
+        (1 - male) * eth[e] / eth_sum;
+  }
+  const double muscle = shape_rng.Uniform(0.2, 0.8);
+  const double weight = shape_rng.Uniform(0.15, 0.85);
+  const double tall = shape_rng.Uniform();
+  for (const char* sex : {"male", "female"}) {
+    const double s = std::string(sex) == "male" ? male : 1 - male;
+    for (const char* m : {"min", "max"})
+      for (const char* w : {"min", "max"}) {
+        const double fm = std::string(m) == "max"
+                              ? std::max(0.0, 2 * muscle - 1)
+                              : std::max(0.0, 1 - 2 * muscle);
+        const double fw = std::string(w) == "max"
+                              ? std::max(0.0, 2 * weight - 1)
+                              : std::max(0.0, 1 - 2 * weight);
+        weights[fmt::format("universal-{}-young-{}muscle-{}weight", sex, m,
+                            w)] = s * fm * fw;
+      }
+    weights[fmt::format("height-{}-young-maxheight", sex)] =
+        s * std::max(0.0, 2 * tall - 1);
+    weights[fmt::format("height-{}-young-minheight", sex)] =
+        s * std::max(0.0, 1 - 2 * tall);
+  }
+  const MatrixX3dR rest = body.Shape(weights);
+
+  // --- Pose: random rotations within natural limits.
+  const auto& bones = body.bones();
+  std::vector<Eigen::Matrix3d> rotation(bones.size(),
+                                        Eigen::Matrix3d::Identity());
+  auto bone = [&](const std::string& name) {
+    const int b = body.BoneIndex(name);
+    if (b < 0) Fail("body model: skeleton has no bone '{}'", name);
+    return b;
+  };
+  auto dir = [&](int b) {
+    return Eigen::Vector3d(
+        (body.BoneTail(rest, b) - body.BoneHead(rest, b)).normalized());
+  };
+  auto dir_between = [&](int b0, int b1) {  // head of b0 to head of b1
+    return Eigen::Vector3d(
+        (body.BoneHead(rest, b1) - body.BoneHead(rest, b0)).normalized());
+  };
+  const Eigen::Vector3d X = Eigen::Vector3d::UnitX(),
+                        Y = Eigen::Vector3d::UnitY(),
+                        Z = Eigen::Vector3d::UnitZ();
+  if (options.pose) {
+    auto& r = pose_rng;
+    for (const char* side : {"L", "R"}) {
+      const double s = std::string(side) == "L" ? 1.0 : -1.0;
+      const int upper = bone(fmt::format("upperarm01.{}", side));
+      const int lower = bone(fmt::format("lowerarm01.{}", side));
+      const int wrist = bone(fmt::format("wrist.{}", side));
+      const Eigen::Vector3d d_upper = dir_between(upper, lower);
+      const Eigen::Vector3d d_lower = dir_between(lower, wrist);
+      // Abduction (raise sideways) then flexion (swing forward).
+      const Eigen::Matrix3d abduct =
+          Rotation(OrientAxis(Z, d_upper, Y), r.Uniform(-12, 50));
+      const Eigen::Matrix3d flex =
+          Rotation(OrientAxis(X, d_upper, Z), r.Uniform(-20, 55));
+      rotation[upper] = flex * abduct;
+      const Eigen::Vector3d hinge = d_upper.cross(d_lower);
+      rotation[lower] =
+          Rotation(OrientAxis(hinge, d_lower, -d_upper), r.Uniform(-10, 65));
+      rotation[wrist] =
+          Rotation(X, r.Uniform(-20, 20)) * Rotation(Z, r.Uniform(-15, 15));
+      const int thigh = bone(fmt::format("upperleg01.{}", side));
+      const int shin = bone(fmt::format("lowerleg01.{}", side));
+      const int foot = bone(fmt::format("foot.{}", side));
+      const Eigen::Vector3d d_thigh = dir_between(thigh, shin);
+      const double hip_flex = r.Uniform(-18, 32);
+      rotation[thigh] =
+          Rotation(OrientAxis(X, d_thigh, Z), hip_flex) *
+          Rotation(OrientAxis(Z, d_thigh, s * X), r.Uniform(-2, 12));
+      const double knee =
+          std::max(0.0, hip_flex) * r.Uniform(0.3, 1.2) + r.Uniform(0, 10);
+      rotation[shin] =
+          Rotation(OrientAxis(X, dir_between(shin, foot), -Z), knee);
+      rotation[foot] = Rotation(X, r.Uniform(-8, 8));
+    }
+    rotation[bone("spine03")] =
+        Rotation(Y, r.Uniform(-15, 15)) * Rotation(Z, r.Uniform(-6, 6)) *
+        Rotation(OrientAxis(X, Y, Z), r.Uniform(-4, 10));
+    rotation[bone("neck02")] = Rotation(Y, r.Uniform(-15, 15)) *
+                               Rotation(OrientAxis(X, Y, Z), r.Uniform(-5, 10));
+    rotation[bone("head")] =
+        Rotation(Y, r.Uniform(-25, 25)) *
+        Rotation(OrientAxis(X, dir(bone("head")), Z), r.Uniform(-10, 15)) *
+        Rotation(Z, r.Uniform(-8, 8));
+  }
+  const MatrixX3dR posed = body.Pose(rest, rotation);
+
+  // --- Per-vertex attributes on the base mesh (rest frame, decimetres).
+  const std::vector<int> bone_part = BoneParts(body);
+  const int nv = body.base().NumVertices();
+  const Eigen::Vector3d shoulder[2] = {
+      body.BoneHead(rest, bone("upperarm01.L")),
+      body.BoneHead(rest, bone("upperarm01.R"))};
+  const Eigen::Vector3d elbow[2] = {body.BoneHead(rest, bone("lowerarm01.L")),
+                                    body.BoneHead(rest, bone("lowerarm01.R"))};
+  const Eigen::Vector3d wrist_j[2] = {body.BoneHead(rest, bone("wrist.L")),
+                                      body.BoneHead(rest, bone("wrist.R"))};
+  const Eigen::Vector3d hip[2] = {body.BoneHead(rest, bone("upperleg01.L")),
+                                  body.BoneHead(rest, bone("upperleg01.R"))};
+  const Eigen::Vector3d knee_j[2] = {body.BoneHead(rest, bone("lowerleg01.L")),
+                                     body.BoneHead(rest, bone("lowerleg01.R"))};
+  const Eigen::Vector3d ankle[2] = {body.BoneHead(rest, bone("foot.L")),
+                                    body.BoneHead(rest, bone("foot.R"))};
+  // Columns: rest xyz (3), part weights (kNumParts), arm coord, leg coord,
+  // fold axis (3).
+  const int kRest = 0, kParts = 3, kArmCoord = kParts + kNumParts,
+            kLegCoord = kArmCoord + 1, kAxis = kLegCoord + 1,
+            kNumAttributes = kAxis + 3;
+  Eigen::MatrixXd attributes = Eigen::MatrixXd::Zero(nv, kNumAttributes);
+  for (int v = 0; v < nv; ++v) {
+    const Eigen::Vector3d p = rest.row(v).transpose();
+    attributes.block<1, 3>(v, kRest) = p.transpose();
+    Eigen::Vector3d axis = Eigen::Vector3d::Zero();
+    double limb = 0;
+    for (const auto& [b, w] : body.Weights(v)) {
+      const int part = bone_part[b];
+      attributes(v, kParts + part) += w;
+      if (part == kArm || part == kLeg) {
+        Eigen::Vector3d d = dir(b);
+        if (d.y() < 0) d = -d;
+        axis += w * d;
+        limb += w;
+      }
+    }
+    if (limb < 1) axis += (1 - limb) * Y;
+    attributes.block<1, 3>(v, kAxis) = axis.normalized().transpose();
+    const int side = p.x() >= 0 ? 0 : 1;
+    attributes(v, kArmCoord) =
+        ChainCoordinate(p, shoulder[side], elbow[side], wrist_j[side]);
+    attributes(v, kLegCoord) =
+        ChainCoordinate(p, hip[side], knee_j[side], ankle[side]);
+  }
+
+  // --- Subdivide the posed body (body faces only) with its attributes.
+  TriangleMesh base;
+  base.vertices = posed;
+  base.faces = body.base().faces;
+  std::vector<int> old_from_new;
+  base = RemoveUnreferencedVertices(base, &old_from_new);
+  Eigen::MatrixXd base_attributes(base.NumVertices(), kNumAttributes);
+  for (int v = 0; v < base.NumVertices(); ++v)
+    base_attributes.row(v) = attributes.row(old_from_new[v]);
+  SubdivisionResult sub =
+      LoopSubdivide(base, base_attributes, options.subdivisions);
+  TriangleMesh& mesh = sub.mesh;
+  const Eigen::MatrixXd& attr = sub.attributes;
+  const int n = mesh.NumVertices();
+
+  // Metric scale from the rest pose's standing height.
+  const double rest_height = base_attributes.col(kRest + 1).maxCoeff() -
+                             base_attributes.col(kRest + 1).minCoeff();
+  Person person;
+  person.height_m =
+      shape_rng.Uniform(options.min_height_m, options.max_height_m);
+  const double scale = person.height_m / rest_height;  // file units -> m
+  mesh.vertices *= scale;
+  person.texture_points.resize(n, 3);
+  for (int v = 0; v < n; ++v)
+    person.texture_points.row(v) = scale * attr.block<1, 3>(v, kRest);
+
+  // --- Garments.
+  auto& c = cloth_rng;
+  Garment top, bottom, shoes, hair;
+  double sleeve = 0, hem_y = 0, neck_y = 0, leg_len = 0, waist_y = 0;
+  const double y_hip = scale * 0.5 * (hip[0].y() + hip[1].y());
+  const double y_neck = scale * body.BoneHead(rest, bone("neck01")).y();
+  const double y_spine = scale * body.BoneHead(rest, bone("spine03")).y();
+  const double y_eye = scale * body.BoneHead(rest, bone("eye.L")).y();
+  const double z_head = scale * body.BoneHead(rest, bone("head")).z();
+  auto make = [&](Garment& g, const std::string& kind, double t0, double t1,
+                  double a0, double a1) {
+    g.present = true;
+    g.kind = kind;
+    g.thickness_m = c.Uniform(t0, t1);
+    g.fold_amplitude_m = c.Uniform(a0, a1);
+    g.fold_wavelength_m = c.Uniform(0.03, 0.08);
+    g.wrinkle_amplitude_m = c.Uniform(0.0005, 0.002);
+    g.wrinkle_wavelength_m = c.Uniform(0.006, 0.015);
+    g.seed = static_cast<uint32_t>(c.Next());
+  };
+  bool tucked = false;  // the top goes inside the bottom
+  if (options.clothes) {
+    const double t = c.Uniform();
+    if (t < 0.15) {
+      make(top, "tank top", 0.002, 0.005, 0.001, 0.004);
+      sleeve = 0.0;
+    } else if (t < 0.5) {
+      make(top, "t-shirt", 0.003, 0.010, 0.002, 0.008);
+      sleeve = c.Uniform(0.3, 0.55);
+    } else if (t < 0.8) {
+      make(top, "long-sleeve shirt", 0.004, 0.012, 0.003, 0.010);
+      sleeve = c.Uniform(1.7, 1.95);
+    } else {
+      make(top, "jacket", 0.012, 0.028, 0.006, 0.015);
+      sleeve = c.Uniform(1.75, 1.95);
+    }
+    neck_y = y_neck - c.Uniform(0.0, 0.07);
+    const double b = c.Uniform();
+    if (b < 0.25) {
+      make(bottom, "shorts", 0.003, 0.012, 0.002, 0.008);
+      leg_len = c.Uniform(0.35, 0.8);
+    } else if (b < 0.45) {
+      make(bottom, "wide trousers", 0.012, 0.03, 0.006, 0.015);
+      leg_len = c.Uniform(1.85, 1.97);
+    } else {
+      make(bottom, "trousers", 0.003, 0.010, 0.002, 0.010);
+      leg_len = c.Uniform(1.8, 1.97);
+    }
+    waist_y = c.Uniform(y_hip + 0.04, y_spine + 0.03);
+    hem_y = c.Uniform(y_hip - 0.06, waist_y - 0.01);  // overlaps the waist
+    make(shoes, "shoes", 0.004, 0.010, 0.0005, 0.0015);
+    tucked = top.kind != "jacket" && c.Bernoulli(0.3);
+  }
+  const bool has_hair = c.Bernoulli(0.9);
+  if (has_hair) make(hair, "hair", 0.005, 0.03, 0.002, 0.006);
+  const double brow_y = y_eye + scale * c.Uniform(0.25, 0.5);
+  const double nape_y = y_eye - scale * c.Uniform(0.3, 1.0);
+
+  // --- Coverage and displacement per subdivided vertex.
+  mesh.ComputeVertexNormals();
+  const MatrixX3dR normals = mesh.vertex_normals;
+  std::vector<uint8_t> vertex_region(n, static_cast<uint8_t>(Region::kSkin));
+  const double ramp = 0.008;  // hem softness, metres
+  ParallelFor(n, [&](int64_t v) {
+    const Eigen::Vector3d p = person.texture_points.row(v).transpose();
+    auto part = [&](Part k) { return attr(v, kParts + k); };
+    const double arm = attr(v, kArmCoord), leg = attr(v, kLegCoord);
+    const Eigen::Vector3d axis =
+        attr.block<1, 3>(v, kAxis).transpose().normalized();
+    const double arm_w = part(kArm), hand_w = part(kHand), leg_w = part(kLeg),
+                 foot_w = part(kFoot), head_w = part(kHead) + part(kNeck);
+    const double bunch_arm = 1 + 1.5 * std::exp(-std::pow(arm - 1, 2) / 0.02);
+    const double bunch_leg = 1 + 1.2 * std::exp(-std::pow(leg - 1, 2) / 0.02);
+    double best = 0;
+    Region region = Region::kSkin;
+    // Garments are offered inner layer first; a covering layer lies at least
+    // 1.5 mm outside the ones below it and gives the region.
+    auto offer = [&](double cover, const Garment& g, Region r, bool rings,
+                     double bunching, double thickness_gain) {
+      if (!g.present || cover <= 0) return;
+      double d = cover * (thickness_gain * g.thickness_m +
+                          Folds(g, p, axis, rings, bunching));
+      if (cover > 0.5) {
+        d = std::max(d, best + 0.0015);
+        region = r;
+      }
+      best = std::max(best, d);
+    };
+    // Top: above the hem, below the neckline, arms up to the sleeve length.
+    const double on_arm = Smoothstep(0.3, 0.6, arm_w + hand_w);
+    const double top_cover =
+        Smoothstep(hem_y - ramp, hem_y + ramp, p.y()) *
+        (1 - Smoothstep(neck_y - ramp, neck_y + ramp, p.y()) * (1 - on_arm)) *
+        (1 - Smoothstep(0.4, 0.6, head_w)) *
+        (1 - Smoothstep(0.3, 0.6, leg_w + foot_w)) *
+        (1 - on_arm * Smoothstep(sleeve - 0.04, sleeve + 0.04, arm)) *
+        (1 - Smoothstep(0.3, 0.6, hand_w));
+    // Bottom: below the waist, legs up to the leg length, never the arms.
+    const double on_leg = Smoothstep(0.3, 0.6, leg_w + foot_w);
+    const double bottom_cover =
+        (1 - Smoothstep(waist_y - ramp, waist_y + ramp, p.y())) * (1 - on_arm) *
+        (1 - Smoothstep(0.3, 0.6, hand_w)) *
+        (1 - on_leg * Smoothstep(leg_len - 0.04, leg_len + 0.04, leg)) *
+        (1 - Smoothstep(0.3, 0.6, foot_w));
+    if (tucked) {
+      offer(top_cover, top, Region::kTop, on_arm > 0.5, bunch_arm, 1.0);
+      offer(bottom_cover, bottom, Region::kBottom, on_leg > 0.5, bunch_leg,
+            1.0);
+    } else {
+      offer(bottom_cover, bottom, Region::kBottom, on_leg > 0.5, bunch_leg,
+            1.0);
+      offer(top_cover, top, Region::kTop, on_arm > 0.5, bunch_arm, 1.0);
+    }
+    offer(Smoothstep(0.35, 0.65, foot_w), shoes, Region::kShoes, false, 1.0,
+          1.0);
+    // Hair: the scalp above the brow in front, down to the nape behind.
+    const double front = Smoothstep(z_head - 0.02, z_head + 0.04, p.z());
+    const double hairline = nape_y + front * (brow_y - nape_y);
+    const double hair_cover =
+        Smoothstep(0.5, 0.8, part(kHead)) *
+        Smoothstep(hairline - ramp, hairline + ramp, p.y());
+    offer(hair_cover, hair, Region::kHair, false, 1.0,
+          0.4 + 0.8 * Smoothstep(brow_y - 0.02, brow_y + 0.08, p.y()));
+    vertex_region[v] = static_cast<uint8_t>(region);
+    mesh.vertices.row(v) += best * normals.row(v);
+  });
+
+  // --- Faces take the outermost region of their vertices; place the person.
+  person.vertex_region = vertex_region;
+  person.face_region.resize(mesh.NumFaces());
+  for (int f = 0; f < mesh.NumFaces(); ++f) {
+    uint8_t r[3] = {vertex_region[mesh.faces(f, 0)],
+                    vertex_region[mesh.faces(f, 1)],
+                    vertex_region[mesh.faces(f, 2)]};
+    // Majority, ties to the first vertex.
+    person.face_region[f] = (r[1] == r[2]) ? r[1] : r[0];
+  }
+  const Eigen::Vector3d lo = mesh.MinCorner(), hi = mesh.MaxCorner();
+  mesh.vertices.rowwise() -= Eigen::RowVector3d(0.5 * (lo.x() + hi.x()), lo.y(),
+                                                0.5 * (lo.z() + hi.z()));
+  mesh.ComputeVertexNormals();
+  person.mesh = std::move(mesh);
+
+  // --- Materials.
+  auto& l = look_rng;
+  person.materials[static_cast<int>(Region::kSkin)] = RandomSkin(l);
+  person.materials[static_cast<int>(Region::kTop)] = RandomFabric(l, true);
+  person.materials[static_cast<int>(Region::kBottom)] = RandomFabric(l, true);
+  person.materials[static_cast<int>(Region::kShoes)] = RandomShoes(l);
+  person.materials[static_cast<int>(Region::kHair)] = RandomHair(l);
+  auto pattern = [&](Region r) {
+    return PatternName(person.materials[static_cast<int>(r)].pattern);
+  };
+  person.description = fmt::format(
+      "{}, {:.2f} m, {}", male > 0.5 ? "male" : "female", person.height_m,
+      options.clothes
+          ? fmt::format("{} ({}), {} ({}), {}", top.kind, pattern(Region::kTop),
+                        bottom.kind, pattern(Region::kBottom),
+                        has_hair ? "hair" : "bald")
+          : std::string("unclothed"));
+  return person;
+}
+
+}  // namespace diffustereo

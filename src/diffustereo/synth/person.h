@@ -1,0 +1,49 @@
+// Generated clothed people: a MakeHuman body shaped by random morph weights,
+// posed by linear blend skinning, subdivided, dressed by displacing garment
+// regions along the normal with folds, and given procedural materials.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "diffustereo/geometry/mesh.h"
+#include "diffustereo/synth/appearance.h"
+#include "diffustereo/synth/body_model.h"
+
+namespace diffustereo {
+
+enum class Region : uint8_t { kSkin = 0, kTop, kBottom, kShoes, kHair };
+constexpr int kNumRegions = 5;
+
+struct PersonOptions {
+  int subdivisions = 2;  // Loop levels: 2 gives ~428 k triangles
+  double min_height_m = 1.5;
+  double max_height_m = 1.95;
+  bool clothes = true;  // false: the bare posed body
+  bool pose = true;     // false: MakeHuman's rest A-pose
+  void Check() const;
+};
+
+struct Person {
+  TriangleMesh mesh;  // metres, posed, clothed; vertex_normals filled
+  std::vector<uint8_t> face_region;    // #F, Region (majority of vertices)
+  std::vector<uint8_t> vertex_region;  // #V, Region
+  MatrixX3dR texture_points;           // #V x 3, rest-pose positions (metres)
+  std::array<Material, kNumRegions> materials;
+  double height_m = 0;
+  std::string description;  // "male, 1.78 m, t-shirt (stripes), ..."
+
+  // Albedo (linear RGB) at barycentric (u, v) of face f.
+  Eigen::Vector3d Albedo(int face, double u, double v) const;
+  // The mesh with vertex colours sampled from the materials (for viewers).
+  TriangleMesh ColoredMesh() const;
+};
+
+// Deterministic for (body, seed, options).
+Person GeneratePerson(const BodyModel& body, uint64_t seed,
+                      const PersonOptions& options = {});
+
+}  // namespace diffustereo

@@ -1,0 +1,273 @@
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <opencv2/core.hpp>
+
+#include "diffustereo/io/capture.h"
+#include "diffustereo/io/mesh_io.h"
+#include "diffustereo/render/ray_caster.h"
+#include "diffustereo/synth/body_model.h"
+#include "diffustereo/synth/person.h"
+#include "diffustereo/synth/synth_capture.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+
+namespace diffustereo {
+namespace {
+
+const BodyModel& Body() {
+  static const BodyModel body =
+      BodyModel::Load(fs::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
+  return body;
+}
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() /
+                       ("ds_synth_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  return dir;
+}
+
+// Small, fast people: one subdivision level.
+PersonOptions FastPerson() {
+  PersonOptions options;
+  options.subdivisions = 1;
+  return options;
+}
+
+TEST(BodyModel, LoadsSkeletonWeightsAndTargets) {
+  const BodyModel& body = Body();
+  EXPECT_EQ(body.base().NumVertices(), 19158);
+  EXPECT_EQ(body.base().NumFaces(), 2 * 13378);
+  EXPECT_GT(body.bones().size(), 100u);
+  for (size_t b = 0; b < body.bones().size(); ++b)
+    EXPECT_LT(body.bones()[b].parent, static_cast<int>(b));  // parents first
+  EXPECT_EQ(body.TargetNames().size(), 18u);
+  // The identity pose leaves the mesh where it is.
+  const MatrixX3dR rest = body.Shape({});
+  const MatrixX3dR same =
+      body.Pose(rest, std::vector<Eigen::Matrix3d>(
+                          body.bones().size(), Eigen::Matrix3d::Identity()));
+  EXPECT_LT((same - rest).cwiseAbs().maxCoeff(), 1e-9);  // weights sum to 1
+}
+
+TEST(Person, HeightFeetAndDetail) {
+  const Person person = GeneratePerson(Body(), 11, FastPerson());
+  const TriangleMesh& mesh = person.mesh;
+  EXPECT_EQ(mesh.NumFaces(), 4 * 2 * 13378);
+  EXPECT_EQ(static_cast<int>(person.face_region.size()), mesh.NumFaces());
+  EXPECT_NEAR(mesh.MinCorner().y(), 0.0, 1e-12);  // feet on the floor
+  EXPECT_NEAR(0.5 * (mesh.MinCorner().x() + mesh.MaxCorner().x()), 0, 1e-12);
+  // Standing height within the range, allowing for pose and hair.
+  const double top = mesh.MaxCorner().y();
+  EXPECT_GT(top, 1.2);
+  EXPECT_LT(top, 2.3);
+  EXPECT_GE(person.height_m, 1.5);
+  EXPECT_LE(person.height_m, 1.95);
+  // Clothing regions exist.
+  int counts[kNumRegions] = {};
+  for (uint8_t r : person.face_region) ++counts[r];
+  EXPECT_GT(counts[static_cast<int>(Region::kTop)], 1000);
+  EXPECT_GT(counts[static_cast<int>(Region::kBottom)], 1000);
+  EXPECT_GT(counts[static_cast<int>(Region::kSkin)], 1000);
+}
+
+TEST(Person, DefaultHasAtLeast300kTriangles) {
+  const Person person = GeneratePerson(Body(), 3);
+  EXPECT_GE(person.mesh.NumFaces(), 300000);
+}
+
+TEST(Person, SameSeedSameDifferentSeedDiffers) {
+  const Person a = GeneratePerson(Body(), 5, FastPerson());
+  const Person b = GeneratePerson(Body(), 5, FastPerson());
+  const Person c = GeneratePerson(Body(), 6, FastPerson());
+  EXPECT_EQ((a.mesh.vertices - b.mesh.vertices).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(a.description, b.description);
+  // Shape and pose differ: the same vertex moves by centimetres.
+  const double moved =
+      (a.mesh.vertices - c.mesh.vertices).rowwise().norm().maxCoeff();
+  EXPECT_GT(moved, 0.05);
+  EXPECT_NE(a.height_m, c.height_m);
+}
+
+TEST(Person, ClothesDisplaceFromTheBody) {
+  PersonOptions bare = FastPerson();
+  bare.clothes = false;
+  const Person naked = GeneratePerson(Body(), 8, bare);
+  const Person dressed = GeneratePerson(Body(), 8, FastPerson());
+  ASSERT_EQ(naked.mesh.NumVertices(), dressed.mesh.NumVertices());
+  // Both are placed by their own bounds; compare shapes after removing the
+  // mean offset.
+  const Eigen::RowVector3d shift =
+      (dressed.mesh.vertices - naked.mesh.vertices).colwise().mean();
+  const Eigen::VectorXd d =
+      ((dressed.mesh.vertices.rowwise() - shift) - naked.mesh.vertices)
+          .rowwise()
+          .norm();
+  int displaced = 0;
+  for (int i = 0; i < d.size(); ++i) displaced += d[i] > 0.002;
+  EXPECT_GT(displaced, d.size() / 4);
+  EXPECT_LT(d.maxCoeff(), 0.15);  // loose, but garments, not balloons
+}
+
+// Renders a small capture once for the capture tests below.
+struct SmallCapture {
+  fs::path dir;
+  SynthResult result;
+};
+const SmallCapture& Small() {
+  static const SmallCapture capture = [] {
+    SmallCapture c;
+    c.dir = TempDir("small");
+    SynthOptions options;
+    options.seed = 21;
+    options.views = 4;
+    options.resolution = 256;
+    options.supersample = 1;
+    options.extra_angles_deg = {20};
+    options.person = FastPerson();
+    c.result = SynthesizeCapture(&Body(), options, c.dir);
+    return c;
+  }();
+  return capture;
+}
+
+TEST(SynthCapture, MaskIsDepthPositiveAndEveryViewSeesThePerson) {
+  const Capture capture = ReadCapture(Small().dir);
+  ASSERT_EQ(capture.rig.cameras.size(), 5u);
+  for (size_t i = 0; i < capture.rig.cameras.size(); ++i) {
+    const cv::Mat mask = capture.LoadMask(static_cast<int>(i));
+    const cv::Mat depth = capture.LoadGtDepth(static_cast<int>(i));
+    cv::Mat positive = depth > 0;
+    EXPECT_EQ(cv::countNonZero(positive != mask), 0);
+    EXPECT_GT(cv::countNonZero(mask), 1000);
+    // The person is framed: no mask pixel on the image border.
+    EXPECT_EQ(cv::countNonZero(mask.row(0)) + cv::countNonZero(mask.col(0)) +
+                  cv::countNonZero(mask.row(mask.rows - 1)) +
+                  cv::countNonZero(mask.col(mask.cols - 1)),
+              0);
+  }
+}
+
+TEST(SynthCapture, PointSeenInTwoViewsBackProjectsToTheSamePlace) {
+  // Each pixel of view 0 back-projects (cameras.json + gt depth) to a point;
+  // where view extra20 sees that point, its ray through the point must meet
+  // the ground-truth mesh there. No interpolation is involved.
+  const Capture capture = ReadCapture(Small().dir);
+  const RayCaster gt(ReadMesh(capture.GtMeshPath()));
+  const Camera& a = capture.rig.cameras[0];
+  const int extra = capture.rig.Find("extra20");
+  ASSERT_GE(extra, 0);
+  const Camera& b = capture.rig.cameras[extra];
+  const cv::Mat depth_a = capture.LoadGtDepth(0);
+  int seen = 0, agree = 0;
+  for (int y = 0; y < depth_a.rows; ++y) {
+    for (int x = 0; x < depth_a.cols; ++x) {
+      const float za = depth_a.at<float>(y, x);
+      if (za <= 0) continue;
+      const Eigen::Vector3d p = a.Unproject({x, y}, za);
+      Eigen::Vector2d q;
+      if (!b.ProjectIfInFront(p, &q) || q.x() < 0 || q.y() < 0 ||
+          q.x() > b.width - 1 || q.y() > b.height - 1)
+        continue;
+      const Eigen::Vector3d ray = b.PixelRay(q);
+      const double to_p = (p - b.Center()).norm();
+      const RayHit hit = gt.Cast(b.Center(), ray);
+      ASSERT_TRUE(hit.hit);
+      if (hit.distance_m < to_p - 0.005) continue;  // occluded in b
+      ++seen;
+      agree += (hit.point_in_world - p).norm() < 1e-3;
+    }
+  }
+  ASSERT_GT(seen, 2000);
+  EXPECT_GT(static_cast<double>(agree) / seen, 0.995);
+}
+
+TEST(SynthCapture, SameSeedGivesIdenticalFiles) {
+  SynthOptions options;
+  options.seed = 4;
+  options.views = 2;
+  options.resolution = 96;
+  options.supersample = 1;
+  options.person = FastPerson();
+  const fs::path a = TempDir("same_a"), b = TempDir("same_b");
+  SynthesizeCapture(&Body(), options, a);
+  SynthesizeCapture(&Body(), options, b);
+  for (const char* file :
+       {"cameras.json", "images/cam00.png", "masks/cam01.png",
+        "gt/depth/cam00.tiff", "gt/mesh.ply"})
+    EXPECT_EQ(ReadFile(a / file), ReadFile(b / file)) << file;
+  options.seed = 5;
+  const fs::path c = TempDir("same_c");
+  SynthesizeCapture(&Body(), options, c);
+  EXPECT_NE(ReadFile(a / "images/cam00.png"), ReadFile(c / "images/cam00.png"));
+}
+
+TEST(SynthCapture, CalibNoiseMovesCamerasButNotImages) {
+  SynthOptions options;
+  options.seed = 4;
+  options.views = 2;
+  options.resolution = 96;
+  options.supersample = 1;
+  options.person = FastPerson();
+  options.calib_noise_mm = 2;
+  options.calib_noise_deg = 0.1;
+  const fs::path dir = TempDir("calib");
+  SynthesizeCapture(&Body(), options, dir);
+  const Rig noisy = ReadCamerasJson(dir / "cameras.json");
+  const Rig truth = ReadCamerasJson(dir / "gt" / "cameras_true.json");
+  for (size_t i = 0; i < truth.cameras.size(); ++i) {
+    EXPECT_NEAR((noisy.cameras[i].Center() - truth.cameras[i].Center()).norm(),
+                0.002, 1e-9);
+    const Eigen::Matrix3d d =
+        noisy.cameras[i].R * truth.cameras[i].R.transpose();
+    const double angle = std::acos(std::clamp((d.trace() - 1) / 2, -1.0, 1.0));
+    EXPECT_NEAR(angle * 180 / M_PI, 0.1, 1e-6);
+  }
+}
+
+TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
+  const fs::path dir = TempDir("bad");
+  SynthOptions options;
+  options.resolution = 0;
+  EXPECT_THROW(SynthesizeCapture(&Body(), options, dir), Error);
+  options.resolution = 9000;
+  EXPECT_THROW(SynthesizeCapture(&Body(), options, dir), Error);
+  options.resolution = 64;
+  options.views = 1;
+  EXPECT_THROW(SynthesizeCapture(&Body(), options, dir), Error);
+  options.views = 2;
+  options.mesh_path = (dir.parent_path() / "missing_mesh.obj").string();
+  EXPECT_THROW(SynthesizeCapture(nullptr, options, dir), Error);
+  // A mesh without faces.
+  const fs::path empty = TempDir("bad_mesh") / "points.obj";
+  WriteFileAtomic(empty, std::string("v 0 0 0\nv 1 0 0\nv 0 1 0\n"));
+  options.mesh_path = empty.string();
+  EXPECT_THROW(SynthesizeCapture(nullptr, options, dir), Error);
+  EXPECT_FALSE(fs::exists(dir));
+}
+
+TEST(SynthCapture, RendersAGivenMeshWithItsColours) {
+  const fs::path dir = TempDir("given");
+  TriangleMesh mesh = GeneratePerson(Body(), 2, FastPerson()).ColoredMesh();
+  const fs::path path = dir.string() + "_mesh.ply";
+  WriteMesh(path, mesh);
+  SynthOptions options;
+  options.mesh_path = path.string();
+  options.views = 3;
+  options.resolution = 64;
+  options.supersample = 1;
+  options.noise_sigma = 0;
+  const SynthResult result = SynthesizeCapture(nullptr, options, dir);
+  EXPECT_EQ(result.num_triangles, mesh.NumFaces());
+  const Capture capture = ReadCapture(dir);
+  const cv::Mat image = capture.LoadImage(0), mask = capture.LoadMask(0);
+  EXPECT_GT(cv::countNonZero(mask), 100);
+  // The person is not uniformly grey: colours come through.
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(image, mean, stddev, mask);
+  EXPECT_GT(stddev[0] + stddev[1] + stddev[2], 10.0);
+}
+
+}  // namespace
+}  // namespace diffustereo
