@@ -1,4 +1,8 @@
-# Benchmarks (Google Benchmark): not part of ctest.
+# Benchmarks (Google Benchmark): not part of ctest. Run build/bin/bench_*.
+include_directories(${CMAKE_SOURCE_DIR}/src)
+
 add_executable(bench_ray_caster ray_caster_benchmark.cc)
-target_link_libraries(bench_ray_caster PRIVATE ds_render ds_io benchmark::benchmark)
-target_include_directories(bench_ray_caster PRIVATE ${CMAKE_SOURCE_DIR}/src)
+target_link_libraries(bench_ray_caster PRIVATE ds_render benchmark::benchmark)
+
+add_executable(bench_synth synth_benchmark.cc)
+target_link_libraries(bench_synth PRIVATE ds_synth benchmark::benchmark)
