@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config
   libeigen3-dev libceres-dev
-  libopencv-dev
+  libopencv-dev libtiff-dev
   libembree-dev
   libopen3d-dev
   libassimp-dev

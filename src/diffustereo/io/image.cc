@@ -3,6 +3,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "diffustereo/io/float_tiff.h"
 #include "diffustereo/io/npy.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
@@ -65,6 +66,12 @@ void WriteImageAtomic(const fs::path& path, const cv::Mat& image) {
     WriteNpyFloat32(
         path, contiguous.ptr<float>(),
         {static_cast<size_t>(image.rows), static_cast<size_t>(image.cols)});
+    return;
+  }
+  const std::string ext = LowerExtension(path);
+  if (image.type() == CV_32F && (ext == ".tiff" || ext == ".tif")) {
+    WriteFileAtomic(path,
+                    [&](const fs::path& tmp) { WriteFloatTiff(tmp, image); });
     return;
   }
   WriteFileAtomic(path, [&](const fs::path& tmp) {

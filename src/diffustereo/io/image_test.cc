@@ -1,0 +1,55 @@
+#include "diffustereo/io/image.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+
+namespace diffustereo {
+namespace {
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() /
+                       ("ds_image_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+TEST(Image, FloatTiffIsLosslessCompressedAndOpenCvReadable) {
+  const fs::path dir = TempDir("tiff");
+  cv::Mat depth = cv::Mat::zeros(512, 400, CV_32F);
+  cv::randu(depth(cv::Rect(150, 50, 100, 400)), 1.5, 3.5);
+  depth.at<float>(3, 7) = 1e-7f;  // tiny values survive
+  WriteImageAtomic(dir / "d.tiff", depth);
+  const cv::Mat read = cv::imread((dir / "d.tiff").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(read.type(), CV_32F);
+  EXPECT_EQ(cv::norm(read, depth, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(ReadFloatMap(dir / "d.tiff"), depth, cv::NORM_INF), 0.0);
+  // Mostly zeros: much smaller than the raw 4 bytes per pixel.
+  EXPECT_LT(fs::file_size(dir / "d.tiff"), 512u * 400u * 4u / 3u);
+}
+
+TEST(Image, FloatNpyRoundTrip) {
+  const fs::path dir = TempDir("npy");
+  cv::Mat map(20, 30, CV_32F);
+  cv::randu(map, -1, 1);
+  WriteImageAtomic(dir / "m.npy", map);
+  EXPECT_EQ(cv::norm(ReadFloatMap(dir / "m.npy"), map, cv::NORM_INF), 0.0);
+}
+
+TEST(Image, CorruptImageNamesTheFile) {
+  const fs::path dir = TempDir("corrupt");
+  WriteFileAtomic(dir / "bad.png", std::string("\x89PNG\r\n\x1a\nnot really"));
+  try {
+    ReadColorImage(dir / "bad.png");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.png"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace diffustereo
