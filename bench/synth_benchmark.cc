@@ -35,7 +35,9 @@ void BM_SynthCapture8x1024(benchmark::State& state) {
   }
   std::filesystem::remove_all(dir);
 }
-BENCHMARK(BM_SynthCapture8x1024)->Unit(benchmark::kSecond)->UseRealTime()
+BENCHMARK(BM_SynthCapture8x1024)
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
     ->Iterations(3);
 
 }  // namespace

@@ -1,8 +1,11 @@
-# Modules, low to high: util -> geometry -> io -> render -> synth -> exe.
+# Modules, low to high: util -> geometry -> io -> render -> synth -> coarse -> eval
+# -> exe.
 include_directories(${CMAKE_SOURCE_DIR}/src)
 add_subdirectory(util)
 add_subdirectory(geometry)
 add_subdirectory(io)
 add_subdirectory(render)
 add_subdirectory(synth)
+add_subdirectory(coarse)
+add_subdirectory(eval)
 add_subdirectory(exe)

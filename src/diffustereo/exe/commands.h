@@ -11,5 +11,6 @@ void RegisterExportCommand(CLI::App& app);
 void RegisterInfoCommand(CLI::App& app);
 void RegisterDemoCommand(CLI::App& app);
 void RegisterSynthCommands(CLI::App& app);
+void RegisterCoarseCommands(CLI::App& app);
 
 }  // namespace diffustereo

@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   RegisterExportCommand(app);
   RegisterInfoCommand(app);
   RegisterSynthCommands(app);
+  RegisterCoarseCommands(app);
   RegisterDemoCommand(app);
   app.parse_complete_callback([&] {
     if (quiet) SetLogLevel(LogLevel::kWarning);

@@ -23,6 +23,7 @@ void WriteFloatTiff(const std::filesystem::path& path, const cv::Mat& map) {
   TIFFSetField(tif, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
   TIFFSetField(tif, TIFFTAG_COMPRESSION, COMPRESSION_ADOBE_DEFLATE);
   TIFFSetField(tif, TIFFTAG_PREDICTOR, PREDICTOR_FLOATINGPOINT);
+  TIFFSetField(tif, TIFFTAG_ZIPQUALITY, 1);  // fast; zeros still vanish
   TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, rows_per_strip);
   bool ok = true;
   std::vector<float> row(map.cols);

@@ -24,7 +24,8 @@ TEST(Image, FloatTiffIsLosslessCompressedAndOpenCvReadable) {
   cv::randu(depth(cv::Rect(150, 50, 100, 400)), 1.5, 3.5);
   depth.at<float>(3, 7) = 1e-7f;  // tiny values survive
   WriteImageAtomic(dir / "d.tiff", depth);
-  const cv::Mat read = cv::imread((dir / "d.tiff").string(), cv::IMREAD_UNCHANGED);
+  const cv::Mat read =
+      cv::imread((dir / "d.tiff").string(), cv::IMREAD_UNCHANGED);
   ASSERT_EQ(read.type(), CV_32F);
   EXPECT_EQ(cv::norm(read, depth, cv::NORM_INF), 0.0);
   EXPECT_EQ(cv::norm(ReadFloatMap(dir / "d.tiff"), depth, cv::NORM_INF), 0.0);

@@ -15,6 +15,8 @@ int NumThreads(int requested) {
   return hw > 0 ? static_cast<int>(hw) : 1;
 }
 
+int ThreadIndex() { return omp_get_thread_num(); }
+
 void ParallelFor(int64_t n, const std::function<void(int64_t)>& body,
                  int num_threads) {
   std::exception_ptr error;

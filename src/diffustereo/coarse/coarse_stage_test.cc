@@ -1,0 +1,93 @@
+#include "diffustereo/coarse/coarse_stage.h"
+
+#include <gtest/gtest.h>
+
+#include "diffustereo/geometry/primitives.h"
+#include "diffustereo/io/image.h"
+#include "diffustereo/io/mesh_io.h"
+#include "diffustereo/synth/synth_capture.h"
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+namespace {
+
+const std::filesystem::path& SmallCapture() {
+  static const std::filesystem::path dir = [] {
+    const auto d = std::filesystem::temp_directory_path() /
+                   ("ds_coarse_cap_" + std::to_string(::getpid()));
+    std::filesystem::remove_all(d);
+    const BodyModel body = BodyModel::Load(
+        std::filesystem::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
+    SynthOptions options;
+    options.seed = 1002;
+    options.views = 6;
+    options.resolution = 256;
+    options.supersample = 1;
+    options.person.subdivisions = 1;
+    SynthesizeCapture(&body, options, d);
+    return d;
+  }();
+  return dir;
+}
+
+TEST(CoarseStage, WritesMeshDepthAndPairMaps) {
+  const Capture capture = ReadCapture(SmallCapture());
+  const auto work = SmallCapture().parent_path() /
+                    ("ds_coarse_work_" + std::to_string(::getpid()));
+  CoarseOptions options;
+  options.hull.voxel_m = 0.008;
+  const CoarseResult result = RunCoarse(capture, work, options);
+  EXPECT_EQ(result.pairs.size(), 12u);
+  EXPECT_TRUE(std::filesystem::exists(work / "coarse.ply"));
+  EXPECT_TRUE(std::filesystem::exists(work / "coarse.json"));
+  const CameraPair& pair = result.pairs[0];
+  const std::string m = capture.rig.cameras[pair.m].name;
+  const std::string n = capture.rig.cameras[pair.n].name;
+  const auto dir = PairDir(work, m, n);
+  for (const char* f :
+       {"flow_x.tiff", "flow_y.tiff", "epipolar_x.tiff", "epipolar_y.tiff",
+        "visible.png", "gt_flow_x.tiff", "gt_flow_y.tiff", "gt_visible.png"})
+    EXPECT_TRUE(std::filesystem::exists(dir / f)) << f;
+
+  // The hull contains the person: its depth is in front of the GT depth.
+  const cv::Mat coarse = ReadFloatMap(CoarseDepthPath(work, m));
+  const cv::Mat gt = capture.LoadGtDepth(pair.m);
+  int both = 0, in_front = 0;
+  for (int y = 0; y < gt.rows; ++y)
+    for (int x = 0; x < gt.cols; ++x) {
+      const float c = coarse.at<float>(y, x), g = gt.at<float>(y, x);
+      if (c <= 0 || g <= 0) continue;
+      ++both;
+      in_front += c <= g + 0.003;
+    }
+  EXPECT_GT(both, 3000);
+  EXPECT_GT(static_cast<double>(in_front) / both, 0.99);
+  // Every person pixel has coarse depth (the hull covers the silhouette).
+  const cv::Mat mask = capture.LoadMask(pair.m);
+  EXPECT_LT(cv::countNonZero(mask & (coarse <= 0)),
+            0.01 * cv::countNonZero(mask));
+  // GT flow and coarse flow agree to a few pixels where both exist.
+  const cv::Mat fx = ReadFloatMap(dir / "flow_x.tiff");
+  const cv::Mat gx = ReadFloatMap(dir / "gt_flow_x.tiff");
+  cv::Mat valid = (coarse > 0) & (gt > 0);
+  cv::Mat diff = cv::abs(fx - gx);
+  EXPECT_LT(cv::mean(diff, valid)[0], 6.0);
+}
+
+TEST(CoarseStage, MeshThatNoCameraSeesIsRefused) {
+  const Capture capture = ReadCapture(SmallCapture());
+  const auto file = SmallCapture().parent_path() /
+                    ("ds_far_mesh_" + std::to_string(::getpid()) + ".ply");
+  WriteMesh(file, MakeIcosphere(2, 0.5, {0, -100, 0}));
+  CoarseOptions options;
+  options.coarse_mesh = file.string();
+  try {
+    RunCoarse(capture, file.parent_path() / "ds_far_work", options);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no camera sees"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace diffustereo

@@ -1,0 +1,5 @@
+add_library(ds_eval mesh_metrics.cc)
+target_link_libraries(ds_eval PUBLIC ds_geometry nlohmann_json::nlohmann_json
+                      PRIVATE ds_render)
+
+ds_add_test(eval_test SOURCES mesh_metrics_test.cc LIBS ds_eval)

@@ -1,0 +1,100 @@
+#include "diffustereo/eval/mesh_metrics.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "diffustereo/render/ray_caster.h"
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+
+void MeshEvalOptions::Check() const {
+  if (samples < 1000 || samples > 50000000)
+    Fail("eval-mesh: samples must be within 1000..5e7, got {}", samples);
+}
+
+nlohmann::json MeshMetrics::ToJson() const {
+  return {{"chamfer_mm", chamfer_mm}, {"p2s_mm", p2s_mm},
+          {"s2p_mm", s2p_mm},         {"within_1mm", within_1mm},
+          {"within_2mm", within_2mm}, {"within_5mm", within_5mm},
+          {"samples", samples}};
+}
+
+namespace {
+// splitmix64 -> [0, 1)
+struct Uniform01 {
+  uint64_t state;
+  double operator()() {
+    uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return ((z ^ (z >> 31)) >> 11) * (1.0 / 9007199254740992.0);
+  }
+};
+}  // namespace
+
+MatrixX3dR SampleSurface(const TriangleMesh& mesh, int samples, uint64_t seed) {
+  std::vector<double> cumulative(mesh.NumFaces());
+  double total = 0;
+  for (int f = 0; f < mesh.NumFaces(); ++f) {
+    const Eigen::Vector3d a = mesh.vertices.row(mesh.faces(f, 0));
+    const Eigen::Vector3d b = mesh.vertices.row(mesh.faces(f, 1));
+    const Eigen::Vector3d c = mesh.vertices.row(mesh.faces(f, 2));
+    total += 0.5 * (b - a).cross(c - a).norm();
+    cumulative[f] = total;
+  }
+  DS_CHECK(total > 0);
+  Uniform01 uniform{seed * 0x2545F4914F6CDD1Dull + 17};
+  MatrixX3dR points(samples, 3);
+  for (int s = 0; s < samples; ++s) {
+    const double r = uniform() * total;
+    const int f = static_cast<int>(
+        std::upper_bound(cumulative.begin(), cumulative.end(), r) -
+        cumulative.begin());
+    const int face = std::min(f, mesh.NumFaces() - 1);
+    const double u = uniform(), v = uniform();
+    const double su = std::sqrt(u);
+    const Eigen::Vector3d a = mesh.vertices.row(mesh.faces(face, 0));
+    const Eigen::Vector3d b = mesh.vertices.row(mesh.faces(face, 1));
+    const Eigen::Vector3d c = mesh.vertices.row(mesh.faces(face, 2));
+    points.row(s) = ((1 - su) * a + su * (1 - v) * b + su * v * c).transpose();
+  }
+  return points;
+}
+
+MeshMetrics EvaluateMesh(const TriangleMesh& predicted,
+                         const TriangleMesh& ground_truth,
+                         const MeshEvalOptions& options) {
+  options.Check();
+  if (predicted.NumFaces() == 0) Fail("eval-mesh: predicted mesh has no faces");
+  if (ground_truth.NumFaces() == 0)
+    Fail("eval-mesh: ground-truth mesh has no faces");
+  if (!(predicted.SurfaceArea() > 0) || !(ground_truth.SurfaceArea() > 0))
+    Fail("eval-mesh: a mesh has zero surface area");
+  const RayCaster gt(ground_truth), pred(predicted);
+  const std::vector<double> to_gt =
+      gt.Distances(SampleSurface(predicted, options.samples, options.seed));
+  const std::vector<double> to_pred = pred.Distances(
+      SampleSurface(ground_truth, options.samples, options.seed + 1));
+  MeshMetrics m;
+  m.samples = options.samples;
+  int w1 = 0, w2 = 0, w5 = 0;
+  for (double d : to_gt) {
+    m.p2s_mm += 1000 * d;
+    w1 += d < 0.001;
+    w2 += d < 0.002;
+    w5 += d < 0.005;
+  }
+  for (double d : to_pred) m.s2p_mm += 1000 * d;
+  m.p2s_mm /= to_gt.size();
+  m.s2p_mm /= to_pred.size();
+  m.chamfer_mm = 0.5 * (m.p2s_mm + m.s2p_mm);
+  m.within_1mm = 100.0 * w1 / to_gt.size();
+  m.within_2mm = 100.0 * w2 / to_gt.size();
+  m.within_5mm = 100.0 * w5 / to_gt.size();
+  return m;
+}
+
+}  // namespace diffustereo

@@ -1,0 +1,37 @@
+// Mesh accuracy against ground truth (DESIGN.md §4): points sampled
+// uniformly on both surfaces, point-to-surface distances.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+
+#include "diffustereo/geometry/mesh.h"
+
+namespace diffustereo {
+
+struct MeshEvalOptions {
+  int samples = 200000;  // per surface (>= 100 k for the protocol)
+  uint64_t seed = 0;
+  void Check() const;
+};
+
+struct MeshMetrics {
+  double p2s_mm = 0;      // mean distance, predicted samples -> GT surface
+  double s2p_mm = 0;      // mean distance, GT samples -> predicted surface
+  double chamfer_mm = 0;  // (p2s + s2p) / 2
+  double within_1mm = 0;  // % of predicted samples within 1 mm of GT
+  double within_2mm = 0;
+  double within_5mm = 0;
+  int samples = 0;
+  nlohmann::json ToJson() const;
+};
+
+// #samples x 3 points, uniform by area (seeded).
+MatrixX3dR SampleSurface(const TriangleMesh& mesh, int samples, uint64_t seed);
+
+// Throws Error if either mesh has no faces or no area.
+MeshMetrics EvaluateMesh(const TriangleMesh& predicted,
+                         const TriangleMesh& ground_truth,
+                         const MeshEvalOptions& options = {});
+
+}  // namespace diffustereo

@@ -1,0 +1,65 @@
+#include "diffustereo/eval/mesh_metrics.h"
+
+#include <gtest/gtest.h>
+
+#include "diffustereo/geometry/primitives.h"
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+namespace {
+
+TEST(MeshMetrics, SamplesAreUniformOnTheSurface) {
+  const TriangleMesh sphere = MakeIcosphere(4, 1.0, {0, 0, 0});
+  const MatrixX3dR points = SampleSurface(sphere, 20000, 3);
+  // On the sphere (up to tessellation) and balanced between hemispheres.
+  int upper = 0;
+  for (int i = 0; i < points.rows(); ++i) {
+    EXPECT_NEAR(points.row(i).norm(), 1.0, 2e-3);
+    upper += points(i, 1) > 0;
+  }
+  EXPECT_NEAR(upper / 20000.0, 0.5, 0.02);
+  // Seeded: the same seed gives the same points.
+  EXPECT_EQ((SampleSurface(sphere, 100, 3) - points.topRows(100)).norm(), 0.0);
+}
+
+TEST(MeshMetrics, ConcentricSpheresHaveKnownDistances) {
+  const TriangleMesh gt = MakeIcosphere(6, 1.0, {0, 0, 0});
+  const TriangleMesh pred = MakeIcosphere(6, 1.003, {0, 0, 0});  // 3 mm out
+  MeshEvalOptions options;
+  options.samples = 100000;
+  const MeshMetrics m = EvaluateMesh(pred, gt, options);
+  // Tessellation of a unit sphere at level 6 deviates by < 0.1 mm.
+  EXPECT_NEAR(m.p2s_mm, 3.0, 0.15);
+  EXPECT_NEAR(m.s2p_mm, 3.0, 0.15);
+  EXPECT_NEAR(m.chamfer_mm, 3.0, 0.15);
+  EXPECT_NEAR(m.within_1mm, 0.0, 1e-9);
+  EXPECT_NEAR(m.within_2mm, 0.0, 1e-9);
+  EXPECT_NEAR(m.within_5mm, 100.0, 1e-9);
+  const MeshMetrics same = EvaluateMesh(gt, gt, options);
+  EXPECT_LT(same.chamfer_mm, 1e-6);
+  EXPECT_NEAR(same.within_1mm, 100.0, 1e-9);
+}
+
+TEST(MeshMetrics, ChamferSeesMissingParts) {
+  // A hemisphere-only prediction: P2S small, the GT->pred side large.
+  const TriangleMesh gt = MakeIcosphere(5, 1.0, {0, 0, 0});
+  TriangleMesh half = gt;
+  int kept = 0;
+  for (int f = 0; f < gt.NumFaces(); ++f)
+    if (gt.vertices(gt.faces(f, 0), 1) > 0)
+      half.faces.row(kept++) = gt.faces.row(f);
+  half.faces.conservativeResize(kept, 3);
+  MeshEvalOptions options;
+  options.samples = 20000;
+  const MeshMetrics m = EvaluateMesh(half, gt, options);
+  EXPECT_LT(m.p2s_mm, 1e-6);
+  EXPECT_GT(m.s2p_mm, 100.0);
+}
+
+TEST(MeshMetrics, EmptyMeshIsRefused) {
+  EXPECT_THROW(EvaluateMesh(TriangleMesh{}, MakeIcosphere(1, 1, {0, 0, 0})),
+               Error);
+}
+
+}  // namespace
+}  // namespace diffustereo

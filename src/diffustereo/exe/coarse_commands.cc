@@ -1,0 +1,104 @@
+// coarse and eval-mesh.
+#include <fmt/format.h>
+
+#include <chrono>
+#include <iostream>
+#include <memory>
+
+#include "diffustereo/coarse/coarse_stage.h"
+#include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/exe/commands.h"
+#include "diffustereo/io/mesh_io.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+#include "diffustereo/util/log.h"
+
+namespace diffustereo {
+
+namespace {
+
+struct CoarseCommandOptions {
+  std::string capture;
+  std::string workdir;
+  CoarseOptions coarse;
+  bool no_maps = false;
+};
+
+struct EvalMeshCommandOptions {
+  std::string predicted;
+  std::string ground_truth;
+  std::string json;
+  MeshEvalOptions eval;
+};
+
+}  // namespace
+
+void RegisterCoarseCommands(CLI::App& app) {
+  auto o = std::make_shared<CoarseCommandOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "coarse",
+      "Coarse mesh (visual hull or --coarse FILE), coarse depth per "
+      "view, and flow / epipolar / visibility maps per neighbour pair");
+  cmd->add_option("capture", o->capture, "Capture directory")->required();
+  cmd->add_option("-o,--output", o->workdir, "Work directory to write")
+      ->required();
+  cmd->add_option("--voxel", o->coarse.hull.voxel_m, "Voxel size (metres)")
+      ->capture_default_str();
+  cmd->add_option("--tolerance-px", o->coarse.hull.tolerance_px,
+                  "Silhouette tolerance (pixels)")
+      ->capture_default_str();
+  cmd->add_option("--disagree", o->coarse.hull.allowed_disagreeing_views,
+                  "Views that may disagree at a kept point")
+      ->capture_default_str();
+  cmd->add_option("--smooth", o->coarse.hull.smoothing_iterations,
+                  "Taubin smoothing iterations")
+      ->capture_default_str();
+  cmd->add_option("--coarse", o->coarse.coarse_mesh,
+                  "Use this coarse mesh (world frame, metres) instead of the "
+                  "visual hull");
+  cmd->add_option("--beta", o->coarse.beta_m,
+                  "Depth step for the epipolar direction (metres)")
+      ->capture_default_str();
+  cmd->add_option("--visibility-tolerance", o->coarse.visibility_tolerance_m,
+                  "Depth agreement for visibility (metres)")
+      ->capture_default_str();
+  cmd->add_flag("--no-maps", o->no_maps, "Skip the per-pair maps");
+  cmd->callback([o] {
+    o->coarse.write_pair_maps = !o->no_maps;
+    o->coarse.progress = [](const std::string& s) { LogInfo("  {}", s); };
+    const Capture capture = ReadCapture(o->capture);
+    const CoarseResult r = RunCoarse(capture, o->workdir, o->coarse);
+    std::cout << fmt::format(
+        "{}: coarse mesh {} faces ({:.1f} s), {} pairs ({:.1f} s)\n",
+        o->workdir, r.mesh.NumFaces(), r.hull_seconds, r.pairs.size(),
+        r.maps_seconds);
+  });
+
+  auto e = std::make_shared<EvalMeshCommandOptions>();
+  CLI::App* eval = app.add_subcommand(
+      "eval-mesh",
+      "Chamfer, P2S (mm) and % of predicted points within 1/2/5 mm "
+      "of the ground truth");
+  eval->add_option("predicted", e->predicted, "Predicted mesh")->required();
+  eval->add_option("ground_truth", e->ground_truth, "Ground-truth mesh")
+      ->required();
+  eval->add_option("--json", e->json, "Also write the metrics as JSON");
+  eval->add_option("--samples", e->eval.samples, "Samples per surface")
+      ->capture_default_str();
+  eval->add_option("--seed", e->eval.seed, "Sampling seed")
+      ->capture_default_str();
+  eval->callback([e] {
+    e->eval.Check();
+    const TriangleMesh predicted = ReadMesh(e->predicted);
+    const TriangleMesh gt = ReadMesh(e->ground_truth);
+    const MeshMetrics m = EvaluateMesh(predicted, gt, e->eval);
+    std::cout << fmt::format(
+        "{:>12} {:>9} {:>9} {:>8} {:>8} {:>8}\n{:>12.3f} {:>9.3f} {:>9.3f} "
+        "{:>7.1f}% {:>7.1f}% {:>7.1f}%\n",
+        "chamfer_mm", "p2s_mm", "s2p_mm", "<1mm", "<2mm", "<5mm", m.chamfer_mm,
+        m.p2s_mm, m.s2p_mm, m.within_1mm, m.within_2mm, m.within_5mm);
+    if (!e->json.empty()) WriteFileAtomic(e->json, m.ToJson().dump(2) + "\n");
+  });
+}
+
+}  // namespace diffustereo
