@@ -6,3 +6,6 @@ target_link_libraries(bench_ray_caster PRIVATE ds_render benchmark::benchmark)
 
 add_executable(bench_synth synth_benchmark.cc)
 target_link_libraries(bench_synth PRIVATE ds_synth benchmark::benchmark)
+
+add_executable(bench_coarse coarse_benchmark.cc)
+target_link_libraries(bench_coarse PRIVATE ds_coarse ds_synth ds_render benchmark::benchmark)

@@ -1,0 +1,79 @@
+// Visual hull at 4 mm plus the maps of 16 neighbour pairs at 1024^2.
+#include <benchmark/benchmark.h>
+
+#include <filesystem>
+
+#include "diffustereo/coarse/coarse_stage.h"
+#include "diffustereo/coarse/visual_hull.h"
+#include "diffustereo/geometry/pair_geometry.h"
+#include "diffustereo/render/ray_caster.h"
+#include "diffustereo/synth/synth_capture.h"
+#include "diffustereo/util/data_dir.h"
+
+namespace diffustereo {
+namespace {
+
+const Capture& BenchCapture() {
+  static const Capture capture = [] {
+    const auto dir = std::filesystem::temp_directory_path() / "ds_bench_coarse";
+    if (!std::filesystem::exists(dir / "cameras.json")) {
+      const BodyModel body = BodyModel::Load(DataDir() / "makehuman");
+      SynthOptions options;
+      options.seed = 1000;
+      SynthesizeCapture(&body, options, dir);
+    }
+    return ReadCapture(dir);
+  }();
+  return capture;
+}
+
+void BM_VisualHull4mm(benchmark::State& state) {
+  const Capture& capture = BenchCapture();
+  std::vector<cv::Mat> masks;
+  for (size_t i = 0; i < capture.rig.cameras.size(); ++i)
+    masks.push_back(capture.LoadMask(static_cast<int>(i)));
+  for (auto _ : state) {
+    TriangleMesh hull = VisualHull(capture.rig, masks);
+    state.counters["faces"] = hull.NumFaces();
+  }
+}
+BENCHMARK(BM_VisualHull4mm)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(3);
+
+void BM_DepthAndMaps16Pairs(benchmark::State& state) {
+  const Capture& capture = BenchCapture();
+  std::vector<cv::Mat> masks;
+  for (size_t i = 0; i < capture.rig.cameras.size(); ++i)
+    masks.push_back(capture.LoadMask(static_cast<int>(i)));
+  const TriangleMesh hull = VisualHull(capture.rig, masks);
+  const Rig& rig = capture.rig;
+  const auto pairs = NeighbourPairs(rig, ComputeRingLayout(rig));
+  RenderOptions render;
+  render.normals = render.ids = false;
+  for (auto _ : state) {
+    const RayCaster caster(hull);
+    std::vector<cv::Mat> depth;
+    for (const Camera& c : rig.cameras) depth.push_back(caster.Render(c, render).depth_m);
+    for (const CameraPair& p : pairs) {
+      PairMaps maps = ComputePairMaps(rig.cameras[p.m], rig.cameras[p.n], depth[p.m]);
+      cv::Mat visible = VisibilityMask(rig.cameras[p.m], depth[p.m], rig.cameras[p.n],
+                                       depth[p.n]);
+      benchmark::DoNotOptimize(visible.data);
+    }
+  }
+}
+BENCHMARK(BM_DepthAndMaps16Pairs)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(3);
+
+void BM_CoarseStageWithFiles(benchmark::State& state) {
+  const Capture& capture = BenchCapture();
+  const auto work = std::filesystem::temp_directory_path() / "ds_bench_coarse_work";
+  for (auto _ : state) {
+    CoarseOptions options;
+    RunCoarse(capture, work, options);
+  }
+}
+BENCHMARK(BM_CoarseStageWithFiles)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(3);
+
+}  // namespace
+}  // namespace diffustereo
+
+BENCHMARK_MAIN();
