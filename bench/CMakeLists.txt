@@ -9,3 +9,6 @@ target_link_libraries(bench_synth PRIVATE ds_synth benchmark::benchmark)
 
 add_executable(bench_coarse coarse_benchmark.cc)
 target_link_libraries(bench_coarse PRIVATE ds_coarse ds_synth ds_render benchmark::benchmark)
+
+add_executable(bench_stereo stereo_benchmark.cc)
+target_link_libraries(bench_stereo PRIVATE ds_stereo ds_coarse ds_synth benchmark::benchmark)

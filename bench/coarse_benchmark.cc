@@ -37,7 +37,10 @@ void BM_VisualHull4mm(benchmark::State& state) {
     state.counters["faces"] = hull.NumFaces();
   }
 }
-BENCHMARK(BM_VisualHull4mm)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(3);
+BENCHMARK(BM_VisualHull4mm)
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(3);
 
 void BM_DepthAndMaps16Pairs(benchmark::State& state) {
   const Capture& capture = BenchCapture();
@@ -52,26 +55,35 @@ void BM_DepthAndMaps16Pairs(benchmark::State& state) {
   for (auto _ : state) {
     const RayCaster caster(hull);
     std::vector<cv::Mat> depth;
-    for (const Camera& c : rig.cameras) depth.push_back(caster.Render(c, render).depth_m);
+    for (const Camera& c : rig.cameras)
+      depth.push_back(caster.Render(c, render).depth_m);
     for (const CameraPair& p : pairs) {
-      PairMaps maps = ComputePairMaps(rig.cameras[p.m], rig.cameras[p.n], depth[p.m]);
-      cv::Mat visible = VisibilityMask(rig.cameras[p.m], depth[p.m], rig.cameras[p.n],
-                                       depth[p.n]);
+      PairMaps maps =
+          ComputePairMaps(rig.cameras[p.m], rig.cameras[p.n], depth[p.m]);
+      cv::Mat visible = VisibilityMask(rig.cameras[p.m], depth[p.m],
+                                       rig.cameras[p.n], depth[p.n]);
       benchmark::DoNotOptimize(visible.data);
     }
   }
 }
-BENCHMARK(BM_DepthAndMaps16Pairs)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(3);
+BENCHMARK(BM_DepthAndMaps16Pairs)
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(3);
 
 void BM_CoarseStageWithFiles(benchmark::State& state) {
   const Capture& capture = BenchCapture();
-  const auto work = std::filesystem::temp_directory_path() / "ds_bench_coarse_work";
+  const auto work =
+      std::filesystem::temp_directory_path() / "ds_bench_coarse_work";
   for (auto _ : state) {
     CoarseOptions options;
     RunCoarse(capture, work, options);
   }
 }
-BENCHMARK(BM_CoarseStageWithFiles)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(3);
+BENCHMARK(BM_CoarseStageWithFiles)
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(3);
 
 }  // namespace
 }  // namespace diffustereo

@@ -12,5 +12,6 @@ void RegisterInfoCommand(CLI::App& app);
 void RegisterDemoCommand(CLI::App& app);
 void RegisterSynthCommands(CLI::App& app);
 void RegisterCoarseCommands(CLI::App& app);
+void RegisterStereoCommand(CLI::App& app);
 
 }  // namespace diffustereo

@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   RegisterInfoCommand(app);
   RegisterSynthCommands(app);
   RegisterCoarseCommands(app);
+  RegisterStereoCommand(app);
   RegisterDemoCommand(app);
   app.parse_complete_callback([&] {
     if (quiet) SetLogLevel(LogLevel::kWarning);

@@ -15,4 +15,10 @@ std::filesystem::path DataDir() {
   return dir;
 }
 
+std::filesystem::path ModelsDir() {
+  const char* env = std::getenv("DIFFUSTEREO_MODELS");
+  return env && *env ? std::filesystem::path(env)
+                     : std::filesystem::path(DIFFUSTEREO_MODELS_DIR);
+}
+
 }  // namespace diffustereo

@@ -1,0 +1,72 @@
+// stereo: refine every view's coarse depth against its ring neighbours.
+#include <fmt/format.h>
+
+#include <chrono>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "diffustereo/exe/commands.h"
+#include "diffustereo/stereo/stereo_stage.h"
+#include "diffustereo/util/data_dir.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/log.h"
+
+namespace diffustereo {
+
+namespace {
+struct StereoCommandOptions {
+  std::string capture, workdir, method = "diffusion", model, views;
+  StereoStageOptions stage;
+};
+}  // namespace
+
+void RegisterStereoCommand(CLI::App& app) {
+  auto o = std::make_shared<StereoCommandOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "stereo",
+      "Refine each view's coarse depth against both ring neighbours "
+      "(reads the coarse stage's WORKDIR)");
+  cmd->add_option("capture", o->capture, "Capture directory")->required();
+  cmd->add_option("workdir", o->workdir, "Work directory of `coarse`")
+      ->required();
+  cmd->add_option("--method", o->method,
+                  "diffusion | nodiff | classical | coarse")
+      ->capture_default_str();
+  cmd->add_option("--model", o->model,
+                  "Model file (default: models/<method>.dsm of the install)");
+  cmd->add_option("--steps", o->stage.inference.steps, "Reverse-process steps")
+      ->capture_default_str();
+  cmd->add_option("--tile", o->stage.inference.tile, "Tile side (pixels)")
+      ->capture_default_str();
+  cmd->add_option("--seed", o->stage.inference.seed, "Noise seed")
+      ->capture_default_str();
+  cmd->add_option("--views", o->views, "Only these views, e.g. cam00,cam03");
+  cmd->callback([o] {
+    o->stage.method = ParseStereoMethod(o->method);
+    if (o->stage.method == StereoMethod::kDiffusion ||
+        o->stage.method == StereoMethod::kNoDiff) {
+      o->stage.model_path = o->model.empty()
+                                ? (ModelsDir() / (o->method + ".dsm")).string()
+                                : o->model;
+      if (!std::filesystem::exists(o->stage.model_path))
+        Fail(
+            "{}: model not found (train one with `diffustereo train`, or pass "
+            "--model)",
+            o->stage.model_path);
+    }
+    std::stringstream views(o->views);
+    for (std::string v; std::getline(views, v, ',');)
+      o->stage.views.push_back(v);
+    o->stage.progress = [](const std::string& s) { LogInfo("  {}", s); };
+    const auto start = std::chrono::steady_clock::now();
+    RunStereo(ReadCapture(o->capture), o->workdir, o->stage);
+    std::cout << fmt::format(
+        "{}: {} done in {:.1f} s\n",
+        StereoDir(o->workdir, o->stage.method).string(), o->method,
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count());
+  });
+}
+
+}  // namespace diffustereo

@@ -1,0 +1,473 @@
+// The stereo networks, their configuration and the model file.
+#include <cstring>
+#include <opencv2/imgproc.hpp>
+
+#include "diffustereo/stereo/model_impl.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+
+namespace diffustereo {
+
+namespace F = torch::nn::functional;
+
+// ---------------------------------------------------------------- config
+
+void StereoModelConfig::Check() const {
+  if (method != "diffusion" && method != "nodiff")
+    Fail("model: method must be 'diffusion' or 'nodiff', got '{}'", method);
+  if (base_channels < 2 || base_channels > 256)
+    Fail("model: base_channels {} out of range", base_channels);
+  if (levels < 1 || levels > 6) Fail("model: levels {} out of range", levels);
+  if (global_channels < 1 || global_channels > 64)
+    Fail("model: global_channels {} out of range", global_channels);
+  if (global_size < 16 || global_size > 1024 ||
+      global_size % (1 << (levels - 1)) != 0)
+    Fail("model: global_size {} must be in 16..1024 and a multiple of {}",
+         global_size, 1 << (levels - 1));
+  if (time_dim < 2 || time_dim % 2) Fail("model: time_dim must be even");
+  if (T < 1 || T > 1000) Fail("model: T {} out of range", T);
+  if (!(residual_scale_px > 0) || !(max_residual_px > 0))
+    Fail("model: residual scale and range must be positive");
+}
+
+nlohmann::json StereoModelConfig::ToJson() const {
+  return {{"method", method},
+          {"base_channels", base_channels},
+          {"levels", levels},
+          {"global_channels", global_channels},
+          {"global_size", global_size},
+          {"time_dim", time_dim},
+          {"T", T},
+          {"schedule", "quadratic"},
+          {"residual_scale_px", residual_scale_px},
+          {"max_residual_px", max_residual_px},
+          {"trained_on", trained_on},
+          {"train_steps", train_steps}};
+}
+
+StereoModelConfig StereoModelConfig::FromJson(const nlohmann::json& j,
+                                              const std::string& what) {
+  StereoModelConfig c;
+  try {
+    c.method = j.at("method").get<std::string>();
+    c.base_channels = j.at("base_channels").get<int>();
+    c.levels = j.at("levels").get<int>();
+    c.global_channels = j.at("global_channels").get<int>();
+    c.global_size = j.at("global_size").get<int>();
+    c.time_dim = j.at("time_dim").get<int>();
+    c.T = j.at("T").get<int>();
+    if (j.at("schedule").get<std::string>() != "quadratic")
+      Fail("{}: unknown schedule '{}'", what, j.at("schedule").dump());
+    c.residual_scale_px = j.at("residual_scale_px").get<double>();
+    c.max_residual_px = j.at("max_residual_px").get<double>();
+    c.trained_on = j.value("trained_on", nlohmann::json::object());
+    c.train_steps = j.value("train_steps", int64_t{0});
+  } catch (const nlohmann::json::exception& e) {
+    Fail("{}: model header is missing a field or has a wrong type ({})", what,
+         e.what());
+  }
+  try {
+    c.Check();
+  } catch (const Error& e) {
+    Fail("{}: {}", what, e.what());
+  }
+  return c;
+}
+
+// ---------------------------------------------------------------- modules
+
+BlockImpl::BlockImpl(int in, int out, int time_dim) {
+  c1 = register_module(
+      "c1", torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, 3).padding(1)));
+  c2 = register_module(
+      "c2",
+      torch::nn::Conv2d(torch::nn::Conv2dOptions(out, out, 3).padding(1)));
+  if (in != out)
+    skip = register_module(
+        "skip", torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, 1)));
+  if (time_dim > 0)
+    time = register_module("time", torch::nn::Linear(time_dim, out));
+}
+
+torch::Tensor BlockImpl::forward(const torch::Tensor& x,
+                                 const torch::Tensor& temb) {
+  torch::Tensor h = torch::silu(c1(x));
+  if (time && temb.defined()) h = h + time(temb).unsqueeze(-1).unsqueeze(-1);
+  h = c2(h);
+  return torch::silu(h + (skip ? skip(x) : x));
+}
+
+UNetImpl::UNetImpl(int in, int out, int base, int levels_, int time_dim)
+    : levels(levels_) {
+  std::vector<int> ch(levels);
+  for (int l = 0; l < levels; ++l) ch[l] = base * (l + 1);
+  stem = register_module(
+      "stem",
+      torch::nn::Conv2d(torch::nn::Conv2dOptions(in, ch[0], 3).padding(1)));
+  for (int l = 0; l < levels; ++l)
+    enc.push_back(
+        register_module("enc" + std::to_string(l),
+                        Block(l == 0 ? ch[0] : ch[l - 1], ch[l], time_dim)));
+  for (int l = levels - 2; l >= 0; --l)
+    dec.push_back(register_module("dec" + std::to_string(l),
+                                  Block(ch[l + 1] + ch[l], ch[l], time_dim)));
+  head = register_module(
+      "head", torch::nn::Conv2d(torch::nn::Conv2dOptions(ch[0], out, 1)));
+  // Start at "no correction": the coarse flow.
+  torch::NoGradGuard no_grad;
+  head->weight.zero_();
+  head->bias.zero_();
+}
+
+std::pair<torch::Tensor, torch::Tensor> UNetImpl::forward(
+    const torch::Tensor& x, const torch::Tensor& temb) {
+  torch::Tensor h = torch::silu(stem(x));
+  std::vector<torch::Tensor> skips;
+  for (int l = 0; l < levels; ++l) {
+    if (l > 0) h = torch::avg_pool2d(h, 2);
+    h = enc[l](h, temb);
+    skips.push_back(h);
+  }
+  for (int k = 0, l = levels - 2; l >= 0; --l, ++k) {
+    h = F::interpolate(h, F::InterpolateFuncOptions()
+                              .scale_factor(std::vector<double>{2.0, 2.0})
+                              .mode(torch::kNearest));
+    h = dec[k](torch::cat({h, skips[l]}, 1), temb);
+  }
+  return {head(h), h};
+}
+
+TimeEmbeddingImpl::TimeEmbeddingImpl(int d) : dim(d) {
+  l1 = register_module("l1", torch::nn::Linear(dim, dim));
+  l2 = register_module("l2", torch::nn::Linear(dim, dim));
+}
+
+torch::Tensor TimeEmbeddingImpl::forward(const torch::Tensor& t01) {
+  const int half = dim / 2;
+  const torch::Tensor freqs = torch::exp(torch::arange(half, torch::kFloat) *
+                                         (-std::log(1000.0) / half));
+  const torch::Tensor args = t01.unsqueeze(1) * 1000.0 * freqs.unsqueeze(0);
+  const torch::Tensor emb = torch::cat({torch::sin(args), torch::cos(args)}, 1);
+  return l2(torch::silu(l1(emb)));
+}
+
+StereoModel::Impl::Impl(const StereoModelConfig& c)
+    : config(c), schedule(DiffusionSchedule::Quadratic(c.T)) {
+  global = UNet(kGlobalInputs, 1, c.base_channels, c.levels, 0);
+  global_features = torch::nn::Conv2d(torch::nn::Conv2dOptions(
+      c.base_channels, std::max(1, c.global_channels), 1));
+  diffusion = UNet(kDiffusionBase + c.global_channels, 1, c.base_channels,
+                   c.levels, c.time_dim);
+  time = TimeEmbedding(c.time_dim);
+  root = std::make_shared<torch::nn::Module>("StereoModel");
+  root->register_module("global", global.ptr());
+  root->register_module("global_features", global_features.ptr());
+  root->register_module("diffusion", diffusion.ptr());
+  root->register_module("time", time.ptr());
+}
+
+std::vector<std::pair<std::string, torch::Tensor>>
+StereoModel::Impl::NamedParameters() const {
+  std::vector<std::pair<std::string, torch::Tensor>> out;
+  for (const auto& item : root->named_parameters(true))
+    out.push_back({item.key(), item.value()});
+  return out;
+}
+
+// ---------------------------------------------------------------- model
+
+StereoModel::StereoModel() = default;
+StereoModel::StereoModel(StereoModel&&) noexcept = default;
+StereoModel& StereoModel::operator=(StereoModel&&) noexcept = default;
+StereoModel::~StereoModel() = default;
+
+StereoModel StereoModel::Create(const StereoModelConfig& config,
+                                uint64_t seed) {
+  config.Check();
+  torch::manual_seed(seed);
+  StereoModel model;
+  model.impl_ = std::make_unique<Impl>(config);
+  return model;
+}
+
+const StereoModelConfig& StereoModel::config() const { return impl_->config; }
+StereoModelConfig& StereoModel::mutable_config() { return impl_->config; }
+
+int64_t StereoModel::NumParameters() const {
+  int64_t n = 0;
+  for (const auto& p : impl_->NamedParameters()) n += p.second.numel();
+  return n;
+}
+
+int StereoModel::ReceptiveRadius() const {
+  // stem 1; two 3x3 convs per block at scale 2^l, encoder and decoder;
+  // pooling/upsampling misalignment up to 2^(L-1).
+  const int L = impl_->config.levels;
+  int r = 1;
+  for (int l = 0; l < L; ++l) r += 2 << l;
+  for (int l = 0; l + 1 < L; ++l) r += 2 << l;
+  return r + (1 << (L - 1));
+}
+
+namespace {
+
+constexpr char kMagic[8] = {'D', 'S', 'T', 'E', 'R', 'E', 'O', '\0'};
+constexpr uint32_t kFormatVersion = 1;
+
+uint64_t Fnv1a(const char* data, size_t n) {
+  uint64_t h = 1469598103934665603ull;
+  for (size_t i = 0; i < n; ++i) {
+    h ^= static_cast<unsigned char>(data[i]);
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+}  // namespace
+
+void StereoModel::Save(const std::filesystem::path& path) const {
+  std::string payload;
+  nlohmann::json tensors = nlohmann::json::array();
+  for (const auto& [name, tensor] : impl_->NamedParameters()) {
+    const torch::Tensor t = tensor.detach().contiguous().to(torch::kFloat);
+    tensors.push_back({{"name", name}, {"shape", t.sizes().vec()}});
+    payload.append(reinterpret_cast<const char*>(t.data_ptr<float>()),
+                   t.numel() * sizeof(float));
+  }
+  nlohmann::json header;
+  header["format_version"] = kFormatVersion;
+  header["config"] = impl_->config.ToJson();
+  header["parameters"] = NumParameters();
+  header["tensors"] = tensors;
+  header["payload_bytes"] = payload.size();
+  header["checksum_fnv1a64"] =
+      fmt::format("{:016x}", Fnv1a(payload.data(), payload.size()));
+  const std::string text = header.dump();
+  std::string bytes(kMagic, 8);
+  const uint32_t version = kFormatVersion;
+  const uint64_t length = text.size();
+  bytes.append(reinterpret_cast<const char*>(&version), 4);
+  bytes.append(reinterpret_cast<const char*>(&length), 8);
+  bytes += text;
+  bytes += payload;
+  WriteFileAtomic(path, bytes);
+}
+
+StereoModel StereoModel::Load(const std::filesystem::path& path) {
+  const std::string what = path.string();
+  const std::string bytes = ReadFile(path);
+  if (bytes.size() < 20 || std::memcmp(bytes.data(), kMagic, 8) != 0)
+    Fail("{}: not a diffustereo model file (bad magic)", what);
+  uint32_t version;
+  uint64_t length;
+  std::memcpy(&version, bytes.data() + 8, 4);
+  std::memcpy(&length, bytes.data() + 12, 8);
+  if (version != kFormatVersion)
+    Fail("{}: model format version {} is not supported (this build reads {})",
+         what, version, kFormatVersion);
+  if (length > bytes.size() - 20) Fail("{}: truncated model header", what);
+  nlohmann::json header;
+  try {
+    header = nlohmann::json::parse(bytes.substr(20, length));
+  } catch (const nlohmann::json::exception& e) {
+    Fail("{}: model header is not valid JSON ({})", what, e.what());
+  }
+  if (!header.contains("config") || !header.contains("tensors") ||
+      !header["tensors"].is_array())
+    Fail("{}: model header lacks 'config' or 'tensors'", what);
+  StereoModel model =
+      Create(StereoModelConfig::FromJson(header["config"], what), 0);
+  const size_t offset = 20 + length;
+  const size_t payload_bytes = bytes.size() - offset;
+  if (header.value("payload_bytes", size_t{0}) != payload_bytes)
+    Fail("{}: model weights are {} bytes, the header says {} (truncated file?)",
+         what, payload_bytes, header.value("payload_bytes", size_t{0}));
+  const std::string checksum =
+      fmt::format("{:016x}", Fnv1a(bytes.data() + offset, payload_bytes));
+  if (header.value("checksum_fnv1a64", std::string()) != checksum)
+    Fail("{}: model weights fail their checksum (corrupt file)", what);
+  const auto params = model.impl_->NamedParameters();
+  const auto& tensors = header["tensors"];
+  if (tensors.size() != params.size())
+    Fail("{}: {} tensors in the file, the architecture has {}", what,
+         tensors.size(), params.size());
+  size_t at = offset;
+  torch::NoGradGuard no_grad;
+  for (size_t i = 0; i < params.size(); ++i) {
+    const auto& [name, tensor] = params[i];
+    const std::string file_name = tensors[i].value("name", std::string());
+    std::vector<int64_t> shape;
+    try {
+      shape = tensors[i].at("shape").get<std::vector<int64_t>>();
+    } catch (const nlohmann::json::exception&) {
+      Fail("{}: tensor #{} has no valid shape", what, i);
+    }
+    if (file_name != name || shape != tensor.sizes().vec())
+      Fail("{}: tensor #{} is '{}' {}, the architecture expects '{}' {}", what,
+           i, file_name, tensors[i]["shape"].dump(), name,
+           nlohmann::json(tensor.sizes().vec()).dump());
+    const size_t n = tensor.numel() * sizeof(float);
+    std::memcpy(tensor.data_ptr<float>(), bytes.data() + at, n);
+    at += n;
+  }
+  if (at != bytes.size()) Fail("{}: trailing bytes after the weights", what);
+  return model;
+}
+
+// ---------------------------------------------------------------- inputs
+
+torch::Tensor ImageTensor(const cv::Mat& bgr) {
+  DS_CHECK(bgr.type() == CV_8UC3);
+  cv::Mat rgb;
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  rgb.convertTo(rgb, CV_32FC3, 2.0 / 255.0, -1.0);
+  return torch::from_blob(rgb.data, {rgb.rows, rgb.cols, 3}, torch::kFloat)
+      .permute({2, 0, 1})
+      .clone();
+}
+
+torch::Tensor MatTensor(const cv::Mat& m) {
+  DS_CHECK(m.depth() == CV_32F);
+  const cv::Mat c = m.isContinuous() ? m : m.clone();
+  return torch::from_blob(const_cast<uchar*>(c.data),
+                          {c.rows, c.cols, c.channels()}, torch::kFloat)
+      .permute({2, 0, 1})
+      .clone();
+}
+
+namespace {
+
+// Square crop around the valid pixels, mapped onto the G x G global grid:
+// full-res x = scale * g + offset.
+struct GlobalFrame {
+  double scale = 1, offset_x = 0, offset_y = 0;
+  int G = 0;
+};
+
+GlobalFrame MakeGlobalFrame(const PairData& pair, int G) {
+  const cv::Rect box = cv::boundingRect(pair.valid);
+  DS_CHECK(box.area() > 0);
+  const double side = 1.1 * std::max(box.width, box.height) + 8;
+  GlobalFrame f;
+  f.G = G;
+  f.scale = side / G;
+  f.offset_x = box.x + 0.5 * box.width - 0.5 * side + 0.5 * f.scale - 0.5;
+  f.offset_y = box.y + 0.5 * box.height - 0.5 * side + 0.5 * f.scale - 0.5;
+  return f;
+}
+
+cv::Mat ToGlobal(const cv::Mat& full, const GlobalFrame& f, int interpolation) {
+  // Anti-alias before downsampling (into a new image: `full` is the caller's).
+  cv::Mat src;
+  if (interpolation == cv::INTER_LINEAR && f.scale > 1.5) {
+    cv::GaussianBlur(full, src, cv::Size(0, 0), 0.5 * f.scale);
+  } else {
+    src = full;
+  }
+  cv::Mat A = (cv::Mat_<double>(2, 3) << f.scale, 0, f.offset_x, 0, f.scale,
+               f.offset_y);
+  cv::Mat out;
+  cv::warpAffine(src, out, A, cv::Size(f.G, f.G),
+                 interpolation | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT);
+  return out;
+}
+
+}  // namespace
+
+torch::Tensor GlobalOverRegion(const StereoModel::Impl& model,
+                               const PairData& pair, int x0, int y0, int w,
+                               int h, torch::Tensor* low_res_residual,
+                               torch::Tensor* low_res_target,
+                               torch::Tensor* low_res_weight) {
+  const int G = model.config.global_size;
+  const GlobalFrame frame = MakeGlobalFrame(pair, G);
+  // Image n seen through the coarse flow, at m's pixels.
+  cv::Mat map(pair.flow.size(), CV_32FC2);
+  for (int y = 0; y < map.rows; ++y)
+    for (int x = 0; x < map.cols; ++x)
+      map.at<cv::Vec2f>(y, x) = pair.flow.at<cv::Vec2f>(y, x) + cv::Vec2f(x, y);
+  cv::Mat warped;
+  cv::remap(pair.image_n, warped, map, cv::noArray(), cv::INTER_LINEAR,
+            cv::BORDER_CONSTANT);
+  cv::Mat valid_f;
+  pair.valid.convertTo(valid_f, CV_32F, 1.0 / 255);
+  const torch::Tensor im =
+      ImageTensor(ToGlobal(pair.image_m, frame, cv::INTER_LINEAR));
+  const torch::Tensor iw =
+      ImageTensor(ToGlobal(warped, frame, cv::INTER_LINEAR));
+  const torch::Tensor e =
+      MatTensor(ToGlobal(pair.epipolar, frame, cv::INTER_NEAREST));
+  const torch::Tensor v = MatTensor(ToGlobal(valid_f, frame, cv::INTER_LINEAR))
+                              .gt(0.5)
+                              .to(torch::kFloat);
+  const torch::Tensor input =
+      torch::cat({im * v, iw * v, (im - iw) * v, e, v}, 0).unsqueeze(0);
+  auto [residual, features] = model.global->forward(input, torch::Tensor());
+  const torch::Tensor out = torch::cat(
+      {residual, model.global_features(features)}, 1);  // 1 x (1+Cg) x G x G
+  if (low_res_residual) *low_res_residual = residual;
+  if (low_res_target && !pair.gt_residual.empty()) {
+    cv::Mat weight_f, weighted;
+    pair.gt_weight.convertTo(weight_f, CV_32F, 1.0 / 255);
+    cv::Mat target = pair.gt_residual / model.config.residual_scale_px;
+    cv::min(cv::max(target, -model.config.max_residual_px /
+                                model.config.residual_scale_px),
+            model.config.max_residual_px / model.config.residual_scale_px,
+            target);
+    weighted = target.mul(weight_f);
+    const cv::Mat wl = ToGlobal(weight_f, frame, cv::INTER_LINEAR);
+    const cv::Mat tl = ToGlobal(weighted, frame, cv::INTER_LINEAR);
+    cv::Mat mean = tl / cv::max(wl, 1e-6);
+    *low_res_target = MatTensor(mean).unsqueeze(0);
+    *low_res_weight = MatTensor(wl).gt(0.5).to(torch::kFloat).unsqueeze(0);
+  }
+  // Sample the G x G outputs at the region's full-res pixels.
+  const torch::Tensor xs =
+      (torch::arange(x0, x0 + w, torch::kFloat) - frame.offset_x) /
+          frame.scale * (2.0 / (G - 1)) -
+      1.0;
+  const torch::Tensor ys =
+      (torch::arange(y0, y0 + h, torch::kFloat) - frame.offset_y) /
+          frame.scale * (2.0 / (G - 1)) -
+      1.0;
+  const torch::Tensor grid =
+      torch::stack(
+          {xs.unsqueeze(0).expand({h, w}), ys.unsqueeze(1).expand({h, w})}, 2)
+          .unsqueeze(0);
+  return F::grid_sample(out, grid,
+                        F::GridSampleFuncOptions()
+                            .mode(torch::kBilinear)
+                            .padding_mode(torch::kBorder)
+                            .align_corners(true))
+      .squeeze(0);
+}
+
+torch::Tensor DiffusionInput(const StereoModel::Impl& model,
+                             const RegionTensors& r, const torch::Tensor& y) {
+  const int h = r.height, w = r.width;
+  const double scale = model.config.residual_scale_px;
+  const torch::Tensor xs =
+      torch::arange(r.x0, r.x0 + w, torch::kFloat).unsqueeze(0).expand({h, w});
+  const torch::Tensor ys =
+      torch::arange(r.y0, r.y0 + h, torch::kFloat).unsqueeze(1).expand({h, w});
+  const torch::Tensor shift = y[0] * scale;
+  const torch::Tensor qx = xs + r.flow[0] + r.epipolar[0] * shift;
+  const torch::Tensor qy = ys + r.flow[1] + r.epipolar[1] * shift;
+  const int64_t wn = r.image_n.size(3), hn = r.image_n.size(2);
+  const torch::Tensor grid =
+      torch::stack({qx * (2.0 / (wn - 1)) - 1.0, qy * (2.0 / (hn - 1)) - 1.0},
+                   2)
+          .unsqueeze(0);
+  const torch::Tensor iw = F::grid_sample(r.image_n, grid,
+                                          F::GridSampleFuncOptions()
+                                              .mode(torch::kBilinear)
+                                              .padding_mode(torch::kZeros)
+                                              .align_corners(true))
+                               .squeeze(0);
+  const torch::Tensor& v = r.valid;
+  return torch::cat({r.image_m * v, iw * v, (r.image_m - iw) * v, y * v,
+                     r.epipolar, v, r.global},
+                    0);
+}
+
+}  // namespace diffustereo

@@ -1,0 +1,92 @@
+// Internal: the torch networks behind StereoModel. Included only by the
+// stereo module's .cc files (torch headers stay here).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <utility>
+#include <vector>
+
+#include "diffustereo/stereo/schedule.h"
+#include "diffustereo/stereo/stereo.h"
+
+namespace diffustereo {
+
+// conv3x3 - SiLU (+ time bias) - conv3x3, residual, SiLU. No normalisation
+// layers: the nets stay translation-equivariant, so tiles agree exactly.
+struct BlockImpl : torch::nn::Module {
+  BlockImpl(int in, int out, int time_dim);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& temb);
+  torch::nn::Conv2d c1{nullptr}, c2{nullptr}, skip{nullptr};
+  torch::nn::Linear time{nullptr};
+};
+TORCH_MODULE(Block);
+
+struct UNetImpl : torch::nn::Module {
+  UNetImpl(int in, int out, int base, int levels, int time_dim);
+  // (output #B x out x H x W, last full-resolution features #B x base x H x W)
+  // H, W must be multiples of 2^(levels - 1).
+  std::pair<torch::Tensor, torch::Tensor> forward(const torch::Tensor& x,
+                                                  const torch::Tensor& temb);
+  int levels;
+  torch::nn::Conv2d stem{nullptr}, head{nullptr};
+  std::vector<Block> enc, dec;
+};
+TORCH_MODULE(UNet);
+
+// Sinusoidal embedding of t / T followed by a small MLP.
+struct TimeEmbeddingImpl : torch::nn::Module {
+  explicit TimeEmbeddingImpl(int dim);
+  torch::Tensor forward(const torch::Tensor& t01);  // #B -> #B x dim
+  int dim;
+  torch::nn::Linear l1{nullptr}, l2{nullptr};
+};
+TORCH_MODULE(TimeEmbedding);
+
+constexpr int kGlobalInputs = 12;  // Im 3, In warped 3, diff 3, e 2, valid 1
+constexpr int kDiffusionBase =
+    14;  // Im 3, Iw 3, diff 3, y 1, e 2, valid 1, Rg 1
+
+struct StereoModel::Impl {
+  StereoModelConfig config;
+  DiffusionSchedule schedule;
+  // Inference is logically const; torch modules are not.
+  mutable UNet global{nullptr};
+  mutable torch::nn::Conv2d global_features{
+      nullptr};  // base -> global_channels
+  mutable UNet diffusion{nullptr};
+  mutable TimeEmbedding time{nullptr};
+  std::shared_ptr<torch::nn::Module> root;  // every module, named, for saving
+
+  explicit Impl(const StereoModelConfig& c);
+  std::vector<std::pair<std::string, torch::Tensor>> NamedParameters() const;
+};
+
+// Per-pair tensors of a rectangular region of view m (#C x H x W).
+struct RegionTensors {
+  int x0 = 0, y0 = 0, width = 0, height = 0;  // region in m's pixels
+  torch::Tensor image_m;   // 3 x H x W in [-1, 1], 0 outside the image
+  torch::Tensor flow;      // 2 x H x W
+  torch::Tensor epipolar;  // 2 x H x W
+  torch::Tensor valid;     // 1 x H x W (0/1)
+  torch::Tensor global;    // (1 + Cg) x H x W: upsampled R_g and features
+  torch::Tensor image_n;   // 1 x 3 x Hn x Wn in [-1, 1]: all of view n
+};
+
+// Image (BGR8) -> 3 x H x W float in [-1, 1] (RGB).
+torch::Tensor ImageTensor(const cv::Mat& bgr);
+torch::Tensor MatTensor(const cv::Mat& m);  // CV_32F(C1/C2) -> C x H x W
+
+// Runs the global net of `pair` and returns its outputs upsampled over the
+// region [x0, x0 + w) x [y0, y0 + h) of m (with gradients when training).
+torch::Tensor GlobalOverRegion(const StereoModel::Impl& model,
+                               const PairData& pair, int x0, int y0, int w,
+                               int h, torch::Tensor* low_res_residual,
+                               torch::Tensor* low_res_target,
+                               torch::Tensor* low_res_weight);
+
+// Diffusion-net input for the region at noisy residual y (1 x H x W).
+torch::Tensor DiffusionInput(const StereoModel::Impl& model,
+                             const RegionTensors& r, const torch::Tensor& y);
+
+}  // namespace diffustereo

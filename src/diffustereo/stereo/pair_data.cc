@@ -1,0 +1,90 @@
+// Torch-free parts of the stereo module: pair preparation, flow -> depth,
+// method names.
+#include <cmath>
+
+#include "diffustereo/geometry/pair_geometry.h"
+#include "diffustereo/stereo/stereo.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/threads.h"
+
+namespace diffustereo {
+
+StereoMethod ParseStereoMethod(const std::string& name) {
+  if (name == "coarse") return StereoMethod::kCoarse;
+  if (name == "classical") return StereoMethod::kClassical;
+  if (name == "nodiff") return StereoMethod::kNoDiff;
+  if (name == "diffusion") return StereoMethod::kDiffusion;
+  Fail("unknown stereo method '{}' (diffusion, nodiff, classical, coarse)",
+       name);
+}
+
+const char* StereoMethodName(StereoMethod method) {
+  switch (method) {
+    case StereoMethod::kCoarse:
+      return "coarse";
+    case StereoMethod::kClassical:
+      return "classical";
+    case StereoMethod::kNoDiff:
+      return "nodiff";
+    case StereoMethod::kDiffusion:
+      return "diffusion";
+  }
+  return "?";
+}
+
+PairData MakePairData(const Camera& m, const Camera& n, const cv::Mat& image_m,
+                      const cv::Mat& image_n, const cv::Mat& mask_m,
+                      const cv::Mat& coarse_depth_m, const cv::Mat& gt_depth_m,
+                      const cv::Mat& gt_depth_n, double beta_m,
+                      double visibility_tolerance_m) {
+  DS_CHECK(image_m.type() == CV_8UC3 && image_n.type() == CV_8UC3);
+  DS_CHECK(image_m.cols == m.width && image_m.rows == m.height);
+  DS_CHECK(image_n.cols == n.width && image_n.rows == n.height);
+  PairData pair;
+  pair.m = m;
+  pair.n = n;
+  pair.image_m = image_m;
+  pair.image_n = image_n;
+  pair.coarse_depth = coarse_depth_m;
+  const PairMaps maps = ComputePairMaps(m, n, coarse_depth_m, beta_m);
+  pair.flow = maps.flow;
+  pair.epipolar = maps.epipolar;
+  pair.valid = maps.valid.clone();
+  if (!mask_m.empty()) pair.valid &= (mask_m > 127);
+  if (!gt_depth_m.empty() && !gt_depth_n.empty()) {
+    const PairMaps gt = ComputePairMaps(m, n, gt_depth_m, beta_m);
+    const cv::Mat visible =
+        VisibilityMask(m, gt_depth_m, n, gt_depth_n, visibility_tolerance_m);
+    pair.gt_residual = cv::Mat::zeros(m.height, m.width, CV_32F);
+    pair.gt_weight = pair.valid & gt.valid & visible;
+    for (int y = 0; y < m.height; ++y)
+      for (int x = 0; x < m.width; ++x) {
+        if (!pair.gt_weight.at<uint8_t>(y, x)) continue;
+        const cv::Vec2f d =
+            gt.flow.at<cv::Vec2f>(y, x) - pair.flow.at<cv::Vec2f>(y, x);
+        const cv::Vec2f e = pair.epipolar.at<cv::Vec2f>(y, x);
+        pair.gt_residual.at<float>(y, x) = d.dot(e);
+      }
+  }
+  return pair;
+}
+
+PairRefinement FinishRefinement(const PairData& pair,
+                                const cv::Mat& residual_px) {
+  DS_CHECK(residual_px.type() == CV_32F &&
+           residual_px.size() == pair.flow.size());
+  PairRefinement out;
+  out.residual_px = residual_px.clone();
+  out.residual_px.setTo(0, pair.valid == 0);
+  out.flow = pair.flow.clone();
+  for (int y = 0; y < out.flow.rows; ++y)
+    for (int x = 0; x < out.flow.cols; ++x) {
+      if (!pair.valid.at<uint8_t>(y, x)) continue;
+      out.flow.at<cv::Vec2f>(y, x) +=
+          out.residual_px.at<float>(y, x) * pair.epipolar.at<cv::Vec2f>(y, x);
+    }
+  out.depth = DepthFromFlow(pair.m, pair.n, out.flow, pair.valid);
+  return out;
+}
+
+}  // namespace diffustereo

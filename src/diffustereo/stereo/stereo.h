@@ -1,0 +1,157 @@
+// Diffusion-based stereo (paper Sec. 3.2) behind a torch-free interface.
+//
+// A view pair (m, n) with a coarse depth of m is refined along the epipolar
+// direction only: the refined flow is x_c + e * r, r a scalar residual in
+// pixels. Methods: `coarse` (r = 0), `classical` (ZNCC search along e),
+// `nodiff` (the network as a deterministic iterative refiner, trained
+// without noise) and `diffusion` (the paper's reverse process).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "diffustereo/geometry/camera.h"
+
+namespace diffustereo {
+
+enum class StereoMethod { kCoarse, kClassical, kNoDiff, kDiffusion };
+StereoMethod ParseStereoMethod(const std::string& name);  // throws Error
+const char* StereoMethodName(StereoMethod method);
+
+// Everything about a view pair that refinement reads (all H x W of view m).
+struct PairData {
+  Camera m, n;               // undistorted
+  cv::Mat image_m, image_n;  // BGR8 (image_n at n's size)
+  cv::Mat coarse_depth;      // CV_32F, camera-z metres, 0 = none
+  cv::Mat valid;             // CV_8U: coarse depth > 0 and the flow exists
+  cv::Mat flow;              // CV_32FC2 coarse flow x_c (pixels of n)
+  cv::Mat epipolar;          // CV_32FC2 unit e^m
+  // Supervision, for training and evaluation (may be empty):
+  cv::Mat gt_residual;  // CV_32F: (x_gt - x_c) . e, pixels
+  cv::Mat gt_weight;    // CV_8U: GT visible in n and valid
+};
+
+// Builds PairData; `gt_depth_m`/`gt_depth_n` may be empty. `mask_m` (may be
+// empty) limits the valid pixels to the person.
+PairData MakePairData(const Camera& m, const Camera& n, const cv::Mat& image_m,
+                      const cv::Mat& image_n, const cv::Mat& mask_m,
+                      const cv::Mat& coarse_depth_m, const cv::Mat& gt_depth_m,
+                      const cv::Mat& gt_depth_n, double beta_m = 0.01,
+                      double visibility_tolerance_m = 0.005);
+
+struct StereoModelConfig {
+  std::string method = "diffusion";  // "diffusion" or "nodiff"
+  int base_channels = 12;            // UNet width at full resolution
+  int levels = 3;                    // UNet resolutions (full, 1/2, 1/4, ...)
+  int global_channels = 8;           // features the global net hands down
+  int global_size = 128;             // global level works on a G x G crop
+  int time_dim = 32;
+  int T = 30;                     // diffusion steps in training
+  double residual_scale_px = 16;  // y = residual / scale; y_T ~ N(0, 1)
+  double max_residual_px = 40;    // training targets are clamped to this
+  // What the model was trained on (free text / numbers for the card).
+  nlohmann::json trained_on = nlohmann::json::object();
+  int64_t train_steps = 0;
+  void Check() const;
+  nlohmann::json ToJson() const;
+  static StereoModelConfig FromJson(const nlohmann::json& j,
+                                    const std::string& what);
+};
+
+// The networks F_g and F_theta with their weights. Move-only.
+class StereoModel {
+ public:
+  // Untrained, weights from `seed`.
+  static StereoModel Create(const StereoModelConfig& config, uint64_t seed);
+  // Reads a model file; throws Error naming the file on a wrong magic,
+  // version, header, shape, size or checksum.
+  static StereoModel Load(const std::filesystem::path& path);
+  // Atomic write: header (JSON) + float32 tensors + FNV-1a checksum.
+  void Save(const std::filesystem::path& path) const;
+
+  const StereoModelConfig& config() const;
+  StereoModelConfig& mutable_config();
+  int64_t NumParameters() const;
+  // Receptive-field radius of the diffusion net in pixels: tiles overlap by
+  // twice this, so tiled inference equals whole-image inference.
+  int ReceptiveRadius() const;
+
+  StereoModel(StereoModel&&) noexcept;
+  StereoModel& operator=(StereoModel&&) noexcept;
+  ~StereoModel();
+
+  struct Impl;
+  Impl* impl() const { return impl_.get(); }
+
+ private:
+  StereoModel();
+  std::unique_ptr<Impl> impl_;
+};
+
+struct InferenceOptions {
+  int steps = 10;       // 30, 10 or 5: strided reverse process
+  int tile = 512;       // tile side (pixels); memory is bounded by it
+  int num_threads = 0;  // 0 = all cores
+  uint64_t seed = 0;    // noise of the reverse process
+  void Check(int T) const;
+};
+
+struct PairRefinement {
+  cv::Mat residual_px;  // CV_32F along e (0 where invalid)
+  cv::Mat flow;         // CV_32FC2 refined flow
+  cv::Mat depth;        // CV_32F refined depth of m (0 = none)
+};
+
+// Flow x_c + e r and its triangulated depth.
+PairRefinement FinishRefinement(const PairData& pair,
+                                const cv::Mat& residual_px);
+
+// The network's refinement (method from the model: diffusion or nodiff).
+PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
+                               const InferenceOptions& options);
+
+// For tests: one forward of the diffusion net at time t on the whole valid
+// area (tile = 0) or tiled; returns the estimate of y_0 (normalised).
+cv::Mat PredictY0(const StereoModel& model, const PairData& pair,
+                  const cv::Mat& y_t, int t, int tile);
+
+struct ClassicalOptions {
+  double search_px = 24;  // +- range along e around the coarse flow
+  int patch_radius = 3;   // (2r+1)^2 ZNCC window
+  double min_zncc = 0.3;  // below: keep the coarse flow
+  void Check() const;
+};
+PairRefinement RefineClassical(const PairData& pair,
+                               const ClassicalOptions& options,
+                               cv::Mat* zncc = nullptr);
+
+// Training (one optimiser step over random patches of the given pairs).
+struct TrainOptions {
+  int patch = 96;  // patch side for the diffusion level
+  int batch = 8;   // patches per step
+  double learning_rate = 1e-3;
+  double global_weight = 0.5;  // lambda of L_g
+  int num_threads = 0;
+};
+
+class StereoTrainer {
+ public:
+  StereoTrainer(StereoModel* model, const TrainOptions& options);
+  ~StereoTrainer();
+  // One Adam step; returns the loss (L_d + lambda L_g). Pairs need
+  // gt_residual and gt_weight.
+  double Step(const std::vector<const PairData*>& pairs, uint64_t seed);
+  // Optimiser state for resuming.
+  void SaveState(const std::filesystem::path& path) const;
+  void LoadState(const std::filesystem::path& path);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace diffustereo

@@ -1,0 +1,158 @@
+#include "diffustereo/stereo/stereo_stage.h"
+
+#include <chrono>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <optional>
+
+#include "diffustereo/coarse/coarse_stage.h"
+#include "diffustereo/geometry/pair_geometry.h"
+#include "diffustereo/io/image.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+
+namespace diffustereo {
+
+namespace fs = std::filesystem;
+
+void StereoStageOptions::Check() const {
+  if ((method == StereoMethod::kDiffusion || method == StereoMethod::kNoDiff) &&
+      model_path.empty())
+    Fail("stereo: method '{}' needs a model (--model)",
+         StereoMethodName(method));
+  if (!(agreement_m > 0 && agreement_scale_m > 0))
+    Fail("stereo: agreement thresholds must be positive");
+  classical.Check();
+}
+
+fs::path StereoDir(const fs::path& workdir, StereoMethod method) {
+  return workdir / "stereo" / StereoMethodName(method);
+}
+
+FusedDepth FuseNeighbours(const std::vector<PairRefinement>& refined,
+                          const std::vector<cv::Mat>& seen,
+                          const StereoStageOptions& options) {
+  DS_CHECK(!refined.empty() && refined.size() == seen.size());
+  const cv::Size size = refined[0].depth.size();
+  FusedDepth out;
+  out.depth = cv::Mat::zeros(size, CV_32F);
+  out.confidence = cv::Mat::zeros(size, CV_32F);
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x) {
+      double sum = 0;
+      int count = 0;
+      float values[8];
+      for (size_t k = 0; k < refined.size() && count < 8; ++k) {
+        const float d = refined[k].depth.at<float>(y, x);
+        if (d > 0 && seen[k].at<uint8_t>(y, x)) values[count++] = d;
+      }
+      if (count == 0) {
+        // No neighbour sees it: fall back to any estimate, low confidence.
+        for (const PairRefinement& r : refined)
+          if (r.depth.at<float>(y, x) > 0) {
+            out.depth.at<float>(y, x) = r.depth.at<float>(y, x);
+            out.confidence.at<float>(y, x) = 0.1f;
+            break;
+          }
+        continue;
+      }
+      if (count == 1) {
+        out.depth.at<float>(y, x) = values[0];
+        out.confidence.at<float>(y, x) = 0.5f;
+        continue;
+      }
+      const float spread = *std::max_element(values, values + count) -
+                           *std::min_element(values, values + count);
+      for (int k = 0; k < count; ++k) sum += values[k];
+      if (spread < options.agreement_m) {
+        out.depth.at<float>(y, x) = static_cast<float>(sum / count);
+        out.confidence.at<float>(y, x) =
+            static_cast<float>(std::exp(-spread / options.agreement_scale_m));
+      } else {
+        // Disagreement: the nearer surface (occluders are in front), barely.
+        out.depth.at<float>(y, x) = *std::min_element(values, values + count);
+        out.confidence.at<float>(y, x) = 0.05f;
+      }
+    }
+  return out;
+}
+
+void RunStereo(const Capture& capture, const fs::path& workdir,
+               const StereoStageOptions& options) {
+  options.Check();
+  std::optional<StereoModel> model;
+  if (options.method == StereoMethod::kDiffusion ||
+      options.method == StereoMethod::kNoDiff) {
+    model.emplace(StereoModel::Load(options.model_path));
+    const std::string expected =
+        options.method == StereoMethod::kDiffusion ? "diffusion" : "nodiff";
+    if (model->config().method != expected)
+      Fail("{}: a '{}' model, but --method {} was asked for",
+           options.model_path, model->config().method, expected);
+  }
+  const Rig rig = capture.UndistortedRig();
+  const int n = static_cast<int>(rig.cameras.size());
+  const auto pairs = NeighbourPairs(rig, ComputeRingLayout(rig));
+  std::vector<cv::Mat> coarse(n), images(n);
+  for (int i = 0; i < n; ++i) {
+    const fs::path path = CoarseDepthPath(workdir, rig.cameras[i].name);
+    if (!fs::exists(path))
+      Fail("{}: no coarse depth; run `diffustereo coarse` first",
+           path.string());
+    coarse[i] = ReadFloatMap(path);
+    images[i] = capture.LoadImage(i);
+  }
+  const fs::path out_dir = StereoDir(workdir, options.method);
+  nlohmann::json info;
+  info["method"] = StereoMethodName(options.method);
+  info["steps"] = options.inference.steps;
+  info["model"] = options.model_path;
+  info["fusion"] =
+      "both ring neighbours; averaged where they agree within agreement_m";
+  info["views"] = nlohmann::json::object();
+  for (int m = 0; m < n; ++m) {
+    const std::string& name = rig.cameras[m].name;
+    if (!options.views.empty() &&
+        std::find(options.views.begin(), options.views.end(), name) ==
+            options.views.end())
+      continue;
+    const auto start = std::chrono::steady_clock::now();
+    const cv::Mat mask = capture.LoadMask(m);
+    std::vector<PairRefinement> refined;
+    std::vector<cv::Mat> seen;
+    for (const CameraPair& pair : pairs) {
+      if (pair.m != m) continue;
+      if (options.progress)
+        options.progress(fmt::format("{} -> {} ({})", name,
+                                     rig.cameras[pair.n].name,
+                                     StereoMethodName(options.method)));
+      const PairData data =
+          MakePairData(rig.cameras[m], rig.cameras[pair.n], images[m],
+                       images[pair.n], mask, coarse[m], cv::Mat(), cv::Mat());
+      switch (options.method) {
+        case StereoMethod::kCoarse:
+          refined.push_back(FinishRefinement(
+              data, cv::Mat::zeros(data.valid.size(), CV_32F)));
+          break;
+        case StereoMethod::kClassical:
+          refined.push_back(RefineClassical(data, options.classical));
+          break;
+        default:
+          refined.push_back(RefineWithModel(*model, data, options.inference));
+      }
+      seen.push_back(VisibilityMask(rig.cameras[m], coarse[m],
+                                    rig.cameras[pair.n], coarse[pair.n], 0.02));
+    }
+    const FusedDepth fused = FuseNeighbours(refined, seen, options);
+    WriteImageAtomic(out_dir / "depth" / (name + ".tiff"), fused.depth);
+    WriteImageAtomic(out_dir / "confidence" / (name + ".tiff"),
+                     fused.confidence);
+    info["views"][name] = {
+        {"seconds",
+         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+             .count()}};
+  }
+  WriteFileAtomic(out_dir / "stereo.json", info.dump(2) + "\n");
+}
+
+}  // namespace diffustereo

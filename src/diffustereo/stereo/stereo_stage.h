@@ -1,0 +1,51 @@
+// The stereo stage over a capture: every view refined against both ring
+// neighbours, the two estimates fused into one depth and a confidence.
+//
+// WORKDIR/stereo/<method>/depth/<view>.tiff       refined depth (m, 0 = none)
+// WORKDIR/stereo/<method>/confidence/<view>.tiff  in [0, 1]
+// WORKDIR/stereo/<method>/stereo.json             method, steps, timings
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "diffustereo/io/capture.h"
+#include "diffustereo/stereo/stereo.h"
+
+namespace diffustereo {
+
+struct StereoStageOptions {
+  StereoMethod method = StereoMethod::kDiffusion;
+  std::string model_path;  // required for diffusion / nodiff
+  InferenceOptions inference;
+  ClassicalOptions classical;
+  // Two estimates closer than this are averaged; confidence falls off as
+  // exp(-|d1 - d2| / agreement_scale_m).
+  double agreement_m = 0.01;
+  double agreement_scale_m = 0.003;
+  std::vector<std::string> views;  // empty = all
+  std::function<void(const std::string&)> progress;
+  void Check() const;
+};
+
+struct FusedDepth {
+  cv::Mat depth;       // CV_32F
+  cv::Mat confidence;  // CV_32F in [0, 1]
+};
+
+// Fuses the refinements of one view against its neighbours. `seen[k]`
+// (CV_8U) marks where neighbour k sees the view's coarse surface.
+FusedDepth FuseNeighbours(const std::vector<PairRefinement>& refined,
+                          const std::vector<cv::Mat>& seen,
+                          const StereoStageOptions& options);
+
+std::filesystem::path StereoDir(const std::filesystem::path& workdir,
+                                StereoMethod method);
+
+// Runs the stage; reads WORKDIR/depth/ from `diffustereo coarse`.
+void RunStereo(const Capture& capture, const std::filesystem::path& workdir,
+               const StereoStageOptions& options);
+
+}  // namespace diffustereo

@@ -1,0 +1,229 @@
+#include "diffustereo/stereo/stereo.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <chrono>
+#include <fstream>
+#include <iostream>
+#include <opencv2/imgproc.hpp>
+
+#include "diffustereo/geometry/primitives.h"
+#include "diffustereo/render/capture_writer.h"
+#include "diffustereo/render/ray_caster.h"
+#include "diffustereo/synth/noise.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+
+namespace diffustereo {
+namespace {
+
+// A textured plane seen by two cameras 20 degrees apart; the coarse depth is
+// a second plane `offset` metres nearer, tilted by `tilt`.
+PairData PlanePair(double offset, double tilt, int width = 160,
+                   int height = 128) {
+  RingRigOptions ring;
+  ring.num_cameras = 18;  // 20 degrees apart
+  ring.width = width;
+  ring.height = height;
+  ring.radius_m = 2.0;
+  ring.height_m = ring.target.y();
+  ring.fov_deg = 30;
+  const Rig rig = MakeRingRig(ring);
+  const Camera& m = rig.cameras[0];
+  const Camera& n = rig.cameras[1];
+  const Eigen::Vector3d centre = ring.target + Eigen::Vector3d(0.1, 0, 0);
+  const Eigen::Vector3d normal = Eigen::Vector3d(0.15, 0, 1).normalized();
+  const Eigen::Vector3d u = Eigen::Vector3d::UnitY().cross(normal).normalized();
+  const Eigen::Vector3d v = normal.cross(u);
+  const TriangleMesh plane = MakeRectangle(centre, u, v, 1.5, 1.5);
+  const RayCaster caster(plane);
+  ColorRenderOptions color;
+  color.lighting.lights = {{normal, 0.6}};
+  color.lighting.ambient = 0.4;
+  const AlbedoFunction albedo = [&](int, int f, double a, double b) {
+    const Eigen::Vector3d p =
+        (1 - a - b) * plane.vertices.row(plane.faces(f, 0)).transpose() +
+        a * plane.vertices.row(plane.faces(f, 1)).transpose() +
+        b * plane.vertices.row(plane.faces(f, 2)).transpose();
+    const double t = 0.5 + 0.45 * Fbm(p / 0.03, 7, 4);
+    return Eigen::Vector3d(t, 0.8 * t + 0.1, 1 - t);
+  };
+  const cv::Mat image_m = RenderColor(caster, m, albedo, color);
+  const cv::Mat image_n = RenderColor(caster, n, albedo, color);
+  RenderOptions render;
+  render.normals = render.ids = false;
+  const cv::Mat gt_m = caster.Render(m, render).depth_m;
+  const cv::Mat gt_n = caster.Render(n, render).depth_m;
+  const Eigen::Vector3d tilted =
+      (normal + Eigen::Vector3d(0, tilt, 0)).normalized();
+  const TriangleMesh coarse_plane = MakeRectangle(
+      centre + offset * normal,
+      Eigen::Vector3d::UnitY().cross(tilted).normalized(),
+      tilted.cross(Eigen::Vector3d::UnitY().cross(tilted).normalized()), 1.6,
+      1.6);
+  const cv::Mat coarse = RayCaster(coarse_plane).Render(m, render).depth_m;
+  return MakePairData(m, n, image_m, image_n, cv::Mat(), coarse, gt_m, gt_n);
+}
+
+StereoModelConfig TinyConfig(const std::string& method = "diffusion") {
+  StereoModelConfig c;
+  c.method = method;
+  c.base_channels = 6;
+  c.levels = 2;
+  c.global_channels = 2;
+  c.global_size = 32;
+  c.time_dim = 8;
+  c.T = 10;
+  c.residual_scale_px = 8;
+  return c;
+}
+
+fs::path TempPath(const std::string& name) {
+  return fs::temp_directory_path() /
+         ("ds_stereo_" + name + "_" + std::to_string(::getpid()));
+}
+
+TEST(StereoPair, GroundTruthResidualGivesGroundTruthDepth) {
+  const PairData pair = PlanePair(0.02, 0.0);
+  ASSERT_GT(cv::countNonZero(pair.gt_weight), 10000);
+  const PairRefinement coarse =
+      FinishRefinement(pair, cv::Mat::zeros(pair.valid.size(), CV_32F));
+  const PairRefinement exact = FinishRefinement(pair, pair.gt_residual);
+  const PairData truth = PlanePair(0.0, 0.0);  // coarse == GT
+  double coarse_err = 0, exact_err = 0;
+  int n = 0;
+  for (int y = 0; y < pair.valid.rows; ++y)
+    for (int x = 0; x < pair.valid.cols; ++x) {
+      if (!pair.gt_weight.at<uint8_t>(y, x)) continue;
+      const double gt = truth.coarse_depth.at<float>(y, x);
+      coarse_err += std::abs(coarse.depth.at<float>(y, x) - gt);
+      exact_err = std::max(
+          exact_err,
+          static_cast<double>(std::abs(exact.depth.at<float>(y, x) - gt)));
+      ++n;
+    }
+  EXPECT_GT(coarse_err / n, 0.015);
+  EXPECT_LT(exact_err, 2e-4);
+}
+
+TEST(Classical, RecoversSubPixelShiftOnTexturedPlane) {
+  const PairData pair = PlanePair(0.03, 0.0, 320, 256);
+  cv::Mat zncc;
+  const PairRefinement r = RefineClassical(pair, ClassicalOptions{}, &zncc);
+  std::vector<double> errors;
+  for (int y = 8; y < pair.valid.rows - 8; ++y)
+    for (int x = 8; x < pair.valid.cols - 8; ++x)
+      if (pair.gt_weight.at<uint8_t>(y, x) && zncc.at<float>(y, x) > 0.9)
+        errors.push_back(std::abs(r.residual_px.at<float>(y, x) -
+                                  pair.gt_residual.at<float>(y, x)));
+  ASSERT_GT(errors.size(), 5000u);
+  std::sort(errors.begin(), errors.end());
+  // The coarse plane is a few pixels off; the search finds it sub-pixel.
+  double mean_gt = cv::mean(cv::abs(pair.gt_residual), pair.gt_weight)[0];
+  EXPECT_GT(mean_gt, 1.5);
+  EXPECT_LT(errors[errors.size() / 2], 0.1);
+}
+
+TEST(StereoModel, SaveLoadRoundTripAndRefusals) {
+  StereoModelConfig config = TinyConfig();
+  config.trained_on = {{"captures", 3}};
+  const StereoModel model = StereoModel::Create(config, 1);
+  EXPECT_GT(model.NumParameters(), 1000);
+  const fs::path path = TempPath("model") += ".dsm";
+  model.Save(path);
+  const StereoModel loaded = StereoModel::Load(path);
+  EXPECT_EQ(loaded.NumParameters(), model.NumParameters());
+  EXPECT_EQ(loaded.config().trained_on["captures"].get<int>(), 3);
+  const PairData pair = PlanePair(0.01, 0.0, 64, 64);
+  const cv::Mat y = cv::Mat::zeros(64, 64, CV_32F);
+  EXPECT_EQ(cv::norm(PredictY0(model, pair, y, 5, 0),
+                     PredictY0(loaded, pair, y, 5, 0), cv::NORM_INF),
+            0.0);
+
+  const std::string bytes = ReadFile(path);
+  auto expect_refused = [&](const std::string& data,
+                            const std::string& needle) {
+    const fs::path bad = TempPath("bad") += ".dsm";
+    WriteFileAtomic(bad, data);
+    try {
+      StereoModel::Load(bad);
+      FAIL() << "accepted: " << needle;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(bad.string()), std::string::npos);
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos)
+          << e.what();
+    }
+  };
+  expect_refused("not a model at all, just text", "bad magic");
+  expect_refused(bytes.substr(0, bytes.size() - 100), "truncated");
+  std::string corrupt = bytes;
+  corrupt[corrupt.size() - 10] ^= 0x55;
+  expect_refused(corrupt, "checksum");
+  // A header that describes another architecture (wider net) for the same
+  // weights: refused on the first tensor whose shape differs.
+  std::string other = bytes;
+  const std::string from = "\"base_channels\":6", to = "\"base_channels\":7";
+  const size_t at = other.find(from);
+  ASSERT_NE(at, std::string::npos);
+  other.replace(at, from.size(), to);
+  expect_refused(other, "expects");
+  std::string version = bytes;
+  version[8] = 9;
+  expect_refused(version, "version");
+}
+
+TEST(StereoModel, TiledInferenceEqualsWholeImage) {
+  StereoModel model = StereoModel::Create(TinyConfig(), 2);
+  const PairData pair = PlanePair(0.02, 0.1, 200, 150);
+  // A few training steps make the head non-zero.
+  StereoTrainer trainer(&model, TrainOptions{32, 2, 1e-2, 0.5, 0});
+  for (int i = 0; i < 3; ++i) trainer.Step({&pair}, i);
+  cv::Mat y(pair.valid.size(), CV_32F);
+  cv::randn(y, 0, 1);
+  const cv::Mat whole = PredictY0(model, pair, y, 7, 0);
+  const cv::Mat tiled = PredictY0(model, pair, y, 7, 64);
+  ASSERT_GT(cv::norm(whole, cv::NORM_INF), 1e-3);  // not trivially zero
+  EXPECT_LT(cv::norm(whole, tiled, cv::NORM_INF), 1e-4);
+}
+
+TEST(StereoModel, TinyModelOverfitsOnePair) {
+  StereoModel model = StereoModel::Create(TinyConfig(), 3);
+  const PairData pair = PlanePair(0.02, 0.1, 128, 96);
+  TrainOptions options;
+  options.patch = 48;
+  options.batch = 4;
+  options.learning_rate = 3e-3;
+  StereoTrainer trainer(&model, options);
+  const auto start = std::chrono::steady_clock::now();
+  double first = 0, last = 0;
+  const int steps = 400;
+  for (int i = 0; i < steps; ++i) {
+    const double loss = trainer.Step({&pair}, 100 + i);
+    if (i < 3) first += loss / 3;
+    if (i >= steps - 20) last += loss / 20;
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+          .count();
+  EXPECT_LT(seconds, 60.0);
+  EXPECT_LT(last, first / 10) << "first " << first << " last " << last;
+  // And the reverse process moves the flow towards the ground truth.
+  InferenceOptions inference;
+  inference.steps = 10;
+  const PairRefinement r = RefineWithModel(model, pair, inference);
+  const double before = cv::mean(cv::abs(pair.gt_residual), pair.gt_weight)[0];
+  const double after =
+      cv::mean(cv::abs(r.residual_px - pair.gt_residual), pair.gt_weight)[0];
+  EXPECT_LT(after, 0.3 * before);
+}
+
+TEST(StereoMethod, NamesRoundTrip) {
+  for (auto m : {StereoMethod::kCoarse, StereoMethod::kClassical,
+                 StereoMethod::kNoDiff, StereoMethod::kDiffusion})
+    EXPECT_EQ(ParseStereoMethod(StereoMethodName(m)), m);
+  EXPECT_THROW(ParseStereoMethod("raft"), Error);
+}
+
+}  // namespace
+}  // namespace diffustereo
