@@ -1,6 +1,6 @@
 add_executable(diffustereo main.cc capture_commands.cc demo_command.cc
                synth_command.cc coarse_commands.cc
-               stereo_command.cc)
+               stereo_command.cc train_command.cc)
 target_link_libraries(diffustereo PRIVATE ds_io ds_render ds_synth ds_coarse ds_eval ds_stereo
                       CLI11::CLI11)
 

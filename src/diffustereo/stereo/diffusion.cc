@@ -45,11 +45,9 @@ FullTensors MakeFull(const PairData& pair) {
   return f;
 }
 
-RegionTensors MakeRegion(const StereoModel::Impl& model, const PairData& pair,
-                         const FullTensors& full, int x0, int y0, int w, int h,
-                         torch::Tensor* low_res_residual = nullptr,
-                         torch::Tensor* low_res_target = nullptr,
-                         torch::Tensor* low_res_weight = nullptr) {
+RegionTensors MakeRegion(const FullTensors& full, const GlobalInputs& global,
+                         const torch::Tensor& global_low_res, int x0, int y0,
+                         int w, int h) {
   RegionTensors r;
   r.x0 = x0;
   r.y0 = y0;
@@ -60,8 +58,7 @@ RegionTensors MakeRegion(const StereoModel::Impl& model, const PairData& pair,
   r.epipolar = CropPad(full.epipolar, x0, y0, w, h);
   r.valid = CropPad(full.valid, x0, y0, w, h);
   r.image_n = full.image_n;
-  r.global = GlobalOverRegion(model, pair, x0, y0, w, h, low_res_residual,
-                              low_res_target, low_res_weight);
+  r.global = GlobalOverRegion(global, global_low_res, x0, y0, w, h);
   return r;
 }
 
@@ -184,8 +181,10 @@ cv::Mat PredictY0(const StereoModel& model, const PairData& pair,
   const StereoModel::Impl& m = *model.impl();
   const Tiling tiling = MakeTiling(model, pair, tile);
   const FullTensors full = MakeFull(pair);
-  const RegionTensors region = MakeRegion(m, pair, full, tiling.x0, tiling.y0,
-                                          tiling.width, tiling.height);
+  const GlobalInputs global = MakeGlobalInputs(m, pair);
+  const RegionTensors region =
+      MakeRegion(full, global, RunGlobal(m, global), tiling.x0, tiling.y0,
+                 tiling.width, tiling.height);
   const torch::Tensor y = CropPad(MatTensor(y_t), tiling.x0, tiling.y0,
                                   tiling.width, tiling.height);
   return RegionToFull(TiledY0(m, region, tiling, y, t), tiling,
@@ -202,8 +201,10 @@ PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
   const StereoModel::Impl& m = *model.impl();
   const Tiling tiling = MakeTiling(model, pair, options.tile);
   const FullTensors full = MakeFull(pair);
-  const RegionTensors region = MakeRegion(m, pair, full, tiling.x0, tiling.y0,
-                                          tiling.width, tiling.height);
+  const GlobalInputs global = MakeGlobalInputs(m, pair);
+  const RegionTensors region =
+      MakeRegion(full, global, RunGlobal(m, global), tiling.x0, tiling.y0,
+                 tiling.width, tiling.height);
   torch::Generator gen = at::detail::createCPUGenerator(options.seed);
   const bool noisy = m.config.method == "diffusion";
   torch::Tensor y = noisy ? torch::randn({1, tiling.height, tiling.width}, gen)
@@ -231,7 +232,9 @@ struct StereoTrainer::Impl {
   TrainOptions options;
   std::unique_ptr<torch::optim::Adam> adam;
   struct Cache {
+    uint64_t serial = 0;
     FullTensors full;
+    GlobalInputs global;
     torch::Tensor target, weight;    // 1 x H x W, normalised target
     std::vector<cv::Point> samples;  // pixels with supervision
   };
@@ -239,11 +242,15 @@ struct StereoTrainer::Impl {
 
   Cache& Get(const PairData* pair) {
     auto it = cache.find(pair);
-    if (it != cache.end()) return it->second;
+    if (it != cache.end() && it->second.serial == pair->serial)
+      return it->second;
+    if (it != cache.end()) cache.erase(it);  // the slot holds a new pair
     if (pair->gt_residual.empty() || pair->gt_weight.empty())
       Fail("train: a pair has no ground truth");
     Cache c;
+    c.serial = pair->serial;
     c.full = MakeFull(*pair);
+    c.global = MakeGlobalInputs(*model->impl(), *pair);
     const StereoModelConfig& cfg = model->config();
     const double limit = cfg.max_residual_px / cfg.residual_scale_px;
     c.target = MatTensor(pair->gt_residual)
@@ -283,6 +290,8 @@ double StereoTrainer::Step(const std::vector<const PairData*>& pairs,
   std::vector<torch::Tensor> inputs, targets, weights, times;
   torch::Tensor global_loss = torch::zeros({});
   int global_terms = 0;
+  // One global forward per distinct pair in the batch.
+  std::unordered_map<uint64_t, torch::Tensor> global_out;
   for (int b = 0; b < impl_->options.batch; ++b) {
     const PairData* pair = pairs[rng.Index(static_cast<int>(pairs.size()))];
     Impl::Cache& c = impl_->Get(pair);
@@ -291,15 +300,21 @@ double StereoTrainer::Step(const std::vector<const PairData*>& pairs,
     const int W = pair->valid.cols, H = pair->valid.rows;
     const int x0 = std::clamp(centre.x - P / 2, 0, std::max(0, W - P));
     const int y0 = std::clamp(centre.y - P / 2, 0, std::max(0, H - P));
-    torch::Tensor low_res, low_target, low_weight;
-    const RegionTensors region = MakeRegion(m, *pair, c.full, x0, y0, P, P,
-                                            &low_res, &low_target, &low_weight);
-    const torch::Tensor gl_w = low_weight;
-    if (gl_w.sum().item<float>() > 0) {
-      global_loss = global_loss +
-                    ((low_res - low_target).abs() * gl_w).sum() / gl_w.sum();
-      ++global_terms;
+    auto found = global_out.find(pair->serial);
+    if (found == global_out.end()) {
+      const torch::Tensor out = RunGlobal(m, c.global);
+      const torch::Tensor& gw = c.global.weight;
+      if (gw.sum().item<float>() > 0) {
+        global_loss =
+            global_loss +
+            ((out.narrow(1, 0, 1) - c.global.target).abs() * gw).sum() /
+                gw.sum();
+        ++global_terms;
+      }
+      found = global_out.emplace(pair->serial, out).first;
     }
+    const RegionTensors region =
+        MakeRegion(c.full, c.global, found->second, x0, y0, P, P);
     const int t = 1 + rng.Index(m.config.T);
     const double gamma = m.schedule.gamma[t];
     const torch::Tensor target0 = CropPad(c.target, x0, y0, P, P);

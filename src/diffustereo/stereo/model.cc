@@ -374,13 +374,14 @@ cv::Mat ToGlobal(const cv::Mat& full, const GlobalFrame& f, int interpolation) {
 
 }  // namespace
 
-torch::Tensor GlobalOverRegion(const StereoModel::Impl& model,
-                               const PairData& pair, int x0, int y0, int w,
-                               int h, torch::Tensor* low_res_residual,
-                               torch::Tensor* low_res_target,
-                               torch::Tensor* low_res_weight) {
+GlobalInputs MakeGlobalInputs(const StereoModel::Impl& model,
+                              const PairData& pair) {
   const int G = model.config.global_size;
   const GlobalFrame frame = MakeGlobalFrame(pair, G);
+  GlobalInputs g;
+  g.scale = frame.scale;
+  g.offset_x = frame.offset_x;
+  g.offset_y = frame.offset_y;
   // Image n seen through the coarse flow, at m's pixels.
   cv::Mat map(pair.flow.size(), CV_32FC2);
   for (int y = 0; y < map.rows; ++y)
@@ -400,41 +401,46 @@ torch::Tensor GlobalOverRegion(const StereoModel::Impl& model,
   const torch::Tensor v = MatTensor(ToGlobal(valid_f, frame, cv::INTER_LINEAR))
                               .gt(0.5)
                               .to(torch::kFloat);
-  const torch::Tensor input =
-      torch::cat({im * v, iw * v, (im - iw) * v, e, v}, 0).unsqueeze(0);
-  auto [residual, features] = model.global->forward(input, torch::Tensor());
-  const torch::Tensor out = torch::cat(
-      {residual, model.global_features(features)}, 1);  // 1 x (1+Cg) x G x G
-  if (low_res_residual) *low_res_residual = residual;
-  if (low_res_target && !pair.gt_residual.empty()) {
-    cv::Mat weight_f, weighted;
+  g.input = torch::cat({im * v, iw * v, (im - iw) * v, e, v}, 0).unsqueeze(0);
+  if (!pair.gt_residual.empty()) {
+    const double limit =
+        model.config.max_residual_px / model.config.residual_scale_px;
+    cv::Mat weight_f;
     pair.gt_weight.convertTo(weight_f, CV_32F, 1.0 / 255);
     cv::Mat target = pair.gt_residual / model.config.residual_scale_px;
-    cv::min(cv::max(target, -model.config.max_residual_px /
-                                model.config.residual_scale_px),
-            model.config.max_residual_px / model.config.residual_scale_px,
-            target);
-    weighted = target.mul(weight_f);
+    cv::min(cv::max(target, -limit), limit, target);
     const cv::Mat wl = ToGlobal(weight_f, frame, cv::INTER_LINEAR);
-    const cv::Mat tl = ToGlobal(weighted, frame, cv::INTER_LINEAR);
-    cv::Mat mean = tl / cv::max(wl, 1e-6);
-    *low_res_target = MatTensor(mean).unsqueeze(0);
-    *low_res_weight = MatTensor(wl).gt(0.5).to(torch::kFloat).unsqueeze(0);
+    const cv::Mat tl = ToGlobal(target.mul(weight_f), frame, cv::INTER_LINEAR);
+    const cv::Mat mean = tl / cv::max(wl, 1e-6);
+    g.target = MatTensor(mean).unsqueeze(0);
+    g.weight = MatTensor(wl).gt(0.5).to(torch::kFloat).unsqueeze(0);
   }
-  // Sample the G x G outputs at the region's full-res pixels.
+  return g;
+}
+
+torch::Tensor RunGlobal(const StereoModel::Impl& model,
+                        const GlobalInputs& in) {
+  auto [residual, features] = model.global->forward(in.input, torch::Tensor());
+  return torch::cat({residual, model.global_features(features)}, 1);
+}
+
+torch::Tensor GlobalOverRegion(const GlobalInputs& in,
+                               const torch::Tensor& low_res, int x0, int y0,
+                               int w, int h) {
+  const int64_t G = low_res.size(2);
   const torch::Tensor xs =
-      (torch::arange(x0, x0 + w, torch::kFloat) - frame.offset_x) /
-          frame.scale * (2.0 / (G - 1)) -
+      (torch::arange(x0, x0 + w, torch::kFloat) - in.offset_x) / in.scale *
+          (2.0 / (G - 1)) -
       1.0;
   const torch::Tensor ys =
-      (torch::arange(y0, y0 + h, torch::kFloat) - frame.offset_y) /
-          frame.scale * (2.0 / (G - 1)) -
+      (torch::arange(y0, y0 + h, torch::kFloat) - in.offset_y) / in.scale *
+          (2.0 / (G - 1)) -
       1.0;
   const torch::Tensor grid =
       torch::stack(
           {xs.unsqueeze(0).expand({h, w}), ys.unsqueeze(1).expand({h, w})}, 2)
           .unsqueeze(0);
-  return F::grid_sample(out, grid,
+  return F::grid_sample(low_res, grid,
                         F::GridSampleFuncOptions()
                             .mode(torch::kBilinear)
                             .padding_mode(torch::kBorder)

@@ -77,13 +77,24 @@ struct RegionTensors {
 torch::Tensor ImageTensor(const cv::Mat& bgr);
 torch::Tensor MatTensor(const cv::Mat& m);  // CV_32F(C1/C2) -> C x H x W
 
-// Runs the global net of `pair` and returns its outputs upsampled over the
-// region [x0, x0 + w) x [y0, y0 + h) of m (with gradients when training).
-torch::Tensor GlobalOverRegion(const StereoModel::Impl& model,
-                               const PairData& pair, int x0, int y0, int w,
-                               int h, torch::Tensor* low_res_residual,
-                               torch::Tensor* low_res_target,
-                               torch::Tensor* low_res_weight);
+// The global level's inputs for a pair: everything at G x G over a square
+// crop around the valid pixels (full-res x = scale * g + offset).
+struct GlobalInputs {
+  torch::Tensor input;   // 1 x kGlobalInputs x G x G
+  torch::Tensor target;  // 1 x 1 x G x G normalised residual (if GT)
+  torch::Tensor weight;  // 1 x 1 x G x G (if GT)
+  double scale = 1, offset_x = 0, offset_y = 0;
+};
+GlobalInputs MakeGlobalInputs(const StereoModel::Impl& model,
+                              const PairData& pair);
+
+// Runs the global net and returns its outputs: `low_res` (1 x (1 + Cg) x G x
+// G) and, sampled at the full-res pixels of the region [x0, x0 + w) x [y0,
+// y0 + h), a (1 + Cg) x h x w map.
+torch::Tensor RunGlobal(const StereoModel::Impl& model, const GlobalInputs& in);
+torch::Tensor GlobalOverRegion(const GlobalInputs& in,
+                               const torch::Tensor& low_res, int x0, int y0,
+                               int w, int h);
 
 // Diffusion-net input for the region at noisy residual y (1 x H x W).
 torch::Tensor DiffusionInput(const StereoModel::Impl& model,

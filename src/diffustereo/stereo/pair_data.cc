@@ -1,5 +1,6 @@
 // Torch-free parts of the stereo module: pair preparation, flow -> depth,
 // method names.
+#include <atomic>
 #include <cmath>
 
 #include "diffustereo/geometry/pair_geometry.h"
@@ -40,7 +41,9 @@ PairData MakePairData(const Camera& m, const Camera& n, const cv::Mat& image_m,
   DS_CHECK(image_m.type() == CV_8UC3 && image_n.type() == CV_8UC3);
   DS_CHECK(image_m.cols == m.width && image_m.rows == m.height);
   DS_CHECK(image_n.cols == n.width && image_n.rows == n.height);
+  static std::atomic<uint64_t> next_serial{1};
   PairData pair;
+  pair.serial = next_serial++;
   pair.m = m;
   pair.n = n;
   pair.image_m = image_m;

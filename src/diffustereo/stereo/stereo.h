@@ -33,6 +33,7 @@ struct PairData {
   // Supervision, for training and evaluation (may be empty):
   cv::Mat gt_residual;  // CV_32F: (x_gt - x_c) . e, pixels
   cv::Mat gt_weight;    // CV_8U: GT visible in n and valid
+  uint64_t serial = 0;  // unique per MakePairData call (cache key)
 };
 
 // Builds PairData; `gt_depth_m`/`gt_depth_n` may be empty. `mask_m` (may be
