@@ -146,6 +146,23 @@ TEST(Cli, UnknownCommandAndMissingArgumentsDoNotCrash) {
   EXPECT_NE(missing.exit_code, -1);
 }
 
+TEST(Cli, StereoWithMissingOrBrokenModelFailsCleanly) {
+  const fs::path dir = TempDir("stereo");
+  WriteCamerasJson(SmallRig(), dir / "capture" / "cameras.json");
+  ExpectCleanFailure(RunCli("stereo " + (dir / "capture").string() + " " +
+                            (dir / "work").string() + " --model " +
+                            (dir / "missing.dsm").string()),
+                     "missing.dsm");
+  WriteFileAtomic(dir / "broken.dsm", std::string("DSTEREO"));
+  ExpectCleanFailure(RunCli("stereo " + (dir / "capture").string() + " " +
+                            (dir / "work").string() + " --model " +
+                            (dir / "broken.dsm").string()),
+                     "broken.dsm");
+  ExpectCleanFailure(RunCli("stereo " + (dir / "capture").string() + " " +
+                            (dir / "work").string() + " --method raft"),
+                     "raft");
+}
+
 TEST(Cli, ExportColmapRoundTrips) {
   const fs::path dir = TempDir("export");
   const Rig rig = SmallRig();

@@ -6,10 +6,13 @@
 #include <iostream>
 #include <memory>
 
+#include "diffustereo/coarse/coarse_stage.h"
+#include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/exe/commands.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/capture_info.h"
 #include "diffustereo/io/image.h"
+#include "diffustereo/io/mesh_io.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
@@ -58,16 +61,31 @@ void RunDemo(const DemoOptions& options) {
 
   const Capture capture = ReadCapture(capture_dir);
   std::cout << FormatCaptureInfo(DescribeCapture(capture));
+
+  LogInfo("demo: coarse stage (visual hull, coarse depth, pair maps)");
+  const fs::path work = fs::path(options.out) / "work";
+  CoarseOptions coarse;
+  const CoarseResult hull = RunCoarse(capture, work, coarse);
+  LogInfo("demo: evaluating the coarse mesh against the ground truth");
+  const MeshMetrics metrics = EvaluateMesh(
+      hull.mesh, ReadMesh(capture.GtMeshPath()), MeshEvalOptions{});
+  std::cout << fmt::format(
+      "\ncoarse mesh ({} faces, {:.1f} s + {:.1f} s maps): Chamfer {:.2f} mm, "
+      "P2S {:.2f} mm, within 1/2/5 mm {:.1f}/{:.1f}/{:.1f} %\n",
+      hull.mesh.NumFaces(), hull.hull_seconds, hull.maps_seconds,
+      metrics.chamfer_mm, metrics.p2s_mm, metrics.within_1mm,
+      metrics.within_2mm, metrics.within_5mm);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
   std::cout << fmt::format(
-      "\ndemo: {} ({} triangles)\ncapture ready in {:.1f} s: {}\n"
+      "\ndemo: {} ({} triangles), done in {:.1f} s\ncapture: {}\n"
       "preview: {}\n"
-      "stages not built yet: coarse visual hull (issue 4), diffusion stereo "
-      "(5, 6), fusion (7), reconstruct + report (8)\n",
+      "work directory: {}\n"
+      "not run yet: diffusion stereo (no bundled model until training "
+      "finishes, issue 6), fusion (7), reconstruct + report (8)\n",
       result.description, result.num_triangles, seconds, capture_dir.string(),
-      preview.string());
+      preview.string(), work.string());
 }
 
 }  // namespace

@@ -11,6 +11,7 @@
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/render/ray_caster.h"
+#include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/synth/noise.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
@@ -216,6 +217,28 @@ TEST(StereoModel, TinyModelOverfitsOnePair) {
   const double after =
       cv::mean(cv::abs(r.residual_px - pair.gt_residual), pair.gt_weight)[0];
   EXPECT_LT(after, 0.3 * before);
+}
+
+TEST(StereoStage, FusionAveragesAgreementAndFlagsConflict) {
+  const cv::Size size(4, 1);
+  PairRefinement a, b;
+  a.depth = (cv::Mat_<float>(1, 4) << 2.000f, 2.000f, 2.000f, 0.0f);
+  b.depth = (cv::Mat_<float>(1, 4) << 2.002f, 2.100f, 0.0f, 0.0f);
+  const cv::Mat seen = cv::Mat(size, CV_8U, cv::Scalar(255));
+  StereoStageOptions options;
+  const FusedDepth f = FuseNeighbours({a, b}, {seen, seen}, options);
+  EXPECT_NEAR(f.depth.at<float>(0, 0), 2.001f, 1e-6);  // agree: mean
+  EXPECT_NEAR(f.confidence.at<float>(0, 0), std::exp(-0.002 / 0.003), 1e-4);
+  EXPECT_NEAR(f.depth.at<float>(0, 1), 2.0f, 1e-6);  // conflict: nearer
+  EXPECT_LT(f.confidence.at<float>(0, 1), 0.1f);
+  EXPECT_NEAR(f.depth.at<float>(0, 2), 2.0f, 1e-6);  // one estimate
+  EXPECT_NEAR(f.confidence.at<float>(0, 2), 0.5f, 1e-6);
+  EXPECT_EQ(f.depth.at<float>(0, 3), 0.0f);  // none
+  // A neighbour that does not see the point is ignored.
+  const cv::Mat unseen = cv::Mat::zeros(size, CV_8U);
+  const FusedDepth g = FuseNeighbours({a, b}, {seen, unseen}, options);
+  EXPECT_NEAR(g.depth.at<float>(0, 1), 2.0f, 1e-6);
+  EXPECT_NEAR(g.confidence.at<float>(0, 1), 0.5f, 1e-6);
 }
 
 TEST(StereoMethod, NamesRoundTrip) {
