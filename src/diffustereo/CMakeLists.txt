@@ -1,5 +1,5 @@
-# Modules, low to high: util -> geometry -> io -> render -> synth -> coarse -> eval
-# -> exe.
+# Modules, low to high: util -> geometry -> io -> render -> synth -> coarse -> stereo
+# -> eval -> exe.
 include_directories(${CMAKE_SOURCE_DIR}/src)
 add_subdirectory(util)
 add_subdirectory(geometry)

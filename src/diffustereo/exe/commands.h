@@ -13,6 +13,7 @@ void RegisterDemoCommand(CLI::App& app);
 void RegisterSynthCommands(CLI::App& app);
 void RegisterCoarseCommands(CLI::App& app);
 void RegisterStereoCommand(CLI::App& app);
+void RegisterEvalStereoCommand(CLI::App& app);
 void RegisterTrainCommand(CLI::App& app);
 
 }  // namespace diffustereo

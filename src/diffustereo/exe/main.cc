@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   RegisterSynthCommands(app);
   RegisterCoarseCommands(app);
   RegisterStereoCommand(app);
+  RegisterEvalStereoCommand(app);
   RegisterTrainCommand(app);
   RegisterDemoCommand(app);
   app.parse_complete_callback([&] {

@@ -6,10 +6,12 @@
 #include <memory>
 #include <sstream>
 
+#include "diffustereo/eval/stereo_eval.h"
 #include "diffustereo/exe/commands.h"
 #include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
 #include "diffustereo/util/log.h"
 
 namespace diffustereo {
@@ -66,6 +68,53 @@ void RegisterStereoCommand(CLI::App& app) {
         StereoDir(o->workdir, o->stage.method).string(), o->method,
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
             .count());
+  });
+}
+
+void RegisterEvalStereoCommand(CLI::App& app) {
+  struct Options {
+    std::vector<std::string> data;
+    std::string model, nodiff_model, json,
+        methods = "coarse,classical,nodiff,diffusion";
+    StereoEvalOptions eval;
+  };
+  auto o = std::make_shared<Options>();
+  CLI::App* cmd = app.add_subcommand(
+      "eval-stereo",
+      "The stereo table: flow error of cam00 against the extra<angle> "
+      "cameras, per method and angle (captures from synth "
+      "--extra-angles 20,30,45)");
+  cmd->add_option("--data", o->data, "Captures or directories of captures")
+      ->required();
+  cmd->add_option("--model", o->model,
+                  "Diffusion model (default models/diffusion.dsm)");
+  cmd->add_option("--nodiff-model", o->nodiff_model,
+                  "nodiff model (default models/nodiff.dsm)");
+  cmd->add_option("--methods", o->methods, "Rows to compute")
+      ->capture_default_str();
+  cmd->add_option("--steps", o->eval.inference.steps, "Reverse-process steps")
+      ->capture_default_str();
+  cmd->add_option("--json", o->json, "Also write the table as JSON");
+  cmd->callback([o] {
+    for (const auto& d : o->data) o->eval.data.push_back(d);
+    o->eval.methods.clear();
+    std::stringstream in(o->methods);
+    for (std::string m; std::getline(in, m, ',');) {
+      ParseStereoMethod(m);
+      o->eval.methods.push_back(m);
+    }
+    o->eval.models["diffusion"] =
+        o->model.empty() ? (ModelsDir() / "diffusion.dsm").string() : o->model;
+    o->eval.models["nodiff"] = o->nodiff_model.empty()
+                                   ? (ModelsDir() / "nodiff.dsm").string()
+                                   : o->nodiff_model;
+    o->eval.progress = [](const std::string& s) { LogInfo("  {}", s); };
+    const nlohmann::json result = EvaluateStereo(o->eval);
+    std::cout << FormatStereoTable(result);
+    for (const auto& [method, s] : result["seconds_per_pair"].items())
+      std::cout << fmt::format("{}: {:.2f} s per pair\n", method,
+                               s.get<double>());
+    if (!o->json.empty()) WriteFileAtomic(o->json, result.dump(2) + "\n");
   });
 }
 

@@ -1,0 +1,173 @@
+#include "diffustereo/eval/stereo_eval.h"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <optional>
+
+#include "diffustereo/coarse/visual_hull.h"
+#include "diffustereo/geometry/pair_geometry.h"
+#include "diffustereo/io/capture.h"
+#include "diffustereo/render/ray_caster.h"
+#include "diffustereo/stereo/training.h"
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+
+namespace fs = std::filesystem;
+
+void FlowErrorStats::Add(double epe) {
+  sum_px += epe;
+  ++count;
+  lt_05 += epe < 0.5;
+  lt_1 += epe < 1.0;
+  lt_3 += epe < 3.0;
+}
+
+void FlowErrorStats::Merge(const FlowErrorStats& o) {
+  sum_px += o.sum_px;
+  count += o.count;
+  lt_05 += o.lt_05;
+  lt_1 += o.lt_1;
+  lt_3 += o.lt_3;
+}
+
+nlohmann::json FlowErrorStats::ToJson() const {
+  const double n = std::max<int64_t>(1, count);
+  return {{"avg_err_px", sum_px / n},
+          {"lt_0.5", 100.0 * lt_05 / n},
+          {"lt_1", 100.0 * lt_1 / n},
+          {"lt_3", 100.0 * lt_3 / n},
+          {"pixels", count}};
+}
+
+nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
+  const auto captures = FindTrainingCaptures(options.data);
+  std::map<std::string, std::optional<StereoModel>> models;
+  for (const std::string& method : options.methods) {
+    const StereoMethod m = ParseStereoMethod(method);
+    if (m == StereoMethod::kDiffusion || m == StereoMethod::kNoDiff) {
+      const auto it = options.models.find(method);
+      if (it == options.models.end() || !fs::exists(it->second))
+        Fail("eval-stereo: no model for '{}' ({})", method,
+             it == options.models.end() ? std::string("none given")
+                                        : it->second);
+      models[method].emplace(StereoModel::Load(it->second));
+    }
+  }
+  std::map<std::string, std::map<std::string, FlowErrorStats>> table;
+  std::map<std::string, double> seconds;
+  std::map<std::string, int> runs;
+  for (const fs::path& dir : captures) {
+    const Capture capture = ReadCapture(dir);
+    const Rig rig = capture.UndistortedRig();
+    const int m = rig.Find(options.reference);
+    if (m < 0)
+      Fail("{}: no reference camera '{}'", dir.string(), options.reference);
+    // Coarse: the visual hull of the ring cameras (not the extra ones).
+    Rig ring;
+    std::vector<cv::Mat> masks;
+    for (size_t i = 0; i < rig.cameras.size(); ++i)
+      if (rig.cameras[i].name.rfind("extra", 0) != 0) {
+        ring.cameras.push_back(rig.cameras[i]);
+        masks.push_back(capture.LoadMask(static_cast<int>(i)));
+      }
+    VisualHullOptions hull;
+    hull.voxel_m = options.hull_voxel_m;
+    if (options.progress)
+      options.progress(fmt::format("{}: visual hull", dir.filename().string()));
+    const RayCaster caster(VisualHull(ring, masks, hull));
+    RenderOptions render;
+    render.normals = render.ids = false;
+    const cv::Mat coarse_m = caster.Render(rig.cameras[m], render).depth_m;
+    const cv::Mat image_m = capture.LoadImage(m), mask_m = capture.LoadMask(m);
+    const cv::Mat gt_m = capture.LoadGtDepth(m);
+    for (size_t n = 0; n < rig.cameras.size(); ++n) {
+      const std::string& name = rig.cameras[n].name;
+      if (name.rfind("extra", 0) != 0) continue;
+      const std::string angle = name.substr(5);
+      const PairData pair =
+          MakePairData(rig.cameras[m], rig.cameras[n], image_m,
+                       capture.LoadImage(static_cast<int>(n)), mask_m, coarse_m,
+                       gt_m, capture.LoadGtDepth(static_cast<int>(n)));
+      const PairMaps gt = ComputePairMaps(rig.cameras[m], rig.cameras[n], gt_m);
+      for (const std::string& method : options.methods) {
+        if (options.progress)
+          options.progress(fmt::format("{}: {} {}°", dir.filename().string(),
+                                       method, angle));
+        const auto start = std::chrono::steady_clock::now();
+        PairRefinement r;
+        switch (ParseStereoMethod(method)) {
+          case StereoMethod::kCoarse:
+            r = FinishRefinement(pair,
+                                 cv::Mat::zeros(pair.valid.size(), CV_32F));
+            break;
+          case StereoMethod::kClassical:
+            r = RefineClassical(pair, ClassicalOptions{});
+            break;
+          default:
+            r = RefineWithModel(*models[method], pair, options.inference);
+        }
+        seconds[method] += std::chrono::duration<double>(
+                               std::chrono::steady_clock::now() - start)
+                               .count();
+        ++runs[method];
+        FlowErrorStats& stats = table[method][angle];
+        for (int y = 0; y < pair.valid.rows; ++y)
+          for (int x = 0; x < pair.valid.cols; ++x) {
+            if (!pair.gt_weight.at<uint8_t>(y, x)) continue;
+            const cv::Vec2f d =
+                r.flow.at<cv::Vec2f>(y, x) - gt.flow.at<cv::Vec2f>(y, x);
+            stats.Add(std::hypot(d[0], d[1]));
+          }
+      }
+    }
+  }
+  nlohmann::json result;
+  for (const auto& [method, by_angle] : table)
+    for (const auto& [angle, stats] : by_angle)
+      result["rows"][method][angle] = stats.ToJson();
+  for (const auto& [method, s] : seconds)
+    result["seconds_per_pair"][method] = s / runs[method];
+  result["captures"] = captures.size();
+  result["steps"] = options.inference.steps;
+  return result;
+}
+
+std::string FormatStereoTable(const nlohmann::json& result) {
+  std::vector<std::string> angles;
+  for (const auto& [method, by_angle] : result["rows"].items())
+    for (const auto& [angle, stats] : by_angle.items())
+      if (std::find(angles.begin(), angles.end(), angle) == angles.end())
+        angles.push_back(angle);
+  std::sort(angles.begin(), angles.end(),
+            [](const std::string& a, const std::string& b) {
+              return std::stod(a) < std::stod(b);
+            });
+  std::string out = fmt::format("{:<10}", "method");
+  for (const char* col : {"AvgErr px", "<0.5px %", "<1px %", "<3px %"}) {
+    for (const auto& a : angles)
+      out += fmt::format(" {:>8}", fmt::format("{}°", a));
+    out += " |";
+    (void)col;
+  }
+  out += "\n" + fmt::format("{:<10}", "");
+  for (const char* col : {"AvgErr px", "<0.5px %", "<1px %", "<3px %"})
+    out +=
+        fmt::format(" {:^{}}|", col, 9 * static_cast<int>(angles.size()) - 1);
+  out += "\n";
+  for (const auto& [method, by_angle] : result["rows"].items()) {
+    out += fmt::format("{:<10}", method);
+    for (const char* key : {"avg_err_px", "lt_0.5", "lt_1", "lt_3"}) {
+      for (const auto& a : angles)
+        out += by_angle.contains(a)
+                   ? fmt::format(" {:>8.3f}", by_angle[a][key].get<double>())
+                   : fmt::format(" {:>8}", "-");
+      out += " |";
+    }
+    out += "\n";
+  }
+  return out;
+}
+
+}  // namespace diffustereo

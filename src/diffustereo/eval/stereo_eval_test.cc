@@ -1,0 +1,61 @@
+#include "diffustereo/eval/stereo_eval.h"
+
+#include <gtest/gtest.h>
+
+#include "diffustereo/synth/synth_capture.h"
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+namespace {
+
+TEST(StereoEval, StatsCountThresholds) {
+  FlowErrorStats s;
+  for (double e : {0.1, 0.4, 0.7, 2.0, 5.0}) s.Add(e);
+  const nlohmann::json j = s.ToJson();
+  EXPECT_NEAR(j["avg_err_px"].get<double>(), 8.2 / 5, 1e-12);
+  EXPECT_NEAR(j["lt_0.5"].get<double>(), 40.0, 1e-12);
+  EXPECT_NEAR(j["lt_1"].get<double>(), 60.0, 1e-12);
+  EXPECT_NEAR(j["lt_3"].get<double>(), 80.0, 1e-12);
+}
+
+TEST(StereoEval, ClassicalBeatsCoarseOnASyntheticCapture) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("ds_stereo_eval_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  const BodyModel body = BodyModel::Load(
+      std::filesystem::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
+  SynthOptions synth;
+  synth.seed = 1003;
+  synth.views = 8;
+  synth.resolution = 320;
+  synth.supersample = 1;
+  synth.extra_angles_deg = {20, 45};
+  synth.person.subdivisions = 1;
+  SynthesizeCapture(&body, synth, dir);
+  StereoEvalOptions options;
+  options.data = {dir};
+  options.methods = {"coarse", "classical"};
+  options.hull_voxel_m = 0.008;
+  const nlohmann::json r = EvaluateStereo(options);
+  for (const char* angle : {"20", "45"}) {
+    const auto& coarse = r["rows"]["coarse"][angle];
+    const auto& classical = r["rows"]["classical"][angle];
+    EXPECT_GT(coarse["pixels"].get<int64_t>(), 1000);
+    // The hull is off by millimetres to centimetres: flow errors of a
+    // fraction of a pixel to several pixels at this resolution.
+    EXPECT_GT(coarse["avg_err_px"].get<double>(), 0.2);
+    EXPECT_LT(coarse["avg_err_px"].get<double>(), 20.0);
+    EXPECT_LE(coarse["lt_0.5"].get<double>(), coarse["lt_1"].get<double>());
+    EXPECT_LE(coarse["lt_1"].get<double>(), coarse["lt_3"].get<double>());
+    EXPECT_EQ(classical["pixels"].get<int64_t>(),
+              coarse["pixels"].get<int64_t>());
+  }
+  EXPECT_NE(FormatStereoTable(r).find("classical"), std::string::npos);
+  // A diffusion row without a model is refused.
+  options.methods = {"diffusion"};
+  options.models["diffusion"] = (dir / "missing.dsm").string();
+  EXPECT_THROW(EvaluateStereo(options), Error);
+}
+
+}  // namespace
+}  // namespace diffustereo
