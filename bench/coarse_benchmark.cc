@@ -3,6 +3,7 @@
 
 #include <filesystem>
 
+#include "bench_capture.h"
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/coarse/visual_hull.h"
 #include "diffustereo/geometry/pair_geometry.h"
@@ -13,19 +14,6 @@
 namespace diffustereo {
 namespace {
 
-const Capture& BenchCapture() {
-  static const Capture capture = [] {
-    const auto dir = std::filesystem::temp_directory_path() / "ds_bench_coarse";
-    if (!std::filesystem::exists(dir / "cameras.json")) {
-      const BodyModel body = BodyModel::Load(DataDir() / "makehuman");
-      SynthOptions options;
-      options.seed = 1000;
-      SynthesizeCapture(&body, options, dir);
-    }
-    return ReadCapture(dir);
-  }();
-  return capture;
-}
 
 void BM_VisualHull4mm(benchmark::State& state) {
   const Capture& capture = BenchCapture();

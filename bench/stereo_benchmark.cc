@@ -11,6 +11,7 @@
 #include <iostream>
 #include <opencv2/imgproc.hpp>
 
+#include "bench_capture.h"
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/stereo/stereo.h"
@@ -20,19 +21,6 @@
 namespace diffustereo {
 namespace {
 
-const Capture& BenchCapture() {
-  static const Capture capture = [] {
-    const auto dir = std::filesystem::temp_directory_path() / "ds_bench_coarse";
-    if (!std::filesystem::exists(dir / "cameras.json")) {
-      const BodyModel body = BodyModel::Load(DataDir() / "makehuman");
-      SynthOptions options;
-      options.seed = 1000;
-      SynthesizeCapture(&body, options, dir);
-    }
-    return ReadCapture(dir);
-  }();
-  return capture;
-}
 
 // The pairs of view 0 with both ring neighbours, coarse depth from the hull,
 // everything upscaled `scale` times.
