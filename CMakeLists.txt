@@ -33,6 +33,7 @@ find_package(fmt REQUIRED)
 find_package(assimp REQUIRED)
 find_package(OpenMP REQUIRED)
 find_package(TIFF REQUIRED)
+find_package(Open3D REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark QUIET)
 

@@ -15,5 +15,6 @@ void RegisterCoarseCommands(CLI::App& app);
 void RegisterStereoCommand(CLI::App& app);
 void RegisterEvalStereoCommand(CLI::App& app);
 void RegisterTrainCommand(CLI::App& app);
+void RegisterFuseCommand(CLI::App& app);
 
 }  // namespace diffustereo

@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   RegisterStereoCommand(app);
   RegisterEvalStereoCommand(app);
   RegisterTrainCommand(app);
+  RegisterFuseCommand(app);
   RegisterDemoCommand(app);
   app.parse_complete_callback([&] {
     if (quiet) SetLogLevel(LogLevel::kWarning);

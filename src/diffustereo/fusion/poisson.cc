@@ -1,0 +1,40 @@
+// The only file that includes Open3D (its headers are heavy).
+#include <open3d/geometry/PointCloud.h>
+#include <open3d/geometry/TriangleMesh.h>
+
+#include "diffustereo/fusion/fusion.h"
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+
+TriangleMesh PoissonSurface(const OrientedPoints& in, int depth, double scale) {
+  if (in.Size() < 100) Fail("fusion: only {} points to mesh", in.Size());
+  open3d::geometry::PointCloud cloud;
+  cloud.points_.resize(in.Size());
+  cloud.normals_.resize(in.Size());
+  const bool colors = in.colors.rows() == in.points.rows();
+  if (colors) cloud.colors_.resize(in.Size());
+  for (int i = 0; i < in.Size(); ++i) {
+    cloud.points_[i] = in.points.row(i).transpose();
+    cloud.normals_[i] = in.normals.row(i).transpose();
+    if (colors) cloud.colors_[i] = in.colors.row(i).transpose();
+  }
+  auto [mesh, densities] = open3d::geometry::TriangleMesh::CreateFromPointCloudPoisson(
+      cloud, static_cast<size_t>(depth), 0.0f, static_cast<float>(scale), false);
+  if (!mesh || mesh->triangles_.empty()) Fail("fusion: Poisson produced no surface");
+  TriangleMesh out;
+  out.vertices.resize(static_cast<int>(mesh->vertices_.size()), 3);
+  for (size_t v = 0; v < mesh->vertices_.size(); ++v)
+    out.vertices.row(v) = mesh->vertices_[v].transpose();
+  out.faces.resize(static_cast<int>(mesh->triangles_.size()), 3);
+  for (size_t f = 0; f < mesh->triangles_.size(); ++f)
+    out.faces.row(f) = mesh->triangles_[f].transpose();
+  if (mesh->vertex_colors_.size() == mesh->vertices_.size()) {
+    out.vertex_colors.resize(out.NumVertices(), 3);
+    for (size_t v = 0; v < mesh->vertex_colors_.size(); ++v)
+      out.vertex_colors.row(v) = mesh->vertex_colors_[v].cwiseMax(0.0).cwiseMin(1.0).transpose();
+  }
+  return out;
+}
+
+}  // namespace diffustereo
