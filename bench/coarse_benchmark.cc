@@ -14,7 +14,6 @@
 namespace diffustereo {
 namespace {
 
-
 void BM_VisualHull4mm(benchmark::State& state) {
   const Capture& capture = BenchCapture();
   std::vector<cv::Mat> masks;

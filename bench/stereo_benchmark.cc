@@ -21,7 +21,6 @@
 namespace diffustereo {
 namespace {
 
-
 // The pairs of view 0 with both ring neighbours, coarse depth from the hull,
 // everything upscaled `scale` times.
 std::vector<PairData> ViewPairs(int scale) {

@@ -22,18 +22,22 @@ void RegisterFuseCommand(CLI::App& app) {
     FuseOptions fuse;
   };
   auto o = std::make_shared<Options>();
-  CLI::App* cmd = app.add_subcommand(
-      "fuse", "Fuse the views' depth maps and the coarse mesh into one watertight mesh");
+  CLI::App* cmd = app.add_subcommand("fuse",
+                                     "Fuse the views' depth maps and the "
+                                     "coarse mesh into one watertight mesh");
   cmd->add_option("capture", o->capture, "Capture directory")->required();
-  cmd->add_option("workdir", o->workdir, "Work directory (coarse + stereo)")->required();
+  cmd->add_option("workdir", o->workdir, "Work directory (coarse + stereo)")
+      ->required();
   cmd->add_option("-o,--output", o->out, "Mesh to write (.ply)")->required();
   cmd->add_option("--depth", o->source,
                   "Depth maps: a stereo method's output (diffusion, nodiff, "
                   "classical, coarse) or 'gt' (the capture's ground truth)")
       ->capture_default_str();
-  cmd->add_option("--poisson-depth", o->fuse.poisson_depth, "Poisson octree depth")
+  cmd->add_option("--poisson-depth", o->fuse.poisson_depth,
+                  "Poisson octree depth")
       ->capture_default_str();
-  cmd->add_option("--erode", o->fuse.points.erode_px, "Depth border erosion (pixels)")
+  cmd->add_option("--erode", o->fuse.points.erode_px,
+                  "Depth border erosion (pixels)")
       ->capture_default_str();
   cmd->callback([o] {
     const auto start = std::chrono::steady_clock::now();
@@ -45,7 +49,8 @@ void RegisterFuseCommand(CLI::App& app) {
       const std::string& name = rig.cameras[i].name;
       cv::Mat depth, confidence;
       if (o->source == "gt") {
-        if (!capture.FindGtDepth(name).empty()) depth = capture.LoadGtDepth(static_cast<int>(i));
+        if (!capture.FindGtDepth(name).empty())
+          depth = capture.LoadGtDepth(static_cast<int>(i));
       } else {
         const auto dir = StereoDir(o->workdir, ParseStereoMethod(o->source));
         if (std::filesystem::exists(dir / "depth" / (name + ".tiff"))) {
@@ -55,7 +60,8 @@ void RegisterFuseCommand(CLI::App& app) {
         }
       }
       if (depth.empty()) {
-        LogWarning("view '{}': no {} depth map, fusing the others", name, o->source);
+        LogWarning("view '{}': no {} depth map, fusing the others", name,
+                   o->source);
         ++missing;
       }
       depths.push_back(depth);
@@ -65,17 +71,21 @@ void RegisterFuseCommand(CLI::App& app) {
     if (missing == static_cast<int>(rig.cameras.size()))
       Fail("{}: no {} depth maps for any view", o->workdir, o->source);
     const auto coarse_path = std::filesystem::path(o->workdir) / "coarse.ply";
-    const TriangleMesh coarse =
-        std::filesystem::exists(coarse_path) ? ReadMesh(coarse_path) : TriangleMesh{};
+    const TriangleMesh coarse = std::filesystem::exists(coarse_path)
+                                    ? ReadMesh(coarse_path)
+                                    : TriangleMesh{};
     if (coarse.NumFaces() == 0)
-      LogWarning("{}: no coarse mesh; unseen surfaces are left to Poisson", coarse_path.string());
-    const TriangleMesh mesh = FuseViews(rig.cameras, depths, confidences, images, coarse, o->fuse,
-                                        [](const std::string& s) { LogInfo("  {}", s); });
+      LogWarning("{}: no coarse mesh; unseen surfaces are left to Poisson",
+                 coarse_path.string());
+    const TriangleMesh mesh =
+        FuseViews(rig.cameras, depths, confidences, images, coarse, o->fuse,
+                  [](const std::string& s) { LogInfo("  {}", s); });
     WriteMesh(o->out, mesh);
     std::cout << fmt::format(
-        "{}: {} vertices, {} faces from {} depth maps ({:.1f} s)\n", o->out, mesh.NumVertices(),
-        mesh.NumFaces(), rig.cameras.size() - missing,
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+        "{}: {} vertices, {} faces from {} depth maps ({:.1f} s)\n", o->out,
+        mesh.NumVertices(), mesh.NumFaces(), rig.cameras.size() - missing,
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count());
   });
 }
 

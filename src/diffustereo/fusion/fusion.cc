@@ -1,9 +1,9 @@
 #include "diffustereo/fusion/fusion.h"
 
 #include <Eigen/Geometry>
+#include <opencv2/imgproc.hpp>
 #include <optional>
 #include <unordered_map>
-#include <opencv2/imgproc.hpp>
 
 #include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/util/error.h"
@@ -13,7 +13,8 @@ namespace diffustereo {
 
 void OrientedPoints::Append(const OrientedPoints& o) {
   const int n = Size(), m = o.Size();
-  const bool both_colored = (n == 0 || colors.rows() == n) && o.colors.rows() == m;
+  const bool both_colored =
+      (n == 0 || colors.rows() == n) && o.colors.rows() == m;
   points.conservativeResize(n + m, 3);
   normals.conservativeResize(n + m, 3);
   points.bottomRows(m) = o.points;
@@ -28,7 +29,8 @@ void OrientedPoints::Append(const OrientedPoints& o) {
 }
 
 void DepthPointsOptions::Check() const {
-  if (erode_px < 0 || erode_px > 50) Fail("fusion: erode must be within 0..50 px");
+  if (erode_px < 0 || erode_px > 50)
+    Fail("fusion: erode must be within 0..50 px");
   if (!(min_confidence >= 0 && min_confidence <= 1))
     Fail("fusion: min confidence must be within [0, 1]");
 }
@@ -37,7 +39,8 @@ void FuseOptions::Check() const {
   points.Check();
   if (poisson_depth < 5 || poisson_depth > 12)
     Fail("fusion: Poisson depth must be within 5..12, got {}", poisson_depth);
-  if (!(completion_radius_m > 0)) Fail("fusion: completion radius must be positive");
+  if (!(completion_radius_m > 0))
+    Fail("fusion: completion radius must be positive");
 }
 
 OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
@@ -50,7 +53,8 @@ OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
   if (options.erode_px > 0)
     cv::erode(valid, valid,
               cv::getStructuringElement(cv::MORPH_ELLIPSE,
-                                        cv::Size(2 * options.erode_px + 1, 2 * options.erode_px + 1)));
+                                        cv::Size(2 * options.erode_px + 1,
+                                                 2 * options.erode_px + 1)));
   std::vector<cv::Point> pixels;
   cv::findNonZero(valid, pixels);
   OrientedPoints out;
@@ -61,7 +65,8 @@ OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
   std::vector<uint8_t> keep(pixels.size(), 0);
   const Eigen::Vector3d center = camera.Center();
   auto at = [&](int x, int y) -> std::optional<Eigen::Vector3d> {
-    if (x < 0 || y < 0 || x >= depth.cols || y >= depth.rows) return std::nullopt;
+    if (x < 0 || y < 0 || x >= depth.cols || y >= depth.rows)
+      return std::nullopt;
     const float z = depth.at<float>(y, x);
     if (!(z > 0)) return std::nullopt;
     return camera.Unproject({x, y}, z);
@@ -74,7 +79,8 @@ OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
     auto diff = [&](int dx, int dy) -> std::optional<Eigen::Vector3d> {
       const auto a = at(px.x + dx, px.y + dy), b = at(px.x - dx, px.y - dy);
       const double jump = options.max_depth_jump_m;
-      const bool ga = a && (*a - p).norm() < jump, gb = b && (*b - p).norm() < jump;
+      const bool ga = a && (*a - p).norm() < jump,
+                 gb = b && (*b - p).norm() < jump;
       if (ga && gb) return *a - *b;
       if (ga) return *a - p;
       if (gb) return p - *b;
@@ -112,12 +118,11 @@ OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
   return out;
 }
 
-TriangleMesh FuseViews(const std::vector<Camera>& cameras,
-                       const std::vector<cv::Mat>& depths,
-                       const std::vector<cv::Mat>& confidences,
-                       const std::vector<cv::Mat>& images,
-                       const TriangleMesh& coarse, const FuseOptions& options,
-                       const std::function<void(const std::string&)>& progress) {
+TriangleMesh FuseViews(
+    const std::vector<Camera>& cameras, const std::vector<cv::Mat>& depths,
+    const std::vector<cv::Mat>& confidences, const std::vector<cv::Mat>& images,
+    const TriangleMesh& coarse, const FuseOptions& options,
+    const std::function<void(const std::string&)>& progress) {
   options.Check();
   DS_CHECK(cameras.size() == depths.size());
   auto say = [&](const std::string& s) {
@@ -128,7 +133,8 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
     if (depths[i].empty()) continue;
     const cv::Mat conf = i < confidences.size() ? confidences[i] : cv::Mat();
     const cv::Mat image = i < images.size() ? images[i] : cv::Mat();
-    all.Append(DepthToPoints(cameras[i], depths[i], conf, image, options.points));
+    all.Append(
+        DepthToPoints(cameras[i], depths[i], conf, image, options.points));
   }
   if (all.Size() == 0) Fail("fusion: no depth points (all depth maps empty)");
   say(fmt::format("{} points from {} views", all.Size(), cameras.size()));
@@ -149,7 +155,8 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
       const int64_t z = static_cast<int64_t>(std::floor(p.z() / r)) + (1 << 20);
       return (x << 42) | (y << 21) | z;
     };
-    for (int i = 0; i < all.Size(); ++i) occupied[key(all.points.row(i).transpose())] = 1;
+    for (int i = 0; i < all.Size(); ++i)
+      occupied[key(all.points.row(i).transpose())] = 1;
     OrientedPoints fill;
     std::vector<Eigen::Vector3d> pts;
     for (int s = 0; s < samples.rows(); ++s) {
@@ -175,10 +182,12 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
       for (int dz = -1; dz <= 1; ++dz)
         for (int dy = -1; dy <= 1; ++dy)
           for (int dx = -1; dx <= 1; ++dx) {
-            const auto it = vertex_cells.find(key(p + r * Eigen::Vector3d(dx, dy, dz)));
+            const auto it =
+                vertex_cells.find(key(p + r * Eigen::Vector3d(dx, dy, dz)));
             if (it == vertex_cells.end()) continue;
             for (int v : it->second) {
-              const double d = (coarse_copy.vertices.row(v).transpose() - p).squaredNorm();
+              const double d =
+                  (coarse_copy.vertices.row(v).transpose() - p).squaredNorm();
               if (d < best_d) {
                 best_d = d;
                 best = v;

@@ -25,9 +25,9 @@ struct OrientedPoints {
 };
 
 struct DepthPointsOptions {
-  int erode_px = 2;               // depth borders removed (unreliable)
-  double min_confidence = 0.2;    // drop less confident pixels
-  double max_depth_jump_m = 0.02; // neighbours further apart: no normal
+  int erode_px = 2;                // depth borders removed (unreliable)
+  double min_confidence = 0.2;     // drop less confident pixels
+  double max_depth_jump_m = 0.02;  // neighbours further apart: no normal
   void Check() const;
 };
 
@@ -42,20 +42,20 @@ struct FuseOptions {
   // surfaces no camera sees.
   double completion_radius_m = 0.01;
   int coarse_samples = 400000;
-  int poisson_depth = 10;          // octree depth (2^10 cells over the bbox)
+  int poisson_depth = 10;  // octree depth (2^10 cells over the bbox)
   double poisson_scale = 1.1;
   void Check() const;
 };
 
 // Views' depth maps (+ confidence, images) and the coarse mesh -> mesh.
-TriangleMesh FuseViews(const std::vector<Camera>& cameras,
-                       const std::vector<cv::Mat>& depths,
-                       const std::vector<cv::Mat>& confidences,
-                       const std::vector<cv::Mat>& images,
-                       const TriangleMesh& coarse, const FuseOptions& options,
-                       const std::function<void(const std::string&)>& progress = {});
+TriangleMesh FuseViews(
+    const std::vector<Camera>& cameras, const std::vector<cv::Mat>& depths,
+    const std::vector<cv::Mat>& confidences, const std::vector<cv::Mat>& images,
+    const TriangleMesh& coarse, const FuseOptions& options,
+    const std::function<void(const std::string&)>& progress = {});
 
 // Screened Poisson (Open3D) of oriented points; colours are interpolated.
-TriangleMesh PoissonSurface(const OrientedPoints& points, int depth, double scale);
+TriangleMesh PoissonSurface(const OrientedPoints& points, int depth,
+                            double scale);
 
 }  // namespace diffustereo

@@ -2,7 +2,6 @@
 
 #include <gtest/gtest.h>
 
-
 #include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/ray_caster.h"
@@ -16,7 +15,8 @@ struct SphereViews {
   std::vector<cv::Mat> depths;
 };
 
-SphereViews Render(const Eigen::Vector3d& center, double radius, int resolution) {
+SphereViews Render(const Eigen::Vector3d& center, double radius,
+                   int resolution) {
   RayCaster caster;
   caster.AddSphere(center, radius);
   caster.Commit();
@@ -31,7 +31,8 @@ SphereViews Render(const Eigen::Vector3d& center, double radius, int resolution)
   v.cameras = MakeRingRig(ring).cameras;
   RenderOptions render;
   render.normals = render.ids = false;
-  for (const Camera& c : v.cameras) v.depths.push_back(caster.Render(c, render).depth_m);
+  for (const Camera& c : v.cameras)
+    v.depths.push_back(caster.Render(c, render).depth_m);
   return v;
 }
 
@@ -47,7 +48,8 @@ TEST(Fusion, ExactSphereDepthsGiveSubMillimetreMesh) {
       FuseViews(views.cameras, views.depths, {}, {}, coarse, options);
   MeshEvalOptions eval;
   eval.samples = 50000;
-  const MeshMetrics m = EvaluateMesh(fused, MakeIcosphere(6, 0.3, center), eval);
+  const MeshMetrics m =
+      EvaluateMesh(fused, MakeIcosphere(6, 0.3, center), eval);
   EXPECT_LT(m.chamfer_mm, 0.5) << "P2S " << m.p2s_mm << " S2P " << m.s2p_mm;
 }
 
@@ -55,10 +57,12 @@ TEST(Fusion, DepthPointsHaveOutwardNormals) {
   const Eigen::Vector3d center(0, 1, 0);
   const SphereViews views = Render(center, 0.3, 128);
   const OrientedPoints p =
-      DepthToPoints(views.cameras[0], views.depths[0], cv::Mat(), cv::Mat(), DepthPointsOptions{});
+      DepthToPoints(views.cameras[0], views.depths[0], cv::Mat(), cv::Mat(),
+                    DepthPointsOptions{});
   ASSERT_GT(p.Size(), 1000);
   for (int i = 0; i < p.Size(); i += 13) {
-    const Eigen::Vector3d out = (p.points.row(i).transpose() - center).normalized();
+    const Eigen::Vector3d out =
+        (p.points.row(i).transpose() - center).normalized();
     EXPECT_GT(p.normals.row(i).dot(out), 0.95);
     EXPECT_NEAR((p.points.row(i).transpose() - center).norm(), 0.3, 1e-5);
   }
@@ -67,8 +71,11 @@ TEST(Fusion, DepthPointsHaveOutwardNormals) {
 TEST(Fusion, EmptyDepthsAreRefused) {
   const SphereViews views = Render({0, 1, 0}, 0.3, 64);
   std::vector<cv::Mat> empty;
-  for (const cv::Mat& d : views.depths) empty.push_back(cv::Mat::zeros(d.size(), CV_32F));
-  EXPECT_THROW(FuseViews(views.cameras, empty, {}, {}, TriangleMesh{}, FuseOptions{}), Error);
+  for (const cv::Mat& d : views.depths)
+    empty.push_back(cv::Mat::zeros(d.size(), CV_32F));
+  EXPECT_THROW(
+      FuseViews(views.cameras, empty, {}, {}, TriangleMesh{}, FuseOptions{}),
+      Error);
 }
 
 }  // namespace

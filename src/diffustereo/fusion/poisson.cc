@@ -19,9 +19,12 @@ TriangleMesh PoissonSurface(const OrientedPoints& in, int depth, double scale) {
     cloud.normals_[i] = in.normals.row(i).transpose();
     if (colors) cloud.colors_[i] = in.colors.row(i).transpose();
   }
-  auto [mesh, densities] = open3d::geometry::TriangleMesh::CreateFromPointCloudPoisson(
-      cloud, static_cast<size_t>(depth), 0.0f, static_cast<float>(scale), false);
-  if (!mesh || mesh->triangles_.empty()) Fail("fusion: Poisson produced no surface");
+  auto [mesh, densities] =
+      open3d::geometry::TriangleMesh::CreateFromPointCloudPoisson(
+          cloud, static_cast<size_t>(depth), 0.0f, static_cast<float>(scale),
+          false);
+  if (!mesh || mesh->triangles_.empty())
+    Fail("fusion: Poisson produced no surface");
   TriangleMesh out;
   out.vertices.resize(static_cast<int>(mesh->vertices_.size()), 3);
   for (size_t v = 0; v < mesh->vertices_.size(); ++v)
@@ -32,7 +35,8 @@ TriangleMesh PoissonSurface(const OrientedPoints& in, int depth, double scale) {
   if (mesh->vertex_colors_.size() == mesh->vertices_.size()) {
     out.vertex_colors.resize(out.NumVertices(), 3);
     for (size_t v = 0; v < mesh->vertex_colors_.size(); ++v)
-      out.vertex_colors.row(v) = mesh->vertex_colors_[v].cwiseMax(0.0).cwiseMin(1.0).transpose();
+      out.vertex_colors.row(v) =
+          mesh->vertex_colors_[v].cwiseMax(0.0).cwiseMin(1.0).transpose();
   }
   return out;
 }

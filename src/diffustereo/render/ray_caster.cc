@@ -3,6 +3,7 @@
 #include <embree3/rtcore.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <mutex>
@@ -108,10 +109,10 @@ void SphereOccluded(const RTCOccludedFunctionNArguments* args) {
 }
 
 // Closest point to p on triangle abc (region test on barycentrics).
-Eigen::Vector3d ClosestOnTriangle(const Eigen::Vector3d& p,
-                                  const Eigen::Vector3d& a,
-                                  const Eigen::Vector3d& b,
-                                  const Eigen::Vector3d& c) {
+Eigen::Vector3d ClosestOnTriangleRegions(const Eigen::Vector3d& p,
+                                         const Eigen::Vector3d& a,
+                                         const Eigen::Vector3d& b,
+                                         const Eigen::Vector3d& c) {
   const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
   if (d1 <= 0 && d2 <= 0) return a;
@@ -130,6 +131,34 @@ Eigen::Vector3d ClosestOnTriangle(const Eigen::Vector3d& p,
     return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
   const double denom = 1.0 / (va + vb + vc);
   return a + ab * (vb * denom) + ac * (vc * denom);
+}
+
+// The nearest point on the three edges: exact for degenerate triangles.
+Eigen::Vector3d ClosestOnEdges(const Eigen::Vector3d& p,
+                               const Eigen::Vector3d& a,
+                               const Eigen::Vector3d& b,
+                               const Eigen::Vector3d& c) {
+  auto on_segment = [&](const Eigen::Vector3d& s, const Eigen::Vector3d& e) {
+    const Eigen::Vector3d d = e - s;
+    const double len2 = d.squaredNorm();
+    const double t =
+        len2 > 0 ? std::clamp((p - s).dot(d) / len2, 0.0, 1.0) : 0.0;
+    return Eigen::Vector3d(s + t * d);
+  };
+  Eigen::Vector3d best = on_segment(a, b);
+  for (const Eigen::Vector3d& q : {on_segment(b, c), on_segment(c, a)})
+    if ((q - p).squaredNorm() < (best - p).squaredNorm()) best = q;
+  return best;
+}
+
+// Zero-area triangles (coincident or collinear vertices, as Poisson meshes
+// have) make the region test divide 0 by 0; fall back to the edges.
+Eigen::Vector3d ClosestOnTriangle(const Eigen::Vector3d& p,
+                                  const Eigen::Vector3d& a,
+                                  const Eigen::Vector3d& b,
+                                  const Eigen::Vector3d& c) {
+  const Eigen::Vector3d q = ClosestOnTriangleRegions(p, a, b, c);
+  return q.allFinite() ? q : ClosestOnEdges(p, a, b, c);
 }
 
 }  // namespace

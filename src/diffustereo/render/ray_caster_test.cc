@@ -160,6 +160,34 @@ TEST(RayCaster, ClosestPointDistances) {
   EXPECT_LT((closest.point_in_world - Eigen::Vector3d(0, 1, 0)).norm(), 1e-12);
 }
 
+TEST(RayCaster, ClosestPointOnDegenerateTriangleIsFinite) {
+  TriangleMesh mesh = MakeRectangle({0, 0, 0}, {1, 0, 0}, {0, 1, 0}, 1, 1);
+  // Add a zero-area triangle (collinear vertices) far from the square.
+  mesh.vertices.conservativeResize(10, 3);
+  mesh.vertices.row(4) << 5, 0, 0;
+  mesh.vertices.row(5) << 6, 0, 0;
+  mesh.vertices.row(6) << 7, 0, 0;
+  // And one with two coincident vertices (0/0 in the region test).
+  mesh.vertices.row(7) << 0, 5, 0;
+  mesh.vertices.row(8) << 0, 5, 0;
+  mesh.vertices.row(9) << 0, 6, 0;
+  mesh.faces.conservativeResize(4, 3);
+  mesh.faces.row(2) << 4, 5, 6;
+  mesh.faces.row(3) << 7, 8, 9;
+  mesh.face_uvs.resize(0, 3);
+  const RayCaster caster(mesh);
+  const auto c = caster.Closest({6, 0.5, 0});
+  EXPECT_NEAR(c.distance_m, 0.5, 1e-12);
+  for (const Eigen::Vector3d& p :
+       {Eigen::Vector3d(0.3, 5.5, 0.2), Eigen::Vector3d(0, 4.8, 0.1),
+        Eigen::Vector3d(-0.2, 6.5, 0)}) {
+    const double d = caster.Closest(p).distance_m;
+    EXPECT_TRUE(std::isfinite(d));
+    const double y = std::clamp(p.y(), 5.0, 6.0);
+    EXPECT_NEAR(d, std::hypot(std::hypot(p.x(), p.z()), p.y() - y), 1e-12);
+  }
+}
+
 TEST(RayCaster, DistortedCameraAgreesWithUndistortedGeometry) {
   Camera camera = TestRig(256).cameras[0];
   camera.dist << -0.15, 0.02, 0.0, 0.0, 0.0;
