@@ -183,13 +183,19 @@ TEST(SynthCapture, PointSeenInTwoViewsBackProjectsToTheSamePlace) {
   EXPECT_GT(static_cast<double>(agree) / seen, 0.995);
 }
 
-TEST(SynthCapture, SameSeedGivesIdenticalFiles) {
+// Two views at 96^2 of person 4: the cheapest full capture.
+SynthOptions TinySynth() {
   SynthOptions options;
   options.seed = 4;
   options.views = 2;
   options.resolution = 96;
   options.supersample = 1;
   options.person = FastPerson();
+  return options;
+}
+
+TEST(SynthCapture, SameSeedGivesIdenticalFiles) {
+  SynthOptions options = TinySynth();
   const fs::path a = TempDir("same_a"), b = TempDir("same_b");
   SynthesizeCapture(&Body(), options, a);
   SynthesizeCapture(&Body(), options, b);
@@ -204,12 +210,7 @@ TEST(SynthCapture, SameSeedGivesIdenticalFiles) {
 }
 
 TEST(SynthCapture, CalibNoiseMovesCamerasButNotImages) {
-  SynthOptions options;
-  options.seed = 4;
-  options.views = 2;
-  options.resolution = 96;
-  options.supersample = 1;
-  options.person = FastPerson();
+  SynthOptions options = TinySynth();
   options.calib_noise_mm = 2;
   options.calib_noise_deg = 0.1;
   const fs::path dir = TempDir("calib");
