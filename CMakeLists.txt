@@ -52,7 +52,7 @@ function(ds_add_test name)
   target_compile_definitions(${name} PRIVATE
     DIFFUSTEREO_TEST_DATA_DIR="${DIFFUSTEREO_DATA_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+    PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE")
 endfunction()
 
 add_subdirectory(src/diffustereo)

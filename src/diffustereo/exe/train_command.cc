@@ -38,6 +38,9 @@ void RegisterTrainCommand(CLI::App& app) {
   cmd->add_option("--method", o->training.method, "diffusion | nodiff")
       ->capture_default_str();
   cmd->add_option("--seed", o->training.seed, "Seed")->capture_default_str();
+  cmd->add_option("--refresh-every", o->training.refresh_every,
+                  "Steps between replacing one pooled pair by a new one")
+      ->capture_default_str();
   cmd->add_option("--pool", o->training.pool, "Pairs held in memory")
       ->capture_default_str();
   cmd->add_option("--patch", o->training.train.patch, "Patch side")

@@ -1,9 +1,12 @@
 #include "diffustereo/fusion/fusion.h"
 
 #include <Eigen/Geometry>
+#include <chrono>
+#include <numeric>
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/util/error.h"
@@ -37,6 +40,8 @@ void DepthPointsOptions::Check() const {
 
 void FuseOptions::Check() const {
   points.Check();
+  icp_options.Check();
+  if (!(trim_distance_m >= 0)) Fail("fusion: trim distance must be >= 0");
   if (poisson_depth < 5 || poisson_depth > 12)
     Fail("fusion: Poisson depth must be within 5..12, got {}", poisson_depth);
   if (!(completion_radius_m > 0))
@@ -45,7 +50,8 @@ void FuseOptions::Check() const {
 
 OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
                              const cv::Mat& confidence, const cv::Mat& image,
-                             const DepthPointsOptions& options) {
+                             const DepthPointsOptions& options,
+                             std::vector<cv::Point>* pixels_out) {
   options.Check();
   DS_CHECK(depth.type() == CV_32F);
   cv::Mat valid = depth > 0;
@@ -109,8 +115,11 @@ OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
     out.normals.row(k) = out.normals.row(i);
     if (!image.empty()) out.colors.row(k) = out.colors.row(i);
     out.confidence[k] = out.confidence[i];
+    pixels[k] = pixels[i];
     ++k;
   }
+  pixels.resize(k);
+  if (pixels_out) *pixels_out = std::move(pixels);
   out.points.conservativeResize(k, 3);
   out.normals.conservativeResize(k, 3);
   if (!image.empty()) out.colors.conservativeResize(k, 3);
@@ -118,26 +127,125 @@ OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
   return out;
 }
 
-TriangleMesh FuseViews(
-    const std::vector<Camera>& cameras, const std::vector<cv::Mat>& depths,
-    const std::vector<cv::Mat>& confidences, const std::vector<cv::Mat>& images,
-    const TriangleMesh& coarse, const FuseOptions& options,
-    const std::function<void(const std::string&)>& progress) {
+namespace {
+
+// Points hashed on a grid of cell size `cell`: "is any point within about
+// a cell" in O(1).
+class VoxelHash {
+ public:
+  explicit VoxelHash(double cell) : cell_(cell) {}
+  int64_t Key(const Eigen::Vector3d& p) const {
+    auto c = [&](double v) {
+      return static_cast<int64_t>(std::floor(v / cell_)) + (1 << 20);
+    };
+    return (c(p.x()) << 42) | (c(p.y()) << 21) | c(p.z());
+  }
+  void Insert(const Eigen::Vector3d& p) { cells_.insert(Key(p)); }
+  // True if a point lies in the cell of `p` or one of its 26 neighbours.
+  bool Near(const Eigen::Vector3d& p) const {
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx)
+          if (cells_.count(Key(p + cell_ * Eigen::Vector3d(dx, dy, dz))))
+            return true;
+    return false;
+  }
+
+ private:
+  double cell_;
+  std::unordered_set<int64_t> cells_;
+};
+
+}  // namespace
+
+TriangleMesh TrimInventedComponents(const TriangleMesh& mesh,
+                                    const MatrixX3dR& points,
+                                    double distance_m) {
+  DS_CHECK(distance_m > 0);
+  VoxelHash hash(distance_m);
+  for (int i = 0; i < points.rows(); ++i) hash.Insert(points.row(i));
+  // Union-find over vertices joined by faces.
+  std::vector<int> parent(mesh.NumVertices());
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](int v) {
+    while (parent[v] != v) v = parent[v] = parent[parent[v]];
+    return v;
+  };
+  for (int f = 0; f < mesh.NumFaces(); ++f)
+    for (int k = 1; k < 3; ++k) {
+      const int a = find(mesh.faces(f, 0)), b = find(mesh.faces(f, k));
+      if (a != b) parent[a] = b;
+    }
+  std::vector<uint8_t> supported(mesh.NumVertices(), 0);
+  for (int v = 0; v < mesh.NumVertices(); ++v)
+    if (hash.Near(mesh.vertices.row(v).transpose())) supported[find(v)] = 1;
+  TriangleMesh out = mesh;
+  int kept = 0;
+  for (int f = 0; f < mesh.NumFaces(); ++f)
+    if (supported[find(mesh.faces(f, 0))])
+      out.faces.row(kept++) = mesh.faces.row(f);
+  out.faces.conservativeResize(kept, 3);
+  return RemoveUnreferencedVertices(out);
+}
+
+TriangleMesh FuseViews(const std::vector<Camera>& cameras,
+                       const std::vector<cv::Mat>& depths,
+                       const std::vector<cv::Mat>& confidences,
+                       const std::vector<cv::Mat>& images,
+                       const TriangleMesh& coarse, const FuseOptions& options,
+                       const std::function<void(const std::string&)>& progress,
+                       FuseReport* report) {
   options.Check();
   DS_CHECK(cameras.size() == depths.size());
   auto say = [&](const std::string& s) {
     if (progress) progress(s);
   };
-  OrientedPoints all;
+  FuseReport rep;
+  auto now = [] { return std::chrono::steady_clock::now(); };
+  auto seconds = [](auto a, auto b) {
+    return std::chrono::duration<double>(b - a).count();
+  };
+  auto t0 = now();
+  std::vector<OrientedPoints> view_points(cameras.size());
+  std::vector<std::vector<cv::Point>> view_pixels(cameras.size());
+  int used_views = 0;
   for (size_t i = 0; i < cameras.size(); ++i) {
     if (depths[i].empty()) continue;
     const cv::Mat conf = i < confidences.size() ? confidences[i] : cv::Mat();
     const cv::Mat image = i < images.size() ? images[i] : cv::Mat();
-    all.Append(
-        DepthToPoints(cameras[i], depths[i], conf, image, options.points));
+    view_points[i] = DepthToPoints(cameras[i], depths[i], conf, image,
+                                   options.points, &view_pixels[i]);
+    if (view_points[i].Size() > 0) ++used_views;
   }
-  if (all.Size() == 0) Fail("fusion: no depth points (all depth maps empty)");
-  say(fmt::format("{} points from {} views", all.Size(), cameras.size()));
+  rep.points_s = seconds(t0, now());
+  if (used_views == 0) Fail("fusion: no depth points (all depth maps empty)");
+  if (options.icp && used_views > 1) {
+    t0 = now();
+    std::vector<IcpView> icp_views;
+    std::vector<size_t> icp_index;
+    for (size_t i = 0; i < cameras.size(); ++i) {
+      if (view_points[i].Size() == 0) continue;
+      icp_views.push_back({&cameras[i], depths[i].size(),
+                           &view_points[i].points, &view_points[i].normals,
+                           &view_pixels[i]});
+      icp_index.push_back(i);
+    }
+    const std::vector<MatrixX3dR> displacement =
+        NonRigidIcp(icp_views, coarse, options.icp_options, &rep.icp);
+    for (size_t k = 0; k < icp_index.size(); ++k)
+      view_points[icp_index[k]].points += displacement[k];
+    rep.icp_s = seconds(t0, now());
+    say(fmt::format(
+        "non-rigid ICP: {} iterations, view-to-view RMS {:.2f} -> {:.2f} mm "
+        "({} correspondences, {:.1f} s)",
+        rep.icp.iterations, 1e3 * rep.icp.rms_before_m,
+        1e3 * rep.icp.rms_after_m, rep.icp.correspondences, rep.icp_s));
+  }
+  OrientedPoints all;
+  for (const OrientedPoints& p : view_points)
+    if (p.Size() > 0) all.Append(p);
+  rep.view_points = all.Size();
+  say(fmt::format("{} points from {} views", all.Size(), used_views));
 
   // Completion: coarse samples far from every view point.
   if (coarse.NumFaces() > 0 && options.coarse_samples > 0) {
@@ -148,25 +256,32 @@ TriangleMesh FuseViews(
     // "Near a view point" via a voxel hash of the completion radius: a
     // sample is near if a view point shares its cell or a neighbour cell.
     const double r = options.completion_radius_m;
-    std::unordered_map<int64_t, int> occupied;
-    auto key = [&](const Eigen::Vector3d& p) {
-      const int64_t x = static_cast<int64_t>(std::floor(p.x() / r)) + (1 << 20);
-      const int64_t y = static_cast<int64_t>(std::floor(p.y() / r)) + (1 << 20);
-      const int64_t z = static_cast<int64_t>(std::floor(p.z() / r)) + (1 << 20);
-      return (x << 42) | (y << 21) | z;
-    };
+    VoxelHash occupied(r);
     for (int i = 0; i < all.Size(); ++i)
-      occupied[key(all.points.row(i).transpose())] = 1;
+      occupied.Insert(all.points.row(i).transpose());
+    auto key = [&](const Eigen::Vector3d& p) { return occupied.Key(p); };
     OrientedPoints fill;
     std::vector<Eigen::Vector3d> pts;
     for (int s = 0; s < samples.rows(); ++s) {
       const Eigen::Vector3d p = samples.row(s).transpose();
-      bool near = false;
-      for (int dz = -1; dz <= 1 && !near; ++dz)
-        for (int dy = -1; dy <= 1 && !near; ++dy)
-          for (int dx = -1; dx <= 1 && !near; ++dx)
-            near = occupied.count(key(p + r * Eigen::Vector3d(dx, dy, dz))) > 0;
-      if (near) continue;
+      if (occupied.Near(p)) continue;
+      // A view that sees past the sample (its surface lies further along
+      // the ray) shows it is empty space: the visual hull's phantom volume
+      // between legs or between arm and chest, not an unseen surface.
+      bool free_space = false;
+      for (size_t v = 0; v < cameras.size() && !free_space; ++v) {
+        if (depths[v].empty()) continue;
+        Eigen::Vector2d uv;
+        if (!cameras[v].ProjectIfInFront(p, &uv)) continue;
+        const int x = static_cast<int>(std::lround(uv.x()));
+        const int y = static_cast<int>(std::lround(uv.y()));
+        if (x < 0 || y < 0 || x >= depths[v].cols || y >= depths[v].rows)
+          continue;
+        const float observed = depths[v].at<float>(y, x);
+        free_space = observed > 0 && cameras[v].CamFromWorld(p).z() <
+                                         observed - options.free_space_margin_m;
+      }
+      if (free_space) continue;
       pts.push_back(p);
     }
     // Nearest coarse vertex, searched in the same hash.
@@ -207,11 +322,26 @@ TriangleMesh FuseViews(
       const Eigen::RowVector3d mean = all.colors.colwise().mean();
       fill.colors = mean.replicate(k, 1);
     }
+    rep.completion_points = k;
     say(fmt::format("{} coarse points fill unseen surfaces", k));
     all.Append(fill);
   }
   say(fmt::format("screened Poisson, depth {}", options.poisson_depth));
-  return PoissonSurface(all, options.poisson_depth, options.poisson_scale);
+  t0 = now();
+  TriangleMesh mesh = PoissonSurface(all, options.poisson_depth,
+                                     options.poisson_scale, options.voxel_m);
+  rep.poisson_s = seconds(t0, now());
+  say(fmt::format("Poisson: {} faces ({:.1f} s)", mesh.NumFaces(),
+                  rep.poisson_s));
+  if (options.trim_distance_m > 0) {
+    const int before = mesh.NumFaces();
+    mesh = TrimInventedComponents(mesh, all.points, options.trim_distance_m);
+    if (mesh.NumFaces() < before)
+      say(fmt::format("removed {} faces of invented components",
+                      before - mesh.NumFaces()));
+  }
+  if (report) *report = rep;
+  return mesh;
 }
 
 }  // namespace diffustereo

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "diffustereo/fusion/nonrigid_icp.h"
 #include "diffustereo/geometry/camera.h"
 #include "diffustereo/geometry/mesh.h"
 
@@ -32,19 +33,39 @@ struct DepthPointsOptions {
 };
 
 // Points of one view. `image` (BGR8) and `confidence` may be empty.
+// `pixels` (optional) receives each point's pixel.
 OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth_m,
                              const cv::Mat& confidence, const cv::Mat& image,
-                             const DepthPointsOptions& options);
+                             const DepthPointsOptions& options,
+                             std::vector<cv::Point>* pixels = nullptr);
 
 struct FuseOptions {
   DepthPointsOptions points;
+  bool icp = true;  // non-rigid ICP between the views before meshing
+  NonRigidIcpOptions icp_options;
   // Coarse-mesh samples further than this from every view point fill the
   // surfaces no camera sees.
   double completion_radius_m = 0.01;
+  // ... and that no view sees past by more than this margin.
+  double free_space_margin_m = 0.01;
+  // Points are averaged on a voxel grid of this size before Poisson (speed;
+  // about a pixel's footprint). 0: no downsampling.
+  double voxel_m = 0.002;
   int coarse_samples = 400000;
   int poisson_depth = 10;  // octree depth (2^10 cells over the bbox)
   double poisson_scale = 1.1;
+  // Poisson vertices further than this from every input point (surface
+  // the octree invented, e.g. between legs) are removed with their faces
+  // when they form components of their own; 0 disables.
+  double trim_distance_m = 0.02;
   void Check() const;
+};
+
+struct FuseReport {
+  int view_points = 0;
+  int completion_points = 0;
+  NonRigidIcpReport icp;
+  double points_s = 0, icp_s = 0, poisson_s = 0;
 };
 
 // Views' depth maps (+ confidence, images) and the coarse mesh -> mesh.
@@ -52,10 +73,20 @@ TriangleMesh FuseViews(
     const std::vector<Camera>& cameras, const std::vector<cv::Mat>& depths,
     const std::vector<cv::Mat>& confidences, const std::vector<cv::Mat>& images,
     const TriangleMesh& coarse, const FuseOptions& options,
-    const std::function<void(const std::string&)>& progress = {});
+    const std::function<void(const std::string&)>& progress = {},
+    FuseReport* report = nullptr);
 
-// Screened Poisson (Open3D) of oriented points; colours are interpolated.
+// Screened Poisson (Open3D) of oriented points, averaged first on a voxel
+// grid of `voxel_m` (0: none); colours are interpolated.
 TriangleMesh PoissonSurface(const OrientedPoints& points, int depth,
-                            double scale);
+                            double scale, double voxel_m = 0);
+
+// Removes the connected components of `mesh` that have no vertex within
+// `distance_m` of any of the #P x 3 `points`: closed surfaces that Poisson
+// invented away from the data. Components are removed whole, so a
+// watertight mesh stays watertight.
+TriangleMesh TrimInventedComponents(const TriangleMesh& mesh,
+                                    const MatrixX3dR& points,
+                                    double distance_m);
 
 }  // namespace diffustereo

@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+#include <iostream>
+
 #include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/ray_caster.h"
@@ -44,13 +47,56 @@ TEST(Fusion, ExactSphereDepthsGiveSubMillimetreMesh) {
   const TriangleMesh coarse = MakeIcosphere(5, 0.3, center);
   FuseOptions options;
   options.poisson_depth = 8;
+  options.poisson_depth = 7;
   const TriangleMesh fused =
-      FuseViews(views.cameras, views.depths, {}, {}, coarse, options);
+      FuseViews(views.cameras, views.depths, {}, {}, coarse, options,
+                [](const std::string& s) { std::cerr << s << "\n"; });
   MeshEvalOptions eval;
   eval.samples = 50000;
   const MeshMetrics m =
       EvaluateMesh(fused, MakeIcosphere(6, 0.3, center), eval);
   EXPECT_LT(m.chamfer_mm, 0.5) << "P2S " << m.p2s_mm << " S2P " << m.s2p_mm;
+}
+
+// One camera's calibration off by 2 mm / 0.1°: its points sit beside the
+// others'; non-rigid ICP moves them back.
+TEST(Fusion, IcpRealignsAMiscalibratedView) {
+  const Eigen::Vector3d center(0, 1, 0);
+  const SphereViews views = Render(center, 0.3, 256);
+  std::vector<Camera> cameras = views.cameras;
+  Camera& off = cameras[0];
+  const Eigen::Vector3d shift_m(0.002, 0, 0);
+  off.t += off.R * shift_m;  // centre moves by -shift in world
+  off.R = Eigen::AngleAxisd(0.1 * M_PI / 180, Eigen::Vector3d::UnitY())
+              .toRotationMatrix() *
+          off.R;
+  const TriangleMesh coarse = MakeIcosphere(5, 0.3, center);
+  const TriangleMesh truth = MakeIcosphere(6, 0.3, center);
+  MeshEvalOptions eval;
+  eval.samples = 50000;
+  FuseOptions options;
+  options.poisson_depth = 7;
+  FuseReport with_report, without_report;
+  const MeshMetrics with =
+      EvaluateMesh(FuseViews(cameras, views.depths, {}, {}, coarse, options, {},
+                             &with_report),
+                   truth, eval);
+  options.icp = false;
+  const MeshMetrics without =
+      EvaluateMesh(FuseViews(cameras, views.depths, {}, {}, coarse, options, {},
+                             &without_report),
+                   truth, eval);
+  EXPECT_LT(with.chamfer_mm, without.chamfer_mm);
+  EXPECT_LT(with_report.icp.rms_after_m, 0.5 * with_report.icp.rms_before_m)
+      << "RMS " << with_report.icp.rms_before_m << " -> "
+      << with_report.icp.rms_after_m;
+  // The miscalibrated view moved most.
+  const std::vector<double>& moved = with_report.icp.mean_displacement_m;
+  ASSERT_EQ(moved.size(), 8u);
+  for (size_t v = 1; v < moved.size(); ++v) EXPECT_GT(moved[0], moved[v]);
+  std::cerr << "Chamfer " << without.chamfer_mm << " -> " << with.chamfer_mm
+            << " mm, RMS " << 1e3 * with_report.icp.rms_before_m << " -> "
+            << 1e3 * with_report.icp.rms_after_m << " mm\n";
 }
 
 TEST(Fusion, DepthPointsHaveOutwardNormals) {

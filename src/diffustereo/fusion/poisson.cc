@@ -1,15 +1,18 @@
 // The only file that includes Open3D (its headers are heavy).
 #include <open3d/geometry/PointCloud.h>
 #include <open3d/geometry/TriangleMesh.h>
+#include <open3d/utility/Logging.h>
 
 #include "diffustereo/fusion/fusion.h"
 #include "diffustereo/util/error.h"
 
 namespace diffustereo {
 
-TriangleMesh PoissonSurface(const OrientedPoints& in, int depth, double scale) {
+TriangleMesh PoissonSurface(const OrientedPoints& in, int depth, double scale,
+                            double voxel_m) {
   if (in.Size() < 100) Fail("fusion: only {} points to mesh", in.Size());
-  open3d::geometry::PointCloud cloud;
+  auto cloud_ptr = std::make_shared<open3d::geometry::PointCloud>();
+  open3d::geometry::PointCloud& cloud = *cloud_ptr;
   cloud.points_.resize(in.Size());
   cloud.normals_.resize(in.Size());
   const bool colors = in.colors.rows() == in.points.rows();
@@ -19,10 +22,17 @@ TriangleMesh PoissonSurface(const OrientedPoints& in, int depth, double scale) {
     cloud.normals_[i] = in.normals.row(i).transpose();
     if (colors) cloud.colors_[i] = in.colors.row(i).transpose();
   }
+  if (voxel_m > 0) {
+    // Averages points, normals and colours per voxel.
+    cloud_ptr = cloud.VoxelDownSample(voxel_m);
+    cloud_ptr->NormalizeNormals();
+  }
+  // PoissonRecon's own warnings ("bad average roots") are not actionable.
+  open3d::utility::SetVerbosityLevel(open3d::utility::VerbosityLevel::Error);
   auto [mesh, densities] =
       open3d::geometry::TriangleMesh::CreateFromPointCloudPoisson(
-          cloud, static_cast<size_t>(depth), 0.0f, static_cast<float>(scale),
-          false);
+          *cloud_ptr, static_cast<size_t>(depth), 0.0f,
+          static_cast<float>(scale), false);
   if (!mesh || mesh->triangles_.empty())
     Fail("fusion: Poisson produced no surface");
   TriangleMesh out;
