@@ -1,5 +1,5 @@
 # Modules, low to high: util -> geometry -> io -> render -> synth -> coarse -> stereo
-# -> eval -> exe.
+# -> eval -> fusion -> pipeline -> exe.
 include_directories(${CMAKE_SOURCE_DIR}/src)
 add_subdirectory(util)
 add_subdirectory(geometry)
@@ -10,4 +10,5 @@ add_subdirectory(coarse)
 add_subdirectory(stereo)
 add_subdirectory(eval)
 add_subdirectory(fusion)
+add_subdirectory(pipeline)
 add_subdirectory(exe)

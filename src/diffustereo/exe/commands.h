@@ -16,5 +16,10 @@ void RegisterStereoCommand(CLI::App& app);
 void RegisterEvalStereoCommand(CLI::App& app);
 void RegisterTrainCommand(CLI::App& app);
 void RegisterFuseCommand(CLI::App& app);
+void RegisterReconstructCommand(CLI::App& app);
+
+struct ReconstructResult;
+// The stage timings, metrics and paths of a reconstruct, on stdout.
+void PrintReconstructSummary(const ReconstructResult& result);
 
 }  // namespace diffustereo

@@ -1,18 +1,18 @@
 // demo: the README's first command. Generates a sample capture from the
-// bundled body model, then runs every stage that exists so far.
+// bundled body model, reconstructs it with the bundled stereo model and
+// evaluates it against its ground truth.
 #include <fmt/format.h>
 
 #include <chrono>
 #include <iostream>
 #include <memory>
 
-#include "diffustereo/coarse/coarse_stage.h"
-#include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/exe/commands.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/capture_info.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
+#include "diffustereo/pipeline/reconstruct.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
@@ -28,6 +28,7 @@ struct DemoOptions {
   int resolution = 1024;
   int views = 8;
   uint64_t seed = 1;
+  int steps = 10;
   void Check() const {
     if (resolution < 64 || resolution > 8192)
       Fail("demo: --resolution must be within 64..8192, got {}", resolution);
@@ -62,30 +63,22 @@ void RunDemo(const DemoOptions& options) {
   const Capture capture = ReadCapture(capture_dir);
   std::cout << FormatCaptureInfo(DescribeCapture(capture));
 
-  LogInfo("demo: coarse stage (visual hull, coarse depth, pair maps)");
-  const fs::path work = fs::path(options.out) / "work";
-  CoarseOptions coarse;
-  const CoarseResult hull = RunCoarse(capture, work, coarse);
-  LogInfo("demo: evaluating the coarse mesh against the ground truth");
-  const MeshMetrics metrics = EvaluateMesh(
-      hull.mesh, ReadMesh(capture.GtMeshPath()), MeshEvalOptions{});
-  std::cout << fmt::format(
-      "\ncoarse mesh ({} faces, {:.1f} s + {:.1f} s maps): Chamfer {:.2f} mm, "
-      "P2S {:.2f} mm, within 1/2/5 mm {:.1f}/{:.1f}/{:.1f} %\n",
-      hull.mesh.NumFaces(), hull.hull_seconds, hull.maps_seconds,
-      metrics.chamfer_mm, metrics.p2s_mm, metrics.within_1mm,
-      metrics.within_2mm, metrics.within_5mm);
+  LogInfo("demo: reconstructing it with the bundled model ({} steps)",
+          options.steps);
+  ReconstructOptions reconstruct;
+  reconstruct.steps = options.steps;
+  reconstruct.force = true;
+  const ReconstructResult r = Reconstruct(
+      capture_dir, fs::path(options.out) / "reconstruction", reconstruct);
+  PrintReconstructSummary(r);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
   std::cout << fmt::format(
       "\ndemo: {} ({} triangles), done in {:.1f} s\ncapture: {}\n"
-      "preview: {}\n"
-      "work directory: {}\n"
-      "not run yet: diffusion stereo (no bundled model until training "
-      "finishes, issue 6), fusion (7), reconstruct + report (8)\n",
+      "preview: {}\nopen the report: {}\n",
       result.description, result.num_triangles, seconds, capture_dir.string(),
-      preview.string(), work.string());
+      preview.string(), r.report_path.string());
 }
 
 }  // namespace
@@ -101,6 +94,8 @@ void RegisterDemoCommand(CLI::App& app) {
   cmd->add_option("--views", options->views, "Number of cameras")
       ->capture_default_str();
   cmd->add_option("--seed", options->seed, "Seed of the generated person")
+      ->capture_default_str();
+  cmd->add_option("--steps", options->steps, "Reverse diffusion steps")
       ->capture_default_str();
   cmd->callback([options] { RunDemo(*options); });
 }

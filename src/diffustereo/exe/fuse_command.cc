@@ -36,6 +36,9 @@ void RegisterFuseCommand(CLI::App& app) {
   cmd->add_option("--poisson-depth", o->fuse.poisson_depth,
                   "Poisson octree depth")
       ->capture_default_str();
+  cmd->add_flag(
+      "--no-icp", [o](int64_t) { o->fuse.icp = false; },
+      "Skip the non-rigid ICP between views");
   cmd->add_option("--erode", o->fuse.points.erode_px,
                   "Depth border erosion (pixels)")
       ->capture_default_str();

@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   RegisterEvalStereoCommand(app);
   RegisterTrainCommand(app);
   RegisterFuseCommand(app);
+  RegisterReconstructCommand(app);
   RegisterDemoCommand(app);
   app.parse_complete_callback([&] {
     if (quiet) SetLogLevel(LogLevel::kWarning);

@@ -219,6 +219,9 @@ PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
     if (noisy && p.variance > 0)
       y = y + std::sqrt(p.variance) *
                   torch::randn({1, tiling.height, tiling.width}, gen);
+    if (options.on_step)
+      options.on_step(static_cast<int>(k) + 1,
+                      static_cast<int>(seq.size()) - 1);
   }
   const cv::Mat residual =
       RegionToFull(y * m.config.residual_scale_px, tiling, pair.valid.size());

@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
@@ -98,6 +99,8 @@ struct InferenceOptions {
   int tile = 512;       // tile side (pixels); memory is bounded by it
   int num_threads = 0;  // 0 = all cores
   uint64_t seed = 0;    // noise of the reverse process
+  // Called after each reverse step with (steps done, steps in all).
+  std::function<void(int, int)> on_step;
   void Check(int T) const;
 };
 

@@ -1,0 +1,66 @@
+// reconstruct: coarse -> diffusion stereo -> fusion -> report, one command.
+#include <fmt/format.h>
+
+#include <iostream>
+#include <memory>
+
+#include "diffustereo/exe/commands.h"
+#include "diffustereo/pipeline/reconstruct.h"
+
+namespace diffustereo {
+
+void PrintReconstructSummary(const ReconstructResult& r) {
+  std::cout << "\nstage      seconds\n";
+  for (const StageTiming& t : r.stages)
+    std::cout << fmt::format("{:<9} {:>8.1f}{}\n", t.name, t.seconds,
+                             t.skipped ? "  (skipped: already done)" : "");
+  std::cout << fmt::format("peak memory {:.0f} MiB\n", r.peak_memory_mib);
+  if (r.mesh_metrics && r.coarse_metrics) {
+    std::cout << "\nmesh                 Chamfer    P2S    S2P   <1mm   <2mm   "
+                 "<5mm\n";
+    for (const auto& [name, m] :
+         {std::pair{"coarse (visual hull)", *r.coarse_metrics},
+          std::pair{"final", *r.mesh_metrics}})
+      std::cout << fmt::format(
+          "{:<20} {:>7.2f} {:>6.2f} {:>6.2f} {:>5.1f}% {:>5.1f}% {:>5.1f}%\n",
+          name, m.chamfer_mm, m.p2s_mm, m.s2p_mm, m.within_1mm, m.within_2mm,
+          m.within_5mm);
+  }
+  std::cout << fmt::format("\nmesh:   {}\n", r.mesh_path.string());
+  if (!r.report_path.empty())
+    std::cout << fmt::format("report: {}\n", r.report_path.string());
+}
+
+void RegisterReconstructCommand(CLI::App& app) {
+  struct Options {
+    std::string capture, out;
+    ReconstructOptions reconstruct;
+  };
+  auto o = std::make_shared<Options>();
+  CLI::App* cmd = app.add_subcommand(
+      "reconstruct",
+      "Photos to mesh: coarse, diffusion stereo, fusion, evaluation, report");
+  cmd->add_option("capture", o->capture, "Capture directory")->required();
+  cmd->add_option("-o,--output", o->out, "Output directory")->required();
+  cmd->add_option("--model", o->reconstruct.model_path,
+                  "Stereo model (default: the bundled models/diffusion.dsm)");
+  cmd->add_option("--steps", o->reconstruct.steps, "Reverse diffusion steps")
+      ->capture_default_str();
+  cmd->add_option("--coarse", o->reconstruct.coarse_mesh,
+                  "Coarse mesh to start from instead of the visual hull");
+  cmd->add_flag("--force", o->reconstruct.force, "Re-run finished stages");
+  cmd->add_flag(
+      "--no-icp", [o](int64_t) { o->reconstruct.fuse.icp = false; },
+      "Fuse without non-rigid ICP");
+  cmd->add_option("--poisson-depth", o->reconstruct.fuse.poisson_depth,
+                  "Poisson octree depth")
+      ->capture_default_str();
+  cmd->add_flag(
+      "--no-report", [o](int64_t) { o->reconstruct.report = false; },
+      "Skip report.html");
+  cmd->callback([o] {
+    PrintReconstructSummary(Reconstruct(o->capture, o->out, o->reconstruct));
+  });
+}
+
+}  // namespace diffustereo

@@ -1,0 +1,268 @@
+#include "diffustereo/pipeline/reconstruct.h"
+
+#include <fmt/format.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "diffustereo/io/capture.h"
+#include "diffustereo/io/image.h"
+#include "diffustereo/io/mesh_io.h"
+#include "diffustereo/pipeline/report.h"
+#include "diffustereo/stereo/stereo_stage.h"
+#include "diffustereo/util/data_dir.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+#include "diffustereo/util/log.h"
+
+namespace diffustereo {
+
+namespace fs = std::filesystem;
+
+void ReconstructOptions::Check() const {
+  if (steps < 1 || steps > 1000)
+    Fail("reconstruct: --steps must be within 1..1000, got {}", steps);
+  fuse.Check();
+  hull.Check();
+  if (!coarse_mesh.empty()) RequireFile(coarse_mesh, "coarse mesh");
+}
+
+double PeakMemoryMiB() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // KiB on Linux
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a) {
+  return std::chrono::duration<double>(Clock::now() - a).count();
+}
+
+// One status line for the whole run: stage, view, step and ETA. On a
+// terminal it is rewritten in place; otherwise a line every few seconds.
+class ProgressLine {
+ public:
+  ProgressLine() : tty_(isatty(STDERR_FILENO) != 0) {}
+  ~ProgressLine() { Finish(); }
+  void Stage(int index, int count, const std::string& name) {
+    Finish();
+    stage_ = fmt::format("[{}/{}] {}", index, count, name);
+    stage_start_ = Clock::now();
+    Show("", -1);
+  }
+  // `fraction` of the stage done (< 0: unknown).
+  void Show(const std::string& detail, double fraction) {
+    const auto now = Clock::now();
+    if (!tty_ && fraction >= 0 &&
+        std::chrono::duration<double>(now - last_).count() < 5.0)
+      return;
+    last_ = now;
+    std::string line = stage_;
+    if (!detail.empty()) line += "  " + detail;
+    const double elapsed = Seconds(stage_start_);
+    if (fraction > 0.02) {
+      const double eta = elapsed * (1 - fraction) / fraction;
+      line += fmt::format("  {:.0f}%  ETA {:.0f} s", 100 * fraction, eta);
+    }
+    if (tty_) {
+      std::cerr << "\r" << line << "\x1b[K" << std::flush;
+      open_ = true;
+    } else {
+      std::cerr << line << "\n";
+    }
+  }
+  void Finish() {
+    if (open_) std::cerr << "\n";
+    open_ = false;
+  }
+
+ private:
+  bool tty_;
+  bool open_ = false;
+  std::string stage_;
+  Clock::time_point stage_start_ = Clock::now(), last_ = {};
+};
+
+void CopyAtomic(const fs::path& from, const fs::path& to) {
+  WriteFileAtomic(to, ReadFile(from));
+}
+
+}  // namespace
+
+ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
+                              const ReconstructOptions& options) {
+  options.Check();
+  const Capture capture = ReadCapture(capture_dir);
+  const Rig rig = capture.UndistortedRig();
+  const int n = static_cast<int>(rig.cameras.size());
+  const fs::path work = out / "work";
+  const std::string model_path = options.model_path.empty()
+                                     ? (ModelsDir() / "diffusion.dsm").string()
+                                     : options.model_path;
+  RequireFile(model_path, "stereo model");
+  ReconstructResult result;
+  ProgressLine progress;
+  bool dirty = options.force;
+  const auto total_start = Clock::now();
+
+  // 1. Coarse.
+  {
+    progress.Stage(1, 3, "coarse (visual hull, coarse depth, pair maps)");
+    const auto start = Clock::now();
+    StageTiming t{"coarse", 0, true};
+    if (dirty || !fs::exists(work / "coarse.json")) {
+      CoarseOptions coarse;
+      coarse.hull = options.hull;
+      coarse.coarse_mesh = options.coarse_mesh;
+      coarse.progress = [&](const std::string& s) { progress.Show(s, -1); };
+      RunCoarse(capture, work, coarse);
+      t.skipped = false;
+      dirty = true;
+    }
+    CopyAtomic(work / "coarse.ply", out / "coarse.ply");
+    t.seconds = Seconds(start);
+    result.stages.push_back(t);
+  }
+
+  // 2. Stereo: both ring neighbours of every view.
+  const fs::path stereo_dir = StereoDir(work, StereoMethod::kDiffusion);
+  {
+    progress.Stage(2, 3,
+                   fmt::format("diffusion stereo ({} steps)", options.steps));
+    const auto start = Clock::now();
+    StageTiming t{"stereo", 0, true};
+    bool done = !dirty && fs::exists(stereo_dir / "stereo.json");
+    if (done) {
+      // Finished, but with other settings: run again.
+      const auto info = nlohmann::json::parse(
+          ReadFile(stereo_dir / "stereo.json"), nullptr, false);
+      done = !info.is_discarded() && info.value("steps", -1) == options.steps &&
+             info.value("model", "") == model_path;
+    }
+    if (!done) {
+      StereoStageOptions stage;
+      stage.method = StereoMethod::kDiffusion;
+      stage.model_path = model_path;
+      stage.inference.steps = options.steps;
+      stage.inference.num_threads = options.num_threads;
+      // Fraction done: views, each with (up to) two pairs of `steps`.
+      int view = -1;
+      int pair = 0;
+      std::string last_view, label;
+      stage.progress = [&](const std::string& s) {
+        const std::string name = s.substr(0, s.find(' '));
+        if (name != last_view) {
+          ++view;
+          pair = 0;
+          last_view = name;
+        } else {
+          ++pair;
+        }
+        label = fmt::format("view {}/{} {}", view + 1, n, s);
+        progress.Show(label, static_cast<double>(view) / n);
+      };
+      stage.inference.on_step = [&](int step, int steps) {
+        const double f =
+            (view + (pair + static_cast<double>(step) / steps) / 2.0) / n;
+        progress.Show(fmt::format("{}  step {}/{}", label, step, steps), f);
+      };
+      RunStereo(capture, work, stage);
+      t.skipped = false;
+      dirty = true;
+    }
+    for (const Camera& c : rig.cameras) {
+      for (const char* kind : {"depth", "confidence"}) {
+        const fs::path from = stereo_dir / kind / (c.name + ".tiff");
+        if (fs::exists(from)) CopyAtomic(from, out / kind / (c.name + ".tiff"));
+      }
+    }
+    t.seconds = Seconds(start);
+    result.stages.push_back(t);
+  }
+
+  // 3. Fusion.
+  result.mesh_path = out / "mesh.ply";
+  const TriangleMesh coarse_mesh = ReadMesh(out / "coarse.ply");
+  TriangleMesh mesh;
+  {
+    progress.Stage(3, 3, "fusion (points, non-rigid ICP, Poisson)");
+    const auto start = Clock::now();
+    StageTiming t{"fusion", 0, true};
+    if (dirty || !fs::exists(result.mesh_path)) {
+      std::vector<cv::Mat> depths, confidences, images;
+      int missing = 0;
+      for (int i = 0; i < n; ++i) {
+        const std::string& name = rig.cameras[i].name;
+        const fs::path d = out / "depth" / (name + ".tiff");
+        const fs::path c = out / "confidence" / (name + ".tiff");
+        if (fs::exists(d)) {
+          depths.push_back(ReadFloatMap(d));
+          confidences.push_back(fs::exists(c) ? ReadFloatMap(c) : cv::Mat());
+        } else {
+          LogWarning("view '{}': no refined depth, fusing the others", name);
+          ++missing;
+          depths.emplace_back();
+          confidences.emplace_back();
+        }
+        images.push_back(capture.LoadImage(i));
+      }
+      if (missing == n) Fail("{}: no refined depth maps", out.string());
+      FuseReport report;
+      mesh = FuseViews(
+          rig.cameras, depths, confidences, images, coarse_mesh, options.fuse,
+          [&](const std::string& s) { progress.Show(s, -1); }, &report);
+      WriteMesh(result.mesh_path, mesh);
+      t.skipped = false;
+    } else {
+      mesh = ReadMesh(result.mesh_path);
+    }
+    t.seconds = Seconds(start);
+    result.stages.push_back(t);
+  }
+  progress.Finish();
+
+  // Evaluation against the ground truth, when the capture has it.
+  nlohmann::json metrics_json;
+  if (fs::exists(capture.GtMeshPath())) {
+    LogInfo("evaluating against {}", capture.GtMeshPath().string());
+    const TriangleMesh gt = ReadMesh(capture.GtMeshPath());
+    result.coarse_metrics = EvaluateMesh(coarse_mesh, gt);
+    result.mesh_metrics = EvaluateMesh(mesh, gt);
+    metrics_json = {{"coarse", result.coarse_metrics->ToJson()},
+                    {"mesh", result.mesh_metrics->ToJson()}};
+    WriteFileAtomic(out / "metrics.json", metrics_json.dump(2) + "\n");
+  }
+  result.peak_memory_mib = PeakMemoryMiB();
+  nlohmann::json timings = {{"stages", nlohmann::json::array()},
+                            {"total_s", Seconds(total_start)},
+                            {"peak_memory_mib", result.peak_memory_mib},
+                            {"steps", options.steps},
+                            {"model", model_path}};
+  for (const StageTiming& t : result.stages)
+    timings["stages"].push_back(
+        {{"name", t.name}, {"seconds", t.seconds}, {"skipped", t.skipped}});
+  WriteFileAtomic(out / "timings.json", timings.dump(2) + "\n");
+
+  if (options.report) {
+    LogInfo("writing the report");
+    ReportInputs in;
+    in.capture = &capture;
+    in.out = out;
+    in.work = work;
+    in.mesh = &mesh;
+    in.coarse = &coarse_mesh;
+    in.coarse_metrics = result.coarse_metrics;
+    in.mesh_metrics = result.mesh_metrics;
+    in.timings = timings;
+    result.report_path = WriteReport(in);
+  }
+  return result;
+}
+
+}  // namespace diffustereo

@@ -1,0 +1,61 @@
+// The whole method on one capture: coarse -> diffusion stereo -> fusion,
+// then the evaluation (where the capture has ground truth) and the report.
+//
+// OUT layout:
+//   mesh.ply               the final watertight mesh (world frame, metres)
+//   coarse.ply             the coarse mesh
+//   depth/<view>.tiff      refined depth (camera-z metres, 0 = none)
+//   confidence/<view>.tiff its confidence in [0, 1]
+//   metrics.json           mesh metrics of coarse and final (with gt/mesh.ply)
+//   timings.json           seconds per stage, peak memory
+//   report.html, report/   the report (opens offline)
+//   work/                  the stages' working files (pair maps, ...)
+// A stage whose outputs exist is skipped unless `force`; a stage that runs
+// makes every later stage run too.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "diffustereo/coarse/coarse_stage.h"
+#include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/fusion/fusion.h"
+
+namespace diffustereo {
+
+struct ReconstructOptions {
+  std::string model_path;   // "" = the bundled models/diffusion.dsm
+  int steps = 10;           // reverse diffusion steps
+  std::string coarse_mesh;  // use this coarse mesh instead of the hull
+  bool force = false;       // re-run finished stages
+  bool report = true;
+  FuseOptions fuse;
+  VisualHullOptions hull;
+  int num_threads = 0;
+  void Check() const;
+};
+
+struct StageTiming {
+  std::string name;
+  double seconds = 0;
+  bool skipped = false;
+};
+
+struct ReconstructResult {
+  std::filesystem::path mesh_path, report_path;
+  std::vector<StageTiming> stages;
+  double peak_memory_mib = 0;
+  std::optional<MeshMetrics> coarse_metrics, mesh_metrics;  // with GT
+};
+
+ReconstructResult Reconstruct(const std::filesystem::path& capture_dir,
+                              const std::filesystem::path& out,
+                              const ReconstructOptions& options);
+
+// Peak resident memory of this process so far (MiB).
+double PeakMemoryMiB();
+
+}  // namespace diffustereo

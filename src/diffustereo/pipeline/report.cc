@@ -1,0 +1,536 @@
+#include "diffustereo/pipeline/report.h"
+
+#include <fmt/format.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <unordered_map>
+
+#include "diffustereo/io/image.h"
+#include "diffustereo/render/ray_caster.h"
+#include "diffustereo/util/data_dir.h"
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+#include "diffustereo/util/log.h"
+
+namespace diffustereo {
+
+namespace fs = std::filesystem;
+
+cv::Mat ColorizeDepth(const cv::Mat& depth, double near_m, double far_m) {
+  DS_CHECK(depth.type() == CV_32F);
+  const double span = std::max(far_m - near_m, 1e-6);
+  cv::Mat gray(depth.size(), CV_8U);
+  for (int y = 0; y < depth.rows; ++y)
+    for (int x = 0; x < depth.cols; ++x) {
+      const double t = (depth.at<float>(y, x) - near_m) / span;
+      gray.at<uint8_t>(y, x) =
+          static_cast<uint8_t>(std::clamp(t, 0.0, 1.0) * 255.0 + 0.5);
+    }
+  cv::Mat color;
+  cv::applyColorMap(gray, color, cv::COLORMAP_TURBO);
+  color.setTo(cv::Scalar(255, 255, 255), depth <= 0);
+  return color;
+}
+
+cv::Mat ColorizeError(const cv::Mat& depth, const cv::Mat& gt, double max_mm,
+                      double* mean_mm) {
+  DS_CHECK(depth.type() == CV_32F && gt.type() == CV_32F &&
+           depth.size() == gt.size());
+  cv::Mat gray(depth.size(), CV_8U, cv::Scalar(0));
+  cv::Mat both = (depth > 0) & (gt > 0);
+  double sum = 0;
+  int count = 0;
+  for (int y = 0; y < depth.rows; ++y)
+    for (int x = 0; x < depth.cols; ++x) {
+      if (!both.at<uint8_t>(y, x)) continue;
+      const double e =
+          1e3 * std::abs(depth.at<float>(y, x) - gt.at<float>(y, x));
+      sum += e;
+      ++count;
+      gray.at<uint8_t>(y, x) =
+          static_cast<uint8_t>(std::clamp(e / max_mm, 0.0, 1.0) * 255 + 0.5);
+    }
+  if (mean_mm) *mean_mm = count ? sum / count : std::nan("");
+  cv::Mat color;
+  cv::applyColorMap(gray, color, cv::COLORMAP_INFERNO);
+  color.setTo(cv::Scalar(190, 190, 190), (depth > 0) ^ (gt > 0));
+  color.setTo(cv::Scalar(255, 255, 255), (depth <= 0) & (gt <= 0));
+  return color;
+}
+
+TriangleMesh SimplifyByClustering(const TriangleMesh& mesh, double cell_m) {
+  DS_CHECK(cell_m > 0);
+  const Eigen::Vector3d lo = mesh.MinCorner();
+  std::unordered_map<int64_t, int> cell_index;
+  std::vector<int> remap(mesh.NumVertices());
+  std::vector<Eigen::Vector3d> sum_p, sum_c;
+  std::vector<int> count;
+  const bool colors = mesh.HasColors();
+  for (int v = 0; v < mesh.NumVertices(); ++v) {
+    const Eigen::Vector3d p = mesh.vertices.row(v).transpose();
+    const Eigen::Vector3d c = ((p - lo) / cell_m).array().floor();
+    const int64_t key = (static_cast<int64_t>(c.x()) << 42) |
+                        (static_cast<int64_t>(c.y()) << 21) |
+                        static_cast<int64_t>(c.z());
+    auto [it, inserted] =
+        cell_index.emplace(key, static_cast<int>(sum_p.size()));
+    if (inserted) {
+      sum_p.push_back(Eigen::Vector3d::Zero());
+      sum_c.push_back(Eigen::Vector3d::Zero());
+      count.push_back(0);
+    }
+    remap[v] = it->second;
+    sum_p[it->second] += p;
+    if (colors) sum_c[it->second] += mesh.vertex_colors.row(v).transpose();
+    ++count[it->second];
+  }
+  TriangleMesh out;
+  out.vertices.resize(static_cast<int>(sum_p.size()), 3);
+  if (colors) out.vertex_colors.resize(static_cast<int>(sum_p.size()), 3);
+  for (size_t i = 0; i < sum_p.size(); ++i) {
+    out.vertices.row(i) = (sum_p[i] / count[i]).transpose();
+    if (colors) out.vertex_colors.row(i) = (sum_c[i] / count[i]).transpose();
+  }
+  std::vector<Eigen::Vector3i> faces;
+  for (int f = 0; f < mesh.NumFaces(); ++f) {
+    const int a = remap[mesh.faces(f, 0)], b = remap[mesh.faces(f, 1)],
+              c = remap[mesh.faces(f, 2)];
+    if (a != b && b != c && a != c) faces.emplace_back(a, b, c);
+  }
+  out.faces.resize(static_cast<int>(faces.size()), 3);
+  for (size_t f = 0; f < faces.size(); ++f)
+    out.faces.row(f) = faces[f].transpose();
+  return RemoveUnreferencedVertices(out);
+}
+
+std::string Base64(const void* data, size_t bytes) {
+  static const char* kTable =
+      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  const auto* p = static_cast<const uint8_t*>(data);
+  std::string out;
+  out.reserve((bytes + 2) / 3 * 4);
+  for (size_t i = 0; i < bytes; i += 3) {
+    const uint32_t a = p[i], b = i + 1 < bytes ? p[i + 1] : 0,
+                   c = i + 2 < bytes ? p[i + 2] : 0;
+    const uint32_t v = (a << 16) | (b << 8) | c;
+    out += kTable[(v >> 18) & 63];
+    out += kTable[(v >> 12) & 63];
+    out += i + 1 < bytes ? kTable[(v >> 6) & 63] : '=';
+    out += i + 2 < bytes ? kTable[v & 63] : '=';
+  }
+  return out;
+}
+
+namespace {
+
+std::string Escape(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    switch (c) {
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '&':
+        out += "&amp;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
+    }
+  }
+  return out;
+}
+
+cv::Mat Thumb(const cv::Mat& image, int width) {
+  const double s = static_cast<double>(width) / image.cols;
+  cv::Mat out;
+  cv::resize(image, out,
+             cv::Size(width, std::max(1, static_cast<int>(image.rows * s))), 0,
+             0, image.type() == CV_32F ? cv::INTER_NEAREST : cv::INTER_AREA);
+  return out;
+}
+
+Camera Scaled(const Camera& camera, int width) {
+  Camera c = camera;
+  const double s = static_cast<double>(width) / camera.width;
+  c.width = width;
+  c.height = std::max(1, static_cast<int>(std::lround(camera.height * s)));
+  c.K.row(0) *= s;
+  c.K.row(1) *= s;
+  return c;
+}
+
+// Grey clay shading, a head light from above the camera.
+cv::Mat Shaded(const RayCaster& caster, const Camera& camera) {
+  RenderOptions options;
+  options.ids = false;
+  options.smooth_normals = true;
+  const RenderedView view = caster.Render(camera, options);
+  const Eigen::Vector3d light =
+      (-camera.ViewDirection() + 0.5 * camera.UpDirection()).normalized();
+  cv::Mat out(view.depth_m.size(), CV_8UC3, cv::Scalar(255, 255, 255));
+  for (int y = 0; y < out.rows; ++y)
+    for (int x = 0; x < out.cols; ++x) {
+      if (view.depth_m.at<float>(y, x) <= 0) continue;
+      const cv::Vec3f n = view.normal_in_world.at<cv::Vec3f>(y, x);
+      const double l =
+          std::max(0.0, n[0] * light.x() + n[1] * light.y() + n[2] * light.z());
+      const uint8_t g = static_cast<uint8_t>(std::min(255.0, 40 + 200 * l));
+      out.at<cv::Vec3b>(y, x) = cv::Vec3b(g, g, static_cast<uint8_t>(g * 0.97));
+    }
+  return out;
+}
+
+std::pair<double, double> DepthRange(const cv::Mat& depth) {
+  std::vector<float> v;
+  for (int y = 0; y < depth.rows; y += 2)
+    for (int x = 0; x < depth.cols; x += 2)
+      if (depth.at<float>(y, x) > 0) v.push_back(depth.at<float>(y, x));
+  if (v.empty()) return {0, 1};
+  std::sort(v.begin(), v.end());
+  return {v[v.size() * 2 / 100], v[v.size() * 98 / 100]};
+}
+
+std::string MetricsRow(const std::string& name, const MeshMetrics& m) {
+  return fmt::format(
+      "<tr><td>{}</td><td>{:.2f}</td><td>{:.2f}</td><td>{:.2f}</td>"
+      "<td>{:.1f}</td><td>{:.1f}</td><td>{:.1f}</td></tr>\n",
+      name, m.chamfer_mm, m.p2s_mm, m.s2p_mm, m.within_1mm, m.within_2mm,
+      m.within_5mm);
+}
+
+// The simplified mesh as a script that sets window.DS_MESH (a <script src>
+// loads from file://, where fetch() is refused).
+std::string MeshScript(const TriangleMesh& mesh, const Rig& rig,
+                       int max_faces) {
+  TriangleMesh m = mesh;
+  if (m.NumFaces() > max_faces) {
+    double cell = std::sqrt(2.0 * mesh.SurfaceArea() / max_faces);
+    for (int i = 0; i < 8 && m.NumFaces() > max_faces; ++i, cell *= 1.25)
+      m = SimplifyByClustering(mesh, cell);
+  }
+  const RingLayout layout = ComputeRingLayout(rig);
+  const Eigen::Vector3d center = 0.5 * (m.MinCorner() + m.MaxCorner());
+  std::vector<float> positions(3 * m.NumVertices());
+  for (int v = 0; v < m.NumVertices(); ++v)
+    for (int k = 0; k < 3; ++k)
+      positions[3 * v + k] = static_cast<float>(m.vertices(v, k) - center[k]);
+  std::vector<uint32_t> indices(3 * m.NumFaces());
+  for (int f = 0; f < m.NumFaces(); ++f)
+    for (int k = 0; k < 3; ++k) indices[3 * f + k] = m.faces(f, k);
+  std::string colors = "null";
+  if (m.HasColors()) {
+    std::vector<uint8_t> c(3 * m.NumVertices());
+    for (int v = 0; v < m.NumVertices(); ++v)
+      for (int k = 0; k < 3; ++k)
+        c[3 * v + k] = static_cast<uint8_t>(
+            std::clamp(m.vertex_colors(v, k), 0.0, 1.0) * 255 + 0.5);
+    colors = "\"" + Base64(c.data(), c.size()) + "\"";
+  }
+  Eigen::Vector3d front = rig.cameras[0].Center() - center;
+  front -= front.dot(layout.up) * layout.up;
+  if (front.norm() < 1e-9) front = Eigen::Vector3d::UnitZ();
+  front.normalize();
+  const double radius = 0.5 * (m.MaxCorner() - m.MinCorner()).norm();
+  return fmt::format(
+      "window.DS_MESH = {{\"vertices\": {}, \"faces\": {}, \"positions\": "
+      "\"{}\", \"indices\": \"{}\", \"colors\": {}, \"up\": [{}, {}, {}], "
+      "\"front\": [{}, {}, {}], \"radius\": {}}};\n",
+      m.NumVertices(), m.NumFaces(),
+      Base64(positions.data(), positions.size() * 4),
+      Base64(indices.data(), indices.size() * 4), colors, layout.up.x(),
+      layout.up.y(), layout.up.z(), front.x(), front.y(), front.z(), radius);
+}
+
+constexpr const char* kHead = R"(<!DOCTYPE html>
+<html lang="en" data-errors="0">
+<head>
+<meta charset="utf-8">
+<title>diffustereo report: {title}</title>
+<script>
+// Errors on this page (scripts that fail to load, exceptions, console
+// errors) are counted on <html data-errors>, which the browser test reads.
+window.dsErrors = [];
+function dsNote(message) {{
+  window.dsErrors.push(String(message));
+  document.documentElement.setAttribute('data-errors', window.dsErrors.length);
+}}
+window.addEventListener('error', function (e) {{
+  dsNote(e.message || (e.target && (e.target.src || e.target.href)) || 'error');
+}}, true);
+(function () {{
+  var original = console.error;
+  console.error = function () {{
+    dsNote(Array.prototype.join.call(arguments, ' '));
+    original.apply(console, arguments);
+  }};
+}})();
+</script>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 24px; color: #222; }}
+h1 {{ font-size: 22px; }} h2 {{ font-size: 18px; margin-top: 32px; }}
+table {{ border-collapse: collapse; margin: 8px 0; }}
+td, th {{ border: 1px solid #ccc; padding: 4px 10px; text-align: right; }}
+td:first-child, th:first-child {{ text-align: left; }}
+.grid {{ display: flex; flex-wrap: wrap; gap: 8px; }}
+figure {{ margin: 0; }} figcaption {{ font-size: 12px; color: #555; }}
+img {{ display: block; border: 1px solid #ddd; }}
+#viewer {{ width: 100%; height: 600px; border: 1px solid #ccc; }}
+.note {{ color: #555; font-size: 13px; }}
+</style>
+</head>
+<body>
+)";
+
+constexpr const char* kViewerScript = R"(<script>
+(function () {
+  var status = document.getElementById('viewer-status');
+  try {
+    var M = window.DS_MESH;
+    if (!M) throw new Error('report/mesh.js did not load');
+    function decode(b64, Type) {
+      var s = atob(b64), u = new Uint8Array(s.length);
+      for (var i = 0; i < s.length; ++i) u[i] = s.charCodeAt(i);
+      return new Type(u.buffer);
+    }
+    var geometry = new THREE.BufferGeometry();
+    geometry.setAttribute('position',
+        new THREE.BufferAttribute(decode(M.positions, Float32Array), 3));
+    if (M.colors)
+      geometry.setAttribute('color',
+          new THREE.BufferAttribute(decode(M.colors, Uint8Array), 3, true));
+    geometry.setIndex(new THREE.BufferAttribute(decode(M.indices, Uint32Array), 1));
+    geometry.computeVertexNormals();
+    var material = new THREE.MeshStandardMaterial({
+      color: M.colors ? 0xffffff : 0xbbbbbb, vertexColors: !!M.colors,
+      roughness: 0.85, metalness: 0.0});
+    var el = document.getElementById('viewer');
+    var renderer = new THREE.WebGLRenderer({antialias: true});
+    renderer.setPixelRatio(window.devicePixelRatio || 1);
+    renderer.setSize(el.clientWidth, el.clientHeight);
+    el.appendChild(renderer.domElement);
+    var scene = new THREE.Scene();
+    scene.background = new THREE.Color(0xf4f4f4);
+    scene.add(new THREE.Mesh(geometry, material));
+    scene.add(new THREE.HemisphereLight(0xffffff, 0x555555, 0.8));
+    var camera = new THREE.PerspectiveCamera(
+        35, el.clientWidth / el.clientHeight, 0.01, 100);
+    var light = new THREE.DirectionalLight(0xffffff, 0.7);
+    light.position.set(0.3, 1, 1);
+    camera.add(light);
+    scene.add(camera);
+    camera.up.set(M.up[0], M.up[1], M.up[2]);
+    var d = 2.6 * M.radius;
+    camera.position.set(M.front[0] * d, M.front[1] * d, M.front[2] * d);
+    camera.lookAt(0, 0, 0);
+    var controls = new THREE.OrbitControls(camera, renderer.domElement);
+    function draw() { renderer.render(scene, camera); }
+    controls.addEventListener('change', draw);
+    window.addEventListener('resize', function () {
+      renderer.setSize(el.clientWidth, el.clientHeight);
+      camera.aspect = el.clientWidth / el.clientHeight;
+      camera.updateProjectionMatrix();
+      draw();
+    });
+    draw();
+    // Pixels that differ from the background: proof that the mesh drew.
+    var gl = renderer.getContext();
+    var w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
+    var px = new Uint8Array(w * h * 4);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    var drawn = 0;
+    for (var i = 0; i < px.length; i += 4)
+      if (Math.abs(px[i] - 244) + Math.abs(px[i + 1] - 244) +
+          Math.abs(px[i + 2] - 244) > 24) ++drawn;
+    status.setAttribute('data-drawn-pixels', drawn);
+    status.textContent = M.faces + ' faces (simplified for the browser); ' +
+        'drag to rotate, scroll to zoom, right-drag to pan.';
+  } catch (e) {
+    status.textContent = '3D view failed: ' + e;
+    console.error('3D view failed: ' + e);
+  }
+})();
+</script>
+)";
+
+}  // namespace
+
+fs::path WriteReport(const ReportInputs& in) {
+  DS_CHECK(in.capture && in.mesh && in.coarse);
+  const Capture& capture = *in.capture;
+  const Rig rig = capture.UndistortedRig();
+  const int n = static_cast<int>(rig.cameras.size());
+  const fs::path assets = in.out / "report";
+  fs::create_directories(assets);
+  std::ostringstream html;
+  const std::string title = capture.dir.filename().string();
+  html << fmt::format(fmt::runtime(kHead), fmt::arg("title", Escape(title)));
+  const std::time_t now = std::time(nullptr);
+  char date[64];
+  std::strftime(date, sizeof(date), "%Y-%m-%d %H:%M", std::localtime(&now));
+  html << fmt::format(
+      "<h1>diffustereo report: {}</h1>\n<p class=\"note\">Capture {} — {} "
+      "cameras, {}×{} px. Written {}.</p>\n",
+      Escape(title), Escape(capture.dir.string()), n, rig.cameras[0].width,
+      rig.cameras[0].height, date);
+
+  // Metrics.
+  html << "<h2>Accuracy against the ground truth</h2>\n";
+  if (in.mesh_metrics && in.coarse_metrics) {
+    html << "<table><tr><th>mesh</th><th>Chamfer (mm)</th><th>P2S (mm)</th>"
+            "<th>S2P (mm)</th><th>&lt; 1 mm (%)</th><th>&lt; 2 mm (%)</th>"
+            "<th>&lt; 5 mm (%)</th></tr>\n"
+         << MetricsRow("coarse (visual hull)", *in.coarse_metrics)
+         << MetricsRow("final (refined + fused)", *in.mesh_metrics)
+         << "</table>\n<p class=\"note\">Points sampled uniformly on both "
+            "surfaces; P2S = predicted → ground truth, S2P = ground truth → "
+            "predicted; within = share of predicted samples.</p>\n";
+  } else {
+    html << "<p class=\"note\">This capture has no gt/mesh.ply: no mesh "
+            "metrics.</p>\n";
+  }
+
+  // Timings.
+  if (in.timings.is_object()) {
+    html << "<h2>Timings</h2>\n<table><tr><th>stage</th><th>seconds</th>"
+            "<th></th></tr>\n";
+    for (const auto& s : in.timings.value("stages", nlohmann::json::array()))
+      html << fmt::format(
+          "<tr><td>{}</td><td>{:.1f}</td><td>{}</td></tr>\n",
+          Escape(s.value("name", "")), s.value("seconds", 0.0),
+          s.value("skipped", false) ? "skipped (already done)" : "");
+    html << fmt::format(
+        "<tr><td>total</td><td>{:.1f}</td><td></td></tr></table>\n"
+        "<p class=\"note\">Peak memory {:.0f} MiB; {} reverse diffusion "
+        "steps.</p>\n",
+        in.timings.value("total_s", 0.0),
+        in.timings.value("peak_memory_mib", 0.0), in.timings.value("steps", 0));
+  }
+
+  // Interactive view.
+  html << "<h2>3D view</h2>\n<div id=\"viewer\"></div>\n"
+          "<p id=\"viewer-status\" class=\"note\" data-drawn-pixels=\"0\">"
+          "loading…</p>\n";
+
+  // Shaded renders from several ring cameras.
+  html << "<h2>Final mesh and coarse mesh</h2>\n";
+  {
+    std::vector<int> picks;
+    for (int k = 0; k < 4; ++k) {
+      const int i = k * n / 4;
+      if (picks.empty() || picks.back() != i) picks.push_back(i);
+    }
+    for (const auto& [label, mesh, stem] :
+         {std::tuple{"final mesh", in.mesh, "render_mesh"},
+          std::tuple{"coarse mesh", in.coarse, "render_coarse"}}) {
+      if (mesh->NumFaces() == 0) continue;
+      TriangleMesh shaded = *mesh;
+      shaded.ComputeVertexNormals();
+      const RayCaster caster(shaded);
+      html << "<div class=\"grid\">\n";
+      for (int i : picks) {
+        const std::string file =
+            fmt::format("{}_{}.jpg", stem, rig.cameras[i].name);
+        WriteImageAtomic(
+            assets / file,
+            Shaded(caster, Scaled(rig.cameras[i], in.render_width)));
+        html << fmt::format(
+            "<figure><img src=\"report/{}\" width=\"{}\" alt=\"{}\">"
+            "<figcaption>{} from {}</figcaption></figure>\n",
+            file, in.render_width, label, label, rig.cameras[i].name);
+      }
+      html << "</div>\n";
+    }
+  }
+
+  // Per view: image, coarse depth, refined depth, errors.
+  html << "<h2>Views: input, coarse depth, refined depth";
+  bool any_gt = false;
+  for (const Camera& c : rig.cameras)
+    any_gt = any_gt || !capture.FindGtDepth(c.name).empty();
+  if (any_gt) html << ", depth error (0–10 mm)";
+  html << "</h2>\n<table><tr><th>view</th><th>mean |error| coarse (mm)</th>"
+          "<th>refined (mm)</th></tr>\n";
+  std::ostringstream tiles;
+  for (int i = 0; i < n; ++i) {
+    const Camera& cam = rig.cameras[i];
+    const int tw = std::min(in.thumb_width, cam.width);
+    const std::string& name = cam.name;
+    tiles << "<div class=\"grid\">\n";
+    auto tile = [&](const cv::Mat& image, const std::string& file,
+                    const std::string& caption) {
+      WriteImageAtomic(assets / file, Thumb(image, tw));
+      tiles << fmt::format(
+          "<figure><img src=\"report/{}\" width=\"{}\" alt=\"{}\">"
+          "<figcaption>{}</figcaption></figure>\n",
+          file, tw, Escape(caption), Escape(caption));
+    };
+    tile(capture.LoadImage(i), "view_" + name + ".jpg", name + ": input");
+    const fs::path coarse_path = in.work / "depth" / (name + ".tiff");
+    const fs::path refined_path = in.out / "depth" / (name + ".tiff");
+    const cv::Mat coarse =
+        fs::exists(coarse_path) ? ReadFloatMap(coarse_path) : cv::Mat();
+    const cv::Mat refined =
+        fs::exists(refined_path) ? ReadFloatMap(refined_path) : cv::Mat();
+    const auto [lo, hi] = DepthRange(!refined.empty() ? refined : coarse);
+    const std::string range = fmt::format(" ({:.2f}–{:.2f} m)", lo, hi);
+    if (!coarse.empty())
+      tile(ColorizeDepth(coarse, lo, hi), "depth_coarse_" + name + ".png",
+           "coarse depth" + range);
+    if (!refined.empty())
+      tile(ColorizeDepth(refined, lo, hi), "depth_refined_" + name + ".png",
+           "refined depth" + range);
+    double coarse_err = std::nan(""), refined_err = std::nan("");
+    if (!capture.FindGtDepth(name).empty()) {
+      const cv::Mat gt = capture.LoadGtDepth(i);
+      if (!coarse.empty() && coarse.size() == gt.size())
+        tile(ColorizeError(coarse, gt, 10.0, &coarse_err),
+             "error_coarse_" + name + ".png", "coarse error");
+      if (!refined.empty() && refined.size() == gt.size())
+        tile(ColorizeError(refined, gt, 10.0, &refined_err),
+             "error_refined_" + name + ".png", "refined error");
+    }
+    tiles << "</div>\n";
+    auto cell = [](double v) {
+      return std::isnan(v) ? std::string("–") : fmt::format("{:.2f}", v);
+    };
+    html << fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+                        Escape(name), cell(coarse_err), cell(refined_err));
+  }
+  html << "</table>\n<p class=\"note\">Errors are |depth − ground truth| "
+          "where both exist (grey: only one has depth).</p>\n"
+       << tiles.str();
+
+  // Scripts: three.js and the mesh, copied next to the page.
+  for (const char* file : {"three.min.js", "OrbitControls.js", "LICENSE"}) {
+    const fs::path from = DataDir() / "three" / file;
+    WriteFileAtomic(
+        assets / (std::string(file) == "LICENSE" ? "three-LICENSE.txt"
+                                                 : std::string(file)),
+        ReadFile(from));
+  }
+  WriteFileAtomic(assets / "mesh.js",
+                  MeshScript(*in.mesh, rig, in.viewer_max_faces));
+  html << "<script src=\"report/three.min.js\"></script>\n"
+          "<script src=\"report/OrbitControls.js\"></script>\n"
+          "<script src=\"report/mesh.js\"></script>\n"
+       << kViewerScript
+       << "<p class=\"note\">3D view: three.js r147 (MIT, "
+          "report/three-LICENSE.txt).</p>\n</body>\n</html>\n";
+  const fs::path page = in.out / "report.html";
+  WriteFileAtomic(page, html.str());
+  return page;
+}
+
+}  // namespace diffustereo

@@ -1,0 +1,51 @@
+// report.html: what a person opens after `reconstruct` — input views,
+// coarse vs refined depth, error maps against ground truth, shaded renders
+// of the mesh, the metrics and timings, and an interactive 3D view
+// (three.js r147, copied next to the page, so it opens offline from disk).
+#pragma once
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <optional>
+
+#include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/geometry/mesh.h"
+#include "diffustereo/io/capture.h"
+
+namespace diffustereo {
+
+struct ReportInputs {
+  const Capture* capture = nullptr;
+  std::filesystem::path out;   // reconstruct's OUT (depth/, report.html)
+  std::filesystem::path work;  // OUT/work (coarse depth in work/depth/)
+  const TriangleMesh* mesh = nullptr;
+  const TriangleMesh* coarse = nullptr;
+  std::optional<MeshMetrics> coarse_metrics, mesh_metrics;
+  nlohmann::json timings;
+  int thumb_width = 320;          // pixels of each image tile
+  int render_width = 480;         // shaded renders of the mesh
+  int viewer_max_faces = 150000;  // the 3D view gets a simplified mesh
+};
+
+// Writes OUT/report.html and OUT/report/ (assets); returns the page's path.
+std::filesystem::path WriteReport(const ReportInputs& inputs);
+
+// Depth (CV_32F metres, 0 = none) as BGR8 with the turbo colour map over
+// [near_m, far_m]; pixels without depth are white.
+cv::Mat ColorizeDepth(const cv::Mat& depth_m, double near_m, double far_m);
+
+// |depth - gt| as BGR8 (inferno over 0..max_mm); white where neither has
+// depth, grey where only one has. `mean_mm` receives the mean error over
+// pixels where both have depth (NaN if none).
+cv::Mat ColorizeError(const cv::Mat& depth_m, const cv::Mat& gt_m,
+                      double max_mm, double* mean_mm = nullptr);
+
+// Vertex clustering on a grid of `cell_m`: positions (and colours) are
+// averaged per cell, faces collapsing to an edge or point are dropped.
+TriangleMesh SimplifyByClustering(const TriangleMesh& mesh, double cell_m);
+
+// Standard base64 (RFC 4648, with padding).
+std::string Base64(const void* data, size_t bytes);
+
+}  // namespace diffustereo

@@ -1,0 +1,163 @@
+#include "diffustereo/pipeline/report.h"
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <regex>
+#include <sstream>
+
+#include "diffustereo/geometry/primitives.h"
+#include "diffustereo/io/mesh_io.h"
+#include "diffustereo/pipeline/reconstruct.h"
+#include "diffustereo/synth/synth_capture.h"
+#include "diffustereo/util/data_dir.h"
+#include "diffustereo/util/file.h"
+
+namespace diffustereo {
+namespace {
+
+TEST(Report, Base64MatchesRfc4648Vectors) {
+  EXPECT_EQ(Base64("", 0), "");
+  EXPECT_EQ(Base64("f", 1), "Zg==");
+  EXPECT_EQ(Base64("fo", 2), "Zm8=");
+  EXPECT_EQ(Base64("foo", 3), "Zm9v");
+  EXPECT_EQ(Base64("foobar", 6), "Zm9vYmFy");
+}
+
+TEST(Report, ErrorMapMeanIsTheMeanAbsoluteDifference) {
+  cv::Mat depth(4, 4, CV_32F, cv::Scalar(2.0f));
+  cv::Mat gt(4, 4, CV_32F, cv::Scalar(2.0f));
+  gt.at<float>(0, 0) = 2.004f;  // 4 mm
+  gt.at<float>(1, 1) = 1.998f;  // 2 mm
+  depth.at<float>(3, 3) = 0;    // only GT: excluded
+  double mean = 0;
+  const cv::Mat color = ColorizeError(depth, gt, 10.0, &mean);
+  EXPECT_NEAR(mean, 6.0 / 15.0, 1e-3);
+  EXPECT_EQ(color.at<cv::Vec3b>(3, 3), cv::Vec3b(190, 190, 190));
+  EXPECT_NE(color.at<cv::Vec3b>(0, 0), color.at<cv::Vec3b>(2, 2));
+}
+
+TEST(Report, DepthColoursSpanTheRangeAndLeaveHolesWhite) {
+  cv::Mat depth(1, 3, CV_32F);
+  depth.at<float>(0, 0) = 1.0f;
+  depth.at<float>(0, 1) = 3.0f;
+  depth.at<float>(0, 2) = 0.0f;
+  const cv::Mat c = ColorizeDepth(depth, 1.0, 3.0);
+  EXPECT_EQ(c.at<cv::Vec3b>(0, 2), cv::Vec3b(255, 255, 255));
+  // Turbo: near is dark blue-violet, far is dark red.
+  EXPECT_GT(c.at<cv::Vec3b>(0, 0)[0], c.at<cv::Vec3b>(0, 0)[2]);
+  EXPECT_GT(c.at<cv::Vec3b>(0, 1)[2], c.at<cv::Vec3b>(0, 1)[0]);
+}
+
+TEST(Report, ClusteringSimplifiesAndKeepsTheShape) {
+  const TriangleMesh sphere = MakeIcosphere(6, 0.5, Eigen::Vector3d::Zero());
+  const TriangleMesh simple = SimplifyByClustering(sphere, 0.05);
+  EXPECT_LT(simple.NumFaces(), sphere.NumFaces() / 20);
+  EXPECT_GT(simple.NumFaces(), 500);
+  for (int v = 0; v < simple.NumVertices(); ++v)
+    EXPECT_NEAR(simple.vertices.row(v).norm(), 0.5, 0.01);
+}
+
+// A whole reconstruct of a tiny capture with the bundled model, shared by
+// the tests below.
+class Reconstructed : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = fs::temp_directory_path() /
+            fmt::format("ds_report_test_{}", ::getpid());
+    fs::remove_all(root_);
+    const BodyModel body = BodyModel::Load(DataDir() / "makehuman");
+    SynthOptions synth;
+    synth.seed = 3;
+    synth.views = 6;
+    synth.resolution = 160;
+    synth.person.subdivisions = 1;
+    synth.supersample = 1;
+    SynthesizeCapture(&body, synth, root_ / "capture");
+    ReconstructOptions options;
+    options.steps = 3;
+    options.fuse.poisson_depth = 7;
+    first_ = Reconstruct(root_ / "capture", root_ / "out", options);
+    second_ = Reconstruct(root_ / "capture", root_ / "out", options);
+  }
+  static void TearDownTestSuite() { fs::remove_all(root_); }
+  static fs::path root_;
+  static ReconstructResult first_, second_;
+};
+fs::path Reconstructed::root_;
+ReconstructResult Reconstructed::first_, Reconstructed::second_;
+
+TEST_F(Reconstructed, WritesEveryOutputAndSkipsFinishedStages) {
+  for (const char* f :
+       {"mesh.ply", "coarse.ply", "timings.json", "metrics.json", "report.html",
+        "report/mesh.js", "report/three.min.js", "depth/cam00.tiff"})
+    EXPECT_TRUE(fs::exists(root_ / "out" / f)) << f;
+  ASSERT_EQ(first_.stages.size(), 3u);
+  ASSERT_EQ(second_.stages.size(), 3u);
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_FALSE(first_.stages[i].skipped) << first_.stages[i].name;
+    EXPECT_TRUE(second_.stages[i].skipped) << second_.stages[i].name;
+  }
+  ASSERT_TRUE(first_.mesh_metrics.has_value());
+  EXPECT_TRUE(std::isfinite(first_.mesh_metrics->chamfer_mm));
+  EXPECT_LT(first_.mesh_metrics->chamfer_mm, 40.0);
+  EXPECT_GT(first_.peak_memory_mib, 10.0);
+}
+
+TEST_F(Reconstructed, MeshIsWatertight) {
+  const TriangleMesh mesh = ReadMesh(root_ / "out" / "mesh.ply");
+  std::map<std::pair<int, int>, int> edges;
+  for (int f = 0; f < mesh.NumFaces(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      int a = mesh.faces(f, k), b = mesh.faces(f, (k + 1) % 3);
+      if (a > b) std::swap(a, b);
+      ++edges[{a, b}];
+    }
+  int open = 0;
+  std::map<int, int> histogram;
+  for (const auto& [edge, count] : edges) {
+    open += count % 2;
+    ++histogram[count];
+  }
+  for (const auto& [count, edges_with] : histogram)
+    std::cerr << count << " faces: " << edges_with << " edges\n";
+  // Closed: no edge bounds an odd number of faces. (Marching cubes may let
+  // two sheets share an edge, 4 faces, where the surface touches itself.)
+  EXPECT_EQ(open, 0) << "of " << edges.size() << " edges";
+  EXPECT_GT(histogram[2], 0.999 * static_cast<double>(edges.size()));
+}
+
+// The page loads in headless Chromium without errors and the 3D view draws.
+TEST_F(Reconstructed, ReportLoadsInChromiumAndTheViewerDraws) {
+  if (!fs::exists("/usr/bin/chromium"))
+    GTEST_SKIP() << "chromium is not installed (scripts/setup.sh installs it)";
+  const fs::path profile = root_ / "chromium-profile";
+  const fs::path dom = root_ / "dom.html";
+  const std::string command = fmt::format(
+      "/usr/bin/chromium --headless --no-sandbox --disable-gpu "
+      "--use-angle=swiftshader --enable-unsafe-swiftshader --no-first-run "
+      "--disable-background-networking --disable-component-update "
+      "--disable-sync --disable-quic --user-data-dir='{}' "
+      "--window-size=1200,900 --virtual-time-budget=15000 --dump-dom "
+      "'file://{}' > '{}' 2>/dev/null",
+      profile.string(), fs::absolute(root_ / "out" / "report.html").string(),
+      dom.string());
+  ASSERT_EQ(std::system(command.c_str()), 0) << command;
+  const std::string page = ReadFile(dom);
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(page, m, std::regex("data-errors=\"(\\d+)\"")))
+      << page.substr(0, 500);
+  EXPECT_EQ(m[1], "0");
+  ASSERT_TRUE(
+      std::regex_search(page, m, std::regex("data-drawn-pixels=\"(\\d+)\"")));
+  EXPECT_GT(std::stoi(m[1]), 1000) << "the 3D view drew nothing";
+}
+
+}  // namespace
+}  // namespace diffustereo
