@@ -34,11 +34,20 @@ void RegisterFuseCommand(CLI::App& app) {
                   "classical, coarse) or 'gt' (the capture's ground truth)")
       ->capture_default_str();
   cmd->add_option("--poisson-depth", o->fuse.poisson_depth,
-                  "Poisson octree depth")
+                  "Poisson octree depth (0 = from the image size)")
       ->capture_default_str();
   cmd->add_flag(
       "--no-icp", [o](int64_t) { o->fuse.icp = false; },
       "Skip the non-rigid ICP between views");
+  cmd->add_option("--icp-iterations", o->fuse.icp_options.iterations,
+                  "Non-rigid ICP iterations")
+      ->capture_default_str();
+  cmd->add_option("--icp-coarse-weight", o->fuse.icp_options.coarse_weight,
+                  "Weight of the pull towards the coarse mesh")
+      ->capture_default_str();
+  cmd->add_option("--icp-smoothness", o->fuse.icp_options.smoothness,
+                  "Weight of the smoothness between neighbouring nodes")
+      ->capture_default_str();
   cmd->add_option("--erode", o->fuse.points.erode_px,
                   "Depth border erosion (pixels)")
       ->capture_default_str();

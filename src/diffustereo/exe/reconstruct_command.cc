@@ -53,7 +53,7 @@ void RegisterReconstructCommand(CLI::App& app) {
       "--no-icp", [o](int64_t) { o->reconstruct.fuse.icp = false; },
       "Fuse without non-rigid ICP");
   cmd->add_option("--poisson-depth", o->reconstruct.fuse.poisson_depth,
-                  "Poisson octree depth")
+                  "Poisson octree depth (0 = from the image size)")
       ->capture_default_str();
   cmd->add_flag(
       "--no-report", [o](int64_t) { o->reconstruct.report = false; },

@@ -42,7 +42,7 @@ void FuseOptions::Check() const {
   points.Check();
   icp_options.Check();
   if (!(trim_distance_m >= 0)) Fail("fusion: trim distance must be >= 0");
-  if (poisson_depth < 5 || poisson_depth > 12)
+  if (poisson_depth != 0 && (poisson_depth < 5 || poisson_depth > 12))
     Fail("fusion: Poisson depth must be within 5..12, got {}", poisson_depth);
   if (!(completion_radius_m > 0))
     Fail("fusion: completion radius must be positive");

@@ -52,7 +52,10 @@ struct FuseOptions {
   // about a pixel's footprint). 0: no downsampling.
   double voxel_m = 0.002;
   int coarse_samples = 400000;
-  int poisson_depth = 10;  // octree depth (2^10 cells over the bbox)
+  // Octree depth (2^depth cells across the bounding box); 0 = from the
+  // image size: 9 at 1024 px (4 mm cells for a person; 10 measured no more
+  // accurate on exact depths and took 4x longer), +1 per doubling.
+  int poisson_depth = 0;
   double poisson_scale = 1.1;
   // Poisson vertices further than this from every input point (surface
   // the octree invented, e.g. between legs) are removed with their faces

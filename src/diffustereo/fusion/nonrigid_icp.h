@@ -6,8 +6,8 @@
 // (default every width/16 px), interpolated bilinearly to the pixels.
 // Per-point displacements (as in the paper) would be ~2.5 M unknowns for
 // 8 views at 1024²; the errors ICP must remove (calibration, stereo bias)
-// are low-frequency, and a grid keeps the system at ~10 k unknowns, which
-// Eigen's sparse Cholesky solves in well under a second.
+// are low-frequency, and a grid keeps the system at a few thousand
+// unknowns, which Eigen's sparse Cholesky solves in well under a second.
 #pragma once
 
 #include <opencv2/core.hpp>
