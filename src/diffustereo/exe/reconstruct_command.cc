@@ -33,7 +33,7 @@ void PrintReconstructSummary(const ReconstructResult& r) {
 
 void RegisterReconstructCommand(CLI::App& app) {
   struct Options {
-    std::string capture, out;
+    std::string capture, out, method = "diffusion";
     ReconstructOptions reconstruct;
   };
   auto o = std::make_shared<Options>();
@@ -42,8 +42,11 @@ void RegisterReconstructCommand(CLI::App& app) {
       "Photos to mesh: coarse, diffusion stereo, fusion, evaluation, report");
   cmd->add_option("capture", o->capture, "Capture directory")->required();
   cmd->add_option("-o,--output", o->out, "Output directory")->required();
+  cmd->add_option("--method", o->method,
+                  "Stereo: diffusion | nodiff | classical | coarse")
+      ->capture_default_str();
   cmd->add_option("--model", o->reconstruct.model_path,
-                  "Stereo model (default: the bundled models/diffusion.dsm)");
+                  "Stereo model (default: the bundled models/<method>.dsm)");
   cmd->add_option("--steps", o->reconstruct.steps, "Reverse diffusion steps")
       ->capture_default_str();
   cmd->add_option("--coarse", o->reconstruct.coarse_mesh,
@@ -59,6 +62,7 @@ void RegisterReconstructCommand(CLI::App& app) {
       "--no-report", [o](int64_t) { o->reconstruct.report = false; },
       "Skip report.html");
   cmd->callback([o] {
+    o->reconstruct.method = ParseStereoMethod(o->method);
     PrintReconstructSummary(Reconstruct(o->capture, o->out, o->reconstruct));
   });
 }

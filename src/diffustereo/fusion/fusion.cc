@@ -84,7 +84,8 @@ OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
     // missing or across a depth jump).
     auto diff = [&](int dx, int dy) -> std::optional<Eigen::Vector3d> {
       const auto a = at(px.x + dx, px.y + dy), b = at(px.x - dx, px.y - dy);
-      const double jump = options.max_depth_jump_m;
+      const double jump =
+          options.max_depth_jump_px * depth.at<float>(px) / camera.FocalX();
       const bool ga = a && (*a - p).norm() < jump,
                  gb = b && (*b - p).norm() < jump;
       if (ga && gb) return *a - *b;
@@ -219,6 +220,21 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
   }
   rep.points_s = seconds(t0, now());
   if (used_views == 0) Fail("fusion: no depth points (all depth maps empty)");
+  // Median pixel footprint at the subject (metres per pixel).
+  double footprint_m = 0;
+  {
+    std::vector<double> f;
+    for (size_t i = 0; i < cameras.size(); ++i)
+      for (int k = 0; k < view_points[i].Size(); k += 101)
+        f.push_back(cameras[i]
+                        .CamFromWorld(view_points[i].points.row(k).transpose())
+                        .z() /
+                    cameras[i].FocalX());
+    if (!f.empty()) {
+      std::nth_element(f.begin(), f.begin() + f.size() / 2, f.end());
+      footprint_m = f[f.size() / 2];
+    }
+  }
   if (options.icp && used_views > 1) {
     t0 = now();
     std::vector<IcpView> icp_views;
@@ -255,7 +271,9 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
     coarse_copy.ComputeVertexNormals();
     // "Near a view point" via a voxel hash of the completion radius: a
     // sample is near if a view point shares its cell or a neighbour cell.
-    const double r = options.completion_radius_m;
+    const double r = std::max(options.completion_radius_m, 3 * footprint_m);
+    const double margin =
+        std::max(options.free_space_margin_m, 3 * footprint_m);
     VoxelHash occupied(r);
     for (int i = 0; i < all.Size(); ++i)
       occupied.Insert(all.points.row(i).transpose());
@@ -278,8 +296,8 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
         if (x < 0 || y < 0 || x >= depths[v].cols || y >= depths[v].rows)
           continue;
         const float observed = depths[v].at<float>(y, x);
-        free_space = observed > 0 && cameras[v].CamFromWorld(p).z() <
-                                         observed - options.free_space_margin_m;
+        free_space =
+            observed > 0 && cameras[v].CamFromWorld(p).z() < observed - margin;
       }
       if (free_space) continue;
       pts.push_back(p);

@@ -26,9 +26,11 @@ struct OrientedPoints {
 };
 
 struct DepthPointsOptions {
-  int erode_px = 2;                // depth borders removed (unreliable)
-  double min_confidence = 0.2;     // drop less confident pixels
-  double max_depth_jump_m = 0.02;  // neighbours further apart: no normal
+  int erode_px = 2;             // depth borders removed (unreliable)
+  double min_confidence = 0.2;  // drop less confident pixels
+  // Neighbours further apart than this many pixel footprints (z / f) are
+  // across a depth edge: no normal from them.
+  double max_depth_jump_px = 8;
   void Check() const;
 };
 
@@ -45,6 +47,8 @@ struct FuseOptions {
   NonRigidIcpOptions icp_options;
   // Coarse-mesh samples further than this from every view point fill the
   // surfaces no camera sees.
+  // (Radius and margin are at least 3 pixel footprints at the subject, so
+  // that low-resolution views are not filled in between their points.)
   double completion_radius_m = 0.01;
   // ... and that no view sees past by more than this margin.
   double free_space_margin_m = 0.01;

@@ -26,12 +26,18 @@ struct NonRigidIcpOptions {
   // from `radius_start_px` to `radius_end_px` over the iterations.
   double radius_start_px = 4.0;
   double radius_end_px = 2.0;
+  // ... but never more than this: at low resolution a few pixels span
+  // centimetres, and arm and torso would pull on each other.
+  double max_radius_m = 0.012;
   double min_normal_cos = 0.5;  // corresponding normals within 60°
   double smoothness = 1.0;      // neighbouring nodes, weight (s / d)²
   double coarse_weight = 0.1;   // pull towards the coarse mesh
-  double damping = 1e-3;        // pull towards zero displacement
+  // Pull towards zero displacement, per data term. It holds the directions
+  // the data barely sees (sliding along the surface), which otherwise
+  // wander by centimetres and change the correspondences.
+  double damping = 0.1;
   int iterations = 10;
-  double tolerance_m = 2e-5;  // stop when no node moves more than this
+  double tolerance_m = 1e-4;  // stop when no node moves more than this
   void Check() const;
 };
 

@@ -4,3 +4,4 @@ target_link_libraries(ds_pipeline
   PRIVATE ds_stereo ds_render opencv_imgproc)
 
 ds_add_test(report_test SOURCES report_test.cc LIBS ds_pipeline ds_synth ds_render)
+ds_add_test(reconstruct_test SOURCES reconstruct_test.cc LIBS ds_pipeline ds_synth ds_io)

@@ -102,10 +102,15 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
   const Rig rig = capture.UndistortedRig();
   const int n = static_cast<int>(rig.cameras.size());
   const fs::path work = out / "work";
-  const std::string model_path = options.model_path.empty()
-                                     ? (ModelsDir() / "diffusion.dsm").string()
-                                     : options.model_path;
-  RequireFile(model_path, "stereo model");
+  const bool learned = options.method == StereoMethod::kDiffusion ||
+                       options.method == StereoMethod::kNoDiff;
+  const std::string method_name = StereoMethodName(options.method);
+  const std::string model_path =
+      !learned ? std::string()
+      : options.model_path.empty()
+          ? (ModelsDir() / (method_name + ".dsm")).string()
+          : options.model_path;
+  if (learned) RequireFile(model_path, "stereo model");
   ReconstructResult result;
   ProgressLine progress;
   bool dirty = options.force;
@@ -131,10 +136,13 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
   }
 
   // 2. Stereo: both ring neighbours of every view.
-  const fs::path stereo_dir = StereoDir(work, StereoMethod::kDiffusion);
+  const fs::path stereo_dir = StereoDir(work, options.method);
   {
-    progress.Stage(2, 3,
-                   fmt::format("diffusion stereo ({} steps)", options.steps));
+    progress.Stage(
+        2, 3,
+        options.method == StereoMethod::kDiffusion
+            ? fmt::format("diffusion stereo ({} steps)", options.steps)
+            : fmt::format("{} stereo", method_name));
     const auto start = Clock::now();
     StageTiming t{"stereo", 0, true};
     bool done = !dirty && fs::exists(stereo_dir / "stereo.json");
@@ -147,7 +155,7 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     }
     if (!done) {
       StereoStageOptions stage;
-      stage.method = StereoMethod::kDiffusion;
+      stage.method = options.method;
       stage.model_path = model_path;
       stage.inference.steps = options.steps;
       stage.inference.num_threads = options.num_threads;
@@ -243,6 +251,7 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
                             {"total_s", Seconds(total_start)},
                             {"peak_memory_mib", result.peak_memory_mib},
                             {"steps", options.steps},
+                            {"method", method_name},
                             {"model", model_path}};
   for (const StageTiming& t : result.stages)
     timings["stages"].push_back(

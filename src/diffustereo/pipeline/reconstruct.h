@@ -23,11 +23,14 @@
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/fusion/fusion.h"
+#include "diffustereo/stereo/stereo.h"
 
 namespace diffustereo {
 
 struct ReconstructOptions {
-  std::string model_path;   // "" = the bundled models/diffusion.dsm
+  // diffusion (the method); nodiff, classical or coarse for comparison.
+  StereoMethod method = StereoMethod::kDiffusion;
+  std::string model_path;   // "" = the bundled models/<method>.dsm
   int steps = 10;           // reverse diffusion steps
   std::string coarse_mesh;  // use this coarse mesh instead of the hull
   bool force = false;       // re-run finished stages

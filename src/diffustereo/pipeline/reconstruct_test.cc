@@ -1,0 +1,154 @@
+// reconstruct on the rigs users bring: 6 or 12 cameras, non-square images,
+// cameras off a perfect ring, a capture imported from COLMAP. Tiny
+// captures and the coarse "stereo" (the coarse depth as it is) keep them
+// fast: they test that every stage copes with the rig, and that the result
+// is a closed mesh at least as close to the person as the visual hull.
+// The learned stereo runs in report_test; accuracy is in the README.
+#include "diffustereo/pipeline/reconstruct.h"
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <map>
+
+#include "diffustereo/io/capture.h"
+#include "diffustereo/io/colmap.h"
+#include "diffustereo/io/diffustereo_layout.h"
+#include "diffustereo/io/image.h"
+#include "diffustereo/io/mesh_io.h"
+#include "diffustereo/synth/synth_capture.h"
+#include "diffustereo/util/data_dir.h"
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+namespace {
+
+namespace fs = std::filesystem;
+
+class ReconstructRigs : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    root_ =
+        fs::temp_directory_path() /
+        fmt::format(
+            "ds_reconstruct_test_{}_{}", ::getpid(),
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(root_);
+  }
+  void TearDown() override { fs::remove_all(root_); }
+
+  fs::path Synthesize(int views, int resolution, double jitter_mm,
+                      double jitter_deg) {
+    static const BodyModel body = BodyModel::Load(DataDir() / "makehuman");
+    SynthOptions synth;
+    synth.seed = 11;
+    synth.views = views;
+    synth.resolution = resolution;
+    synth.person.subdivisions = 1;
+    synth.supersample = 1;
+    synth.jitter_mm = jitter_mm;
+    synth.jitter_deg = jitter_deg;
+    SynthesizeCapture(&body, synth, root_ / "capture");
+    return root_ / "capture";
+  }
+
+  // Runs reconstruct and checks the mesh is closed and lies on the person.
+  void ReconstructAndCheck(const fs::path& capture, const fs::path& gt_mesh) {
+    ReconstructOptions options;
+    options.method = StereoMethod::kCoarse;
+    options.report = false;
+    options.fuse.poisson_depth = 7;
+    const ReconstructResult r = Reconstruct(capture, root_ / "out", options);
+    const TriangleMesh mesh = ReadMesh(r.mesh_path);
+    ASSERT_GT(mesh.NumFaces(), 1000);
+    std::map<std::pair<int, int>, int> edges;
+    for (int f = 0; f < mesh.NumFaces(); ++f)
+      for (int k = 0; k < 3; ++k) {
+        int a = mesh.faces(f, k), b = mesh.faces(f, (k + 1) % 3);
+        if (a > b) std::swap(a, b);
+        ++edges[{a, b}];
+      }
+    int odd = 0;
+    for (const auto& [edge, count] : edges) odd += count % 2;
+    EXPECT_EQ(odd, 0) << "boundary edges";
+    const TriangleMesh gt = ReadMesh(gt_mesh);
+    const MeshMetrics m = EvaluateMesh(mesh, gt);
+    const MeshMetrics hull =
+        EvaluateMesh(ReadMesh(root_ / "out/coarse.ply"), gt);
+    EXPECT_LT(m.chamfer_mm, 1.2 * hull.chamfer_mm)
+        << "visual hull " << hull.chamfer_mm << " mm";
+  }
+
+  fs::path root_;
+};
+
+TEST_F(ReconstructRigs, TwelveCameras) {
+  const fs::path capture = Synthesize(12, 128, 0, 0);
+  ReconstructAndCheck(capture, capture / "gt" / "mesh.ply");
+}
+
+// Six cameras, each moved up to 30 mm and turned up to 1.5°, and images
+// padded to 224 x 160 (the principal point moves with the padding).
+TEST_F(ReconstructRigs, SixJitteredCamerasWithNonSquareImages) {
+  const fs::path square = Synthesize(6, 160, 30, 1.5);
+  const Capture in = ReadCapture(square);
+  const fs::path wide = root_ / "wide";
+  Rig rig = in.rig;
+  const int pad = 32;
+  for (int i = 0; i < static_cast<int>(rig.cameras.size()); ++i) {
+    Camera& c = rig.cameras[i];
+    auto padded = [&](const cv::Mat& m, const cv::Scalar& fill) {
+      cv::Mat out;
+      cv::copyMakeBorder(m, out, 0, 0, pad, pad, cv::BORDER_CONSTANT, fill);
+      return out;
+    };
+    const cv::Mat image = in.LoadImage(i);
+    const cv::Vec3b corner = image.at<cv::Vec3b>(0, 0);
+    WriteImageAtomic(
+        ImageWritePath(wide, c.name),
+        padded(image, cv::Scalar(corner[0], corner[1], corner[2])));
+    WriteImageAtomic(MaskWritePath(wide, c.name),
+                     padded(in.LoadMask(i), cv::Scalar(0)));
+    c.width += 2 * pad;
+    c.K(0, 2) += pad;
+  }
+  WriteCamerasJson(rig, wide / "cameras.json");
+  ASSERT_EQ(ReadCapture(wide).rig.cameras[0].width, 224);
+  ReconstructAndCheck(wide, square / "gt" / "mesh.ply");
+}
+
+TEST_F(ReconstructRigs, CaptureImportedFromColmap) {
+  const fs::path capture = Synthesize(8, 128, 0, 0);
+  const Capture in = ReadCapture(capture);
+  const fs::path colmap = root_ / "colmap";
+  WriteColmapText(in.rig, colmap / "sparse" / "0");
+  fs::create_directories(colmap / "images");
+  fs::create_directories(colmap / "masks");
+  for (const Camera& c : in.rig.cameras) {
+    fs::copy_file(in.FindImage(c.name),
+                  colmap / "images" / in.FindImage(c.name).filename());
+    fs::copy_file(in.FindMask(c.name),
+                  colmap / "masks" / in.FindMask(c.name).filename());
+  }
+  ImportColmap(colmap, root_ / "imported");
+  ASSERT_EQ(ReadCapture(root_ / "imported").rig.cameras.size(), 8u);
+  ReconstructAndCheck(root_ / "imported", capture / "gt" / "mesh.ply");
+}
+
+TEST_F(ReconstructRigs, MissingModelIsAClearError) {
+  const fs::path capture = Synthesize(4, 64, 0, 0);
+  ReconstructOptions options;
+  options.model_path = (root_ / "nope.dsm").string();
+  try {
+    Reconstruct(capture, root_ / "out", options);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("nope.dsm"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(root_ / "out" / "mesh.ply"));
+}
+
+}  // namespace
+}  // namespace diffustereo
