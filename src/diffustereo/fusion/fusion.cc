@@ -344,10 +344,17 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
     say(fmt::format("{} coarse points fill unseen surfaces", k));
     all.Append(fill);
   }
-  say(fmt::format("screened Poisson, depth {}", options.poisson_depth));
+  int depth = options.poisson_depth;
+  if (depth == 0) {
+    int width = 0;
+    for (const cv::Mat& d : depths) width = std::max(width, d.cols);
+    depth = std::clamp(
+        9 + static_cast<int>(std::lround(std::log2(width / 1024.0))), 6, 11);
+  }
+  say(fmt::format("screened Poisson, depth {}", depth));
   t0 = now();
-  TriangleMesh mesh = PoissonSurface(all, options.poisson_depth,
-                                     options.poisson_scale, options.voxel_m);
+  TriangleMesh mesh =
+      PoissonSurface(all, depth, options.poisson_scale, options.voxel_m);
   rep.poisson_s = seconds(t0, now());
   say(fmt::format("Poisson: {} faces ({:.1f} s)", mesh.NumFaces(),
                   rep.poisson_s));
