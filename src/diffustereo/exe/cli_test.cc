@@ -163,6 +163,37 @@ TEST(Cli, StereoWithMissingOrBrokenModelFailsCleanly) {
                      "raft");
 }
 
+TEST(Cli, ReconstructOnMissingOrBrokenInputFailsCleanly) {
+  const fs::path dir = TempDir("reconstruct");
+  ExpectCleanFailure(RunCli("reconstruct " + (dir / "nothing").string() +
+                            " -o " + (dir / "out").string()),
+                     "nothing");
+  WriteCamerasJson(SmallRig(), dir / "capture" / "cameras.json");
+  // Cameras but no images.
+  ExpectCleanFailure(RunCli("reconstruct " + (dir / "capture").string() +
+                            " -o " + (dir / "out").string()),
+                     "cam00");
+  EXPECT_FALSE(fs::exists(dir / "out" / "mesh.ply"));
+  ExpectCleanFailure(RunCli("reconstruct " + (dir / "capture").string() +
+                            " -o " + (dir / "out").string() +
+                            " --method magic"),
+                     "magic");
+}
+
+// The README's first command, small: generate, reconstruct with the bundled
+// model, evaluate, report.
+TEST(Cli, DemoRunsEveryStageAndPointsToTheReport) {
+  const fs::path dir = TempDir("demo");
+  const Result r = RunCli("demo -o " + dir.string() +
+                          " --resolution 128 --views 6 --steps 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("final "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("report.html"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(dir / "reconstruction" / "report.html"));
+  EXPECT_TRUE(fs::exists(dir / "reconstruction" / "mesh.ply"));
+  fs::remove_all(dir);
+}
+
 TEST(Cli, ExportColmapRoundTrips) {
   const fs::path dir = TempDir("export");
   const Rig rig = SmallRig();
