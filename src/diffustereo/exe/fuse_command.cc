@@ -45,6 +45,9 @@ void RegisterFuseCommand(CLI::App& app) {
   cmd->add_option("--icp-coarse-weight", o->fuse.icp_options.coarse_weight,
                   "Weight of the pull towards the coarse mesh")
       ->capture_default_str();
+  cmd->add_option("--icp-damping", o->fuse.icp_options.damping,
+                  "Weight of the pull towards zero displacement")
+      ->capture_default_str();
   cmd->add_option("--icp-smoothness", o->fuse.icp_options.smoothness,
                   "Weight of the smoothness between neighbouring nodes")
       ->capture_default_str();
