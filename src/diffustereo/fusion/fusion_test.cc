@@ -114,6 +114,26 @@ TEST(Fusion, DepthPointsHaveOutwardNormals) {
   }
 }
 
+// Views without a depth map are left out; the others and the coarse mesh
+// still give the sphere.
+TEST(Fusion, MissingViewsAreSkipped) {
+  const Eigen::Vector3d center(0, 1, 0);
+  SphereViews views = Render(center, 0.3, 128);
+  views.depths[1] = cv::Mat();
+  views.depths[5] = cv::Mat();
+  FuseOptions options;
+  options.poisson_depth = 6;
+  FuseReport report;
+  const TriangleMesh fused =
+      FuseViews(views.cameras, views.depths, {}, {},
+                MakeIcosphere(4, 0.3, center), options, {}, &report);
+  EXPECT_EQ(report.icp.mean_displacement_m.size(), 6u);
+  MeshEvalOptions eval;
+  eval.samples = 20000;
+  EXPECT_LT(EvaluateMesh(fused, MakeIcosphere(6, 0.3, center), eval).chamfer_mm,
+            2.0);
+}
+
 TEST(Fusion, EmptyDepthsAreRefused) {
   const SphereViews views = Render({0, 1, 0}, 0.3, 64);
   std::vector<cv::Mat> empty;
