@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "diffustereo/io/capture.h"
@@ -114,6 +115,21 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
   ReconstructResult result;
   ProgressLine progress;
   bool dirty = options.force;
+  // A skipped stage reports the time it took when it ran.
+  std::map<std::string, double> earlier_s;
+  if (fs::exists(out / "timings.json")) {
+    const auto old =
+        nlohmann::json::parse(ReadFile(out / "timings.json"), nullptr, false);
+    if (old.is_object() && old.contains("stages") && old["stages"].is_array())
+      for (const auto& st : old["stages"])
+        if (st.is_object() && st.value("seconds", -1.0) >= 0)
+          earlier_s[st.value("name", "")] = st.value("seconds", 0.0);
+  }
+  auto finish = [&](StageTiming& t, Clock::time_point start) {
+    t.seconds = Seconds(start);
+    if (t.skipped && earlier_s.count(t.name)) t.seconds = earlier_s[t.name];
+    result.stages.push_back(t);
+  };
   const auto total_start = Clock::now();
 
   // 1. Coarse.
@@ -131,8 +147,7 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
       dirty = true;
     }
     CopyAtomic(work / "coarse.ply", out / "coarse.ply");
-    t.seconds = Seconds(start);
-    result.stages.push_back(t);
+    finish(t, start);
   }
 
   // 2. Stereo: both ring neighbours of every view.
@@ -190,8 +205,7 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
         if (fs::exists(from)) CopyAtomic(from, out / kind / (c.name + ".tiff"));
       }
     }
-    t.seconds = Seconds(start);
-    result.stages.push_back(t);
+    finish(t, start);
   }
 
   // 3. Fusion.
@@ -230,8 +244,7 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     } else {
       mesh = ReadMesh(result.mesh_path);
     }
-    t.seconds = Seconds(start);
-    result.stages.push_back(t);
+    finish(t, start);
   }
   progress.Finish();
 

@@ -17,6 +17,7 @@
 #include "diffustereo/io/diffustereo_layout.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
+#include "diffustereo/io/npy.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
@@ -132,6 +133,34 @@ TEST_F(ReconstructRigs, CaptureImportedFromColmap) {
                   colmap / "masks" / in.FindMask(c.name).filename());
   }
   ImportColmap(colmap, root_ / "imported");
+  ASSERT_EQ(ReadCapture(root_ / "imported").rig.cameras.size(), 8u);
+  ReconstructAndCheck(root_ / "imported", capture / "gt" / "mesh.ply");
+}
+
+// The DiffuStereo / DeepMultiCap dataset layout: .npy intrinsics and
+// world-to-camera extrinsics, views named by number.
+TEST_F(ReconstructRigs, CaptureImportedFromTheDiffuStereoLayout) {
+  const fs::path capture = Synthesize(8, 128, 0, 0);
+  const Capture in = ReadCapture(capture);
+  const fs::path src = root_ / "dataset";
+  for (size_t i = 0; i < in.rig.cameras.size(); ++i) {
+    const Camera& c = in.rig.cameras[i];
+    const std::string view = std::to_string(i);
+    fs::create_directories(src / "img" / "subject");
+    fs::create_directories(src / "mask" / "subject");
+    fs::copy_file(in.FindImage(c.name),
+                  src / "img" / "subject" / (view + ".png"));
+    fs::copy_file(in.FindMask(c.name),
+                  src / "mask" / "subject" / (view + ".png"));
+    Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K = c.K;
+    Eigen::Matrix<double, 3, 4, Eigen::RowMajor> Rt;
+    Rt << c.R, c.t;
+    WriteNpyFloat64(src / "parameter" / "subject" / (view + "_intrinsic.npy"),
+                    K.data(), {3, 3});
+    WriteNpyFloat64(src / "parameter" / "subject" / (view + "_extrinsic.npy"),
+                    Rt.data(), {3, 4});
+  }
+  ImportDiffuStereo(src, root_ / "imported", ImportOptions{});
   ASSERT_EQ(ReadCapture(root_ / "imported").rig.cameras.size(), 8u);
   ReconstructAndCheck(root_ / "imported", capture / "gt" / "mesh.ply");
 }

@@ -409,7 +409,9 @@ fs::path WriteReport(const ReportInputs& in) {
       html << fmt::format(
           "<tr><td>{}</td><td>{:.1f}</td><td>{}</td></tr>\n",
           Escape(s.value("name", "")), s.value("seconds", 0.0),
-          s.value("skipped", false) ? "skipped (already done)" : "");
+          s.value("skipped", false)
+              ? "skipped this time (already done): the time when it ran"
+              : "");
     html << fmt::format(
         "<tr><td>total</td><td>{:.1f}</td><td></td></tr></table>\n"
         "<p class=\"note\">Peak memory {:.0f} MiB; {} reverse diffusion "
