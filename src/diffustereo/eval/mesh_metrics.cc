@@ -97,4 +97,28 @@ MeshMetrics EvaluateMesh(const TriangleMesh& predicted,
   return m;
 }
 
+EdgeCounts CountEdges(const TriangleMesh& mesh) {
+  std::vector<std::pair<int, int>> edges;
+  edges.reserve(3 * static_cast<size_t>(mesh.NumFaces()));
+  for (int f = 0; f < mesh.NumFaces(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int a = mesh.faces(f, k), b = mesh.faces(f, (k + 1) % 3);
+      edges.emplace_back(std::min(a, b), std::max(a, b));
+    }
+  std::sort(edges.begin(), edges.end());
+  EdgeCounts counts;
+  for (size_t i = 0; i < edges.size();) {
+    size_t j = i;
+    while (j < edges.size() && edges[j] == edges[i]) ++j;
+    const size_t n = j - i;
+    ++counts.edges;
+    if (n % 2 == 1)
+      ++counts.boundary;
+    else if (n > 2)
+      ++counts.non_manifold;
+    i = j;
+  }
+  return counts;
+}
+
 }  // namespace diffustereo

@@ -26,6 +26,15 @@ struct MeshMetrics {
   nlohmann::json ToJson() const;
 };
 
+// Edges by how many faces they bound: a closed (watertight) mesh has no
+// edge with an odd count; 4 or more is non-manifold.
+struct EdgeCounts {
+  int edges = 0;
+  int boundary = 0;      // odd count (1, 3, ...)
+  int non_manifold = 0;  // even count > 2
+};
+EdgeCounts CountEdges(const TriangleMesh& mesh);
+
 // #samples x 3 points, uniform by area (seeded).
 MatrixX3dR SampleSurface(const TriangleMesh& mesh, int samples, uint64_t seed);
 

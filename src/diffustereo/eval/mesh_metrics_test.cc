@@ -8,6 +8,23 @@
 namespace diffustereo {
 namespace {
 
+TEST(MeshMetrics, EdgeCountsFindHolesAndNonManifoldEdges) {
+  TriangleMesh sphere = MakeIcosphere(2, 1.0, Eigen::Vector3d::Zero());
+  const EdgeCounts closed = CountEdges(sphere);
+  EXPECT_EQ(closed.boundary, 0);
+  EXPECT_EQ(closed.non_manifold, 0);
+  EXPECT_EQ(closed.edges, 3 * sphere.NumFaces() / 2);
+  // A hole: drop one face, its 3 edges bound one face each.
+  TriangleMesh holed = sphere;
+  holed.faces.conservativeResize(sphere.NumFaces() - 1, 3);
+  EXPECT_EQ(CountEdges(holed).boundary, 3);
+  // Two copies sharing their vertices: every edge bounds 4 faces.
+  TriangleMesh doubled = sphere;
+  doubled.faces.conservativeResize(2 * sphere.NumFaces(), 3);
+  doubled.faces.bottomRows(sphere.NumFaces()) = sphere.faces;
+  EXPECT_EQ(CountEdges(doubled).non_manifold, closed.edges);
+}
+
 TEST(MeshMetrics, SamplesAreUniformOnTheSurface) {
   const TriangleMesh sphere = MakeIcosphere(4, 1.0, {0, 0, 0});
   const MatrixX3dR points = SampleSurface(sphere, 20000, 3);

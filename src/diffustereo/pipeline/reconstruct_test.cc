@@ -10,8 +10,6 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
-#include <map>
-
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/colmap.h"
 #include "diffustereo/io/diffustereo_layout.h"
@@ -63,16 +61,7 @@ class ReconstructRigs : public ::testing::Test {
     const ReconstructResult r = Reconstruct(capture, root_ / "out", options);
     const TriangleMesh mesh = ReadMesh(r.mesh_path);
     ASSERT_GT(mesh.NumFaces(), 1000);
-    std::map<std::pair<int, int>, int> edges;
-    for (int f = 0; f < mesh.NumFaces(); ++f)
-      for (int k = 0; k < 3; ++k) {
-        int a = mesh.faces(f, k), b = mesh.faces(f, (k + 1) % 3);
-        if (a > b) std::swap(a, b);
-        ++edges[{a, b}];
-      }
-    int odd = 0;
-    for (const auto& [edge, count] : edges) odd += count % 2;
-    EXPECT_EQ(odd, 0) << "boundary edges";
+    EXPECT_EQ(CountEdges(mesh).boundary, 0) << "boundary edges";
     const TriangleMesh gt = ReadMesh(gt_mesh);
     const MeshMetrics m = EvaluateMesh(mesh, gt);
     const MeshMetrics hull =

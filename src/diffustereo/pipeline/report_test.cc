@@ -8,7 +8,6 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
-#include <map>
 #include <regex>
 #include <sstream>
 
@@ -111,26 +110,11 @@ TEST_F(Reconstructed, WritesEveryOutputAndSkipsFinishedStages) {
 }
 
 TEST_F(Reconstructed, MeshIsWatertight) {
-  const TriangleMesh mesh = ReadMesh(root_ / "out" / "mesh.ply");
-  std::map<std::pair<int, int>, int> edges;
-  for (int f = 0; f < mesh.NumFaces(); ++f)
-    for (int k = 0; k < 3; ++k) {
-      int a = mesh.faces(f, k), b = mesh.faces(f, (k + 1) % 3);
-      if (a > b) std::swap(a, b);
-      ++edges[{a, b}];
-    }
-  int open = 0;
-  std::map<int, int> histogram;
-  for (const auto& [edge, count] : edges) {
-    open += count % 2;
-    ++histogram[count];
-  }
-  for (const auto& [count, edges_with] : histogram)
-    std::cerr << count << " faces: " << edges_with << " edges\n";
+  const EdgeCounts edges = CountEdges(ReadMesh(root_ / "out" / "mesh.ply"));
   // Closed: no edge bounds an odd number of faces. (Marching cubes may let
   // two sheets share an edge, 4 faces, where the surface touches itself.)
-  EXPECT_EQ(open, 0) << "of " << edges.size() << " edges";
-  EXPECT_GT(histogram[2], 0.999 * static_cast<double>(edges.size()));
+  EXPECT_EQ(edges.boundary, 0) << "of " << edges.edges << " edges";
+  EXPECT_LT(edges.non_manifold, 0.001 * edges.edges);
 }
 
 // The page loads in headless Chromium without errors and the 3D view draws.
