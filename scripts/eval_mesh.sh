@@ -67,17 +67,22 @@ print(f"{'':34}{'exact cameras':^39}  {'calib noise 2 mm / 0.1 deg':^39}")
 print(head)
 for key, label in rows:
     line = f"{label:34}"
+    ns = []
     for s in ("clean", "noisy"):
+        ns.append(str(table.get(key, {}).get(s, {}).get("people", 0)))
         m = table.get(key, {}).get(s)
         line += (f"{m['chamfer_mm']:9.2f}{m['p2s_mm']:7.2f}{m['within_1mm']:6.1f}%"
                  f"{m['within_2mm']:6.1f}%{m['within_5mm']:6.1f}%  ") if m else f"{'-':>39}  "
-    print(line)
+    print(line + " people " + "/".join(ns))
 timings = {}
 for f in glob.glob(f"{out}/runs/clean/person_*/timings.json"):
     t = json.load(open(f))
+    total = 0
     for st in t["stages"]:
         if not st["skipped"]:
             timings.setdefault(st["name"], []).append(st["seconds"])
+            total += st["seconds"]
+    timings.setdefault("stereo + fusion", []).append(total)
     timings.setdefault("peak_memory_mib", []).append(t["peak_memory_mib"])
 print("\nreconstruct (exact cameras), median over people:")
 for k, v in timings.items():

@@ -37,6 +37,8 @@ void RegisterStereoCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--model", o->model,
                   "Model file (default: models/<method>.dsm of the install)");
+  cmd->add_flag("--deterministic", o->stage.inference.deterministic,
+                "DDIM (eta = 0) reverse steps instead of DDPM's noisy ones");
   cmd->add_option("--steps", o->stage.inference.steps, "Reverse-process steps")
       ->capture_default_str();
   cmd->add_option("--tile", o->stage.inference.tile, "Tile side (pixels)")
@@ -92,6 +94,8 @@ void RegisterEvalStereoCommand(CLI::App& app) {
                   "nodiff model (default models/nodiff.dsm)");
   cmd->add_option("--methods", o->methods, "Rows to compute")
       ->capture_default_str();
+  cmd->add_flag("--deterministic", o->eval.inference.deterministic,
+                "DDIM (eta = 0) reverse steps instead of DDPM's noisy ones");
   cmd->add_option("--steps", o->eval.inference.steps, "Reverse-process steps")
       ->capture_default_str();
   cmd->add_option("--json", o->json, "Also write the table as JSON");

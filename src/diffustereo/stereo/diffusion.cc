@@ -214,11 +214,18 @@ PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
   for (size_t k = 0; k + 1 < seq.size(); ++k) {
     const int t = seq[k], s = seq[k + 1];
     y0 = TiledY0(m, region, tiling, y, t);
-    const DiffusionSchedule::Step p = m.schedule.Posterior(t, s);
-    y = p.coef_y0 * y0 + p.coef_yt * y;
-    if (noisy && p.variance > 0)
-      y = y + std::sqrt(p.variance) *
-                  torch::randn({1, tiling.height, tiling.width}, gen);
+    if (noisy && options.deterministic) {
+      // DDIM: keep the noise the estimate implies, at the level of s.
+      const double gt = m.schedule.gamma[t], gs = m.schedule.gamma[s];
+      const torch::Tensor eps = (y - (1 - gt) * y0) / std::sqrt(gt);
+      y = (1 - gs) * y0 + std::sqrt(gs) * eps;
+    } else {
+      const DiffusionSchedule::Step p = m.schedule.Posterior(t, s);
+      y = p.coef_y0 * y0 + p.coef_yt * y;
+      if (noisy && p.variance > 0)
+        y = y + std::sqrt(p.variance) *
+                    torch::randn({1, tiling.height, tiling.width}, gen);
+    }
     if (options.on_step)
       options.on_step(static_cast<int>(k) + 1,
                       static_cast<int>(seq.size()) - 1);

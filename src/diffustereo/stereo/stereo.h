@@ -99,6 +99,9 @@ struct InferenceOptions {
   int tile = 512;       // tile side (pixels); memory is bounded by it
   int num_threads = 0;  // 0 = all cores
   uint64_t seed = 0;    // noise of the reverse process
+  // false: the DDPM posterior step with fresh noise (the paper); true: the
+  // deterministic DDIM step (eta = 0) from the same start noise.
+  bool deterministic = false;
   // Called after each reverse step with (steps done, steps in all).
   std::function<void(int, int)> on_step;
   void Check(int T) const;
