@@ -63,8 +63,9 @@ TEST(Report, ClusteringSimplifiesAndKeepsTheShape) {
     EXPECT_NEAR(simple.vertices.row(v).norm(), 0.5, 0.01);
 }
 
-// A whole reconstruct of a tiny capture with the bundled model, shared by
-// the tests below.
+// A whole reconstruct of a tiny capture with the bundled model, run once for
+// the checks below. (ctest runs each test in its own process, so they are
+// one test: three would reconstruct three times.)
 class Reconstructed : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -92,7 +93,9 @@ class Reconstructed : public ::testing::Test {
 fs::path Reconstructed::root_;
 ReconstructResult Reconstructed::first_, Reconstructed::second_;
 
-TEST_F(Reconstructed, WritesEveryOutputAndSkipsFinishedStages) {
+void CheckOutputsAndSkipping(const fs::path& root_,
+                             const ReconstructResult& first_,
+                             const ReconstructResult& second_) {
   for (const char* f :
        {"mesh.ply", "coarse.ply", "timings.json", "metrics.json", "report.html",
         "report/mesh.js", "report/three.min.js", "depth/cam00.tiff"})
@@ -109,7 +112,7 @@ TEST_F(Reconstructed, WritesEveryOutputAndSkipsFinishedStages) {
   EXPECT_GT(first_.peak_memory_mib, 10.0);
 }
 
-TEST_F(Reconstructed, MeshIsWatertight) {
+void CheckMeshIsClosed(const fs::path& root_) {
   const EdgeCounts edges = CountEdges(ReadMesh(root_ / "out" / "mesh.ply"));
   // Closed: no edge bounds an odd number of faces. (Marching cubes may let
   // two sheets share an edge, 4 faces, where the surface touches itself.)
@@ -118,9 +121,10 @@ TEST_F(Reconstructed, MeshIsWatertight) {
 }
 
 // The page loads in headless Chromium without errors and the 3D view draws.
-TEST_F(Reconstructed, ReportLoadsInChromiumAndTheViewerDraws) {
-  if (!fs::exists("/usr/bin/chromium"))
+void CheckReportInChromium(const fs::path& root_) {
+  if (!fs::exists("/usr/bin/chromium")) {
     GTEST_SKIP() << "chromium is not installed (scripts/setup.sh installs it)";
+  }
   const fs::path profile = root_ / "chromium-profile";
   const fs::path dom = root_ / "dom.html";
   const std::string command = fmt::format(
@@ -141,6 +145,21 @@ TEST_F(Reconstructed, ReportLoadsInChromiumAndTheViewerDraws) {
   ASSERT_TRUE(
       std::regex_search(page, m, std::regex("data-drawn-pixels=\"(\\d+)\"")));
   EXPECT_GT(std::stoi(m[1]), 1000) << "the 3D view drew nothing";
+}
+
+TEST_F(Reconstructed, WritesOutputsSkipsStagesIsClosedAndTheReportLoads) {
+  {
+    SCOPED_TRACE("outputs and skipping");
+    CheckOutputsAndSkipping(root_, first_, second_);
+  }
+  {
+    SCOPED_TRACE("closed mesh");
+    CheckMeshIsClosed(root_);
+  }
+  {
+    SCOPED_TRACE("report in Chromium");
+    CheckReportInChromium(root_);
+  }
 }
 
 }  // namespace
