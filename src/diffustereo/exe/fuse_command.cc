@@ -58,33 +58,10 @@ void RegisterFuseCommand(CLI::App& app) {
     const auto start = std::chrono::steady_clock::now();
     const Capture capture = ReadCapture(o->capture);
     const Rig rig = capture.UndistortedRig();
-    std::vector<cv::Mat> depths, confidences, images;
-    int missing = 0;
-    for (size_t i = 0; i < rig.cameras.size(); ++i) {
-      const std::string& name = rig.cameras[i].name;
-      cv::Mat depth, confidence;
-      if (o->source == "gt") {
-        if (!capture.FindGtDepth(name).empty())
-          depth = capture.LoadGtDepth(static_cast<int>(i));
-      } else {
-        const auto dir = StereoDir(o->workdir, ParseStereoMethod(o->source));
-        if (std::filesystem::exists(dir / "depth" / (name + ".tiff"))) {
-          depth = ReadFloatMap(dir / "depth" / (name + ".tiff"));
-          if (std::filesystem::exists(dir / "confidence" / (name + ".tiff")))
-            confidence = ReadFloatMap(dir / "confidence" / (name + ".tiff"));
-        }
-      }
-      if (depth.empty()) {
-        LogWarning("view '{}': no {} depth map, fusing the others", name,
-                   o->source);
-        ++missing;
-      }
-      depths.push_back(depth);
-      confidences.push_back(confidence);
-      images.push_back(capture.LoadImage(static_cast<int>(i)));
-    }
-    if (missing == static_cast<int>(rig.cameras.size()))
-      Fail("{}: no {} depth maps for any view", o->workdir, o->source);
+    const ViewInputs in = LoadViewInputs(
+        capture, o->source == "gt"
+                     ? std::filesystem::path()
+                     : StereoDir(o->workdir, ParseStereoMethod(o->source)));
     const auto coarse_path = std::filesystem::path(o->workdir) / "coarse.ply";
     const TriangleMesh coarse = std::filesystem::exists(coarse_path)
                                     ? ReadMesh(coarse_path)
@@ -93,12 +70,12 @@ void RegisterFuseCommand(CLI::App& app) {
       LogWarning("{}: no coarse mesh; unseen surfaces are left to Poisson",
                  coarse_path.string());
     const TriangleMesh mesh =
-        FuseViews(rig.cameras, depths, confidences, images, coarse, o->fuse,
-                  [](const std::string& s) { LogInfo("  {}", s); });
+        FuseViews(rig.cameras, in.depths, in.confidences, in.images, coarse,
+                  o->fuse, [](const std::string& s) { LogInfo("  {}", s); });
     WriteMesh(o->out, mesh);
     std::cout << fmt::format(
         "{}: {} vertices, {} faces from {} depth maps ({:.1f} s)\n", o->out,
-        mesh.NumVertices(), mesh.NumFaces(), rig.cameras.size() - missing,
+        mesh.NumVertices(), mesh.NumFaces(), rig.cameras.size() - in.missing,
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
             .count());
   });

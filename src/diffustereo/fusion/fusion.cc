@@ -9,7 +9,10 @@
 #include <unordered_set>
 
 #include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/io/capture.h"
+#include "diffustereo/io/image.h"
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/log.h"
 #include "diffustereo/util/threads.h"
 
 namespace diffustereo {
@@ -158,6 +161,35 @@ class VoxelHash {
 };
 
 }  // namespace
+
+ViewInputs LoadViewInputs(const Capture& capture,
+                          const std::filesystem::path& dir) {
+  ViewInputs in;
+  const Rig& rig = capture.rig;
+  const std::string what = dir.empty() ? "ground-truth" : "refined";
+  for (int i = 0; i < static_cast<int>(rig.cameras.size()); ++i) {
+    const std::string& name = rig.cameras[i].name;
+    cv::Mat depth, confidence;
+    if (dir.empty()) {
+      if (!capture.FindGtDepth(name).empty()) depth = capture.LoadGtDepth(i);
+    } else if (std::filesystem::exists(dir / "depth" / (name + ".tiff"))) {
+      depth = ReadFloatMap(dir / "depth" / (name + ".tiff"));
+      if (std::filesystem::exists(dir / "confidence" / (name + ".tiff")))
+        confidence = ReadFloatMap(dir / "confidence" / (name + ".tiff"));
+    }
+    if (depth.empty()) {
+      LogWarning("view '{}': no {} depth map, fusing the others", name, what);
+      ++in.missing;
+    }
+    in.depths.push_back(depth);
+    in.confidences.push_back(confidence);
+    in.images.push_back(capture.LoadImage(i));
+  }
+  if (in.missing == static_cast<int>(rig.cameras.size()))
+    Fail("{}: no {} depth map for any view",
+         dir.empty() ? capture.dir.string() : dir.string(), what);
+  return in;
+}
 
 TriangleMesh TrimInventedComponents(const TriangleMesh& mesh,
                                     const MatrixX3dR& points,

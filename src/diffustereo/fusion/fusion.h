@@ -83,6 +83,20 @@ TriangleMesh FuseViews(
     const std::function<void(const std::string&)>& progress = {},
     FuseReport* report = nullptr);
 
+struct Capture;
+
+// The inputs of FuseViews for every view of `capture`: depth maps from
+// DIR/depth/<view>.tiff (confidence from DIR/confidence/ if there), or the
+// capture's ground-truth depth when `dir` is empty; images undistorted. A
+// view without a depth map gets empty mats and a warning; throws Error
+// naming `dir` if no view has one.
+struct ViewInputs {
+  std::vector<cv::Mat> depths, confidences, images;
+  int missing = 0;
+};
+ViewInputs LoadViewInputs(const Capture& capture,
+                          const std::filesystem::path& dir);
+
 // Screened Poisson (Open3D) of oriented points, averaged first on a voxel
 // grid of `voxel_m` (0: none); colours are interpolated.
 TriangleMesh PoissonSurface(const OrientedPoints& points, int depth,

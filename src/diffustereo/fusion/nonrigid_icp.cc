@@ -287,20 +287,20 @@ std::vector<MatrixX3dR> NonRigidIcp(const std::vector<IcpView>& views,
     return n ? std::sqrt(sum / n) : 0.0;
   };
 
+  // Correspondence radius for a radius in pixel footprints, capped.
+  auto radius_for = [&](double px) {
+    return std::min(options.max_radius_m, footprint_m * px);
+  };
   NonRigidIcpReport rep;
-  rep.rms_before_m = rms(
-      associate(
-          std::min(options.max_radius_m, footprint_m * options.radius_end_px),
-          false),
-      nullptr);
+  rep.rms_before_m =
+      rms(associate(radius_for(options.radius_end_px), false), nullptr);
   const int iterations = options.iterations;
   for (int it = 0; it < iterations; ++it) {
     const double t =
         iterations > 1 ? static_cast<double>(it) / (iterations - 1) : 1.0;
-    const double radius_m = std::min(
-        options.max_radius_m,
-        footprint_m * (options.radius_start_px +
-                       t * (options.radius_end_px - options.radius_start_px)));
+    const double radius_m =
+        radius_for(options.radius_start_px +
+                   t * (options.radius_end_px - options.radius_start_px));
     const std::vector<Row> rows = associate(radius_m, true);
     // Normal equations H dx = -g of the weighted least squares.
     std::vector<Eigen::Triplet<double>> jt;
@@ -354,16 +354,10 @@ std::vector<MatrixX3dR> NonRigidIcp(const std::vector<IcpView>& views,
     double max_step = 0;
     for (int n = 0; n < num_nodes; ++n)
       max_step = std::max(max_step, dx.segment<3>(3 * n).norm());
-    if (std::getenv("DS_ICP_DEBUG"))
-      fprintf(stderr, "icp it %d radius %.4f rows %zu rms %.5f max step %.5f\n",
-              it, radius_m, rows.size(), rms(rows, nullptr), max_step);
     if (max_step < options.tolerance_m) break;
   }
-  {
-    const double radius_m =
-        std::min(options.max_radius_m, footprint_m * options.radius_end_px);
-    rep.rms_after_m = rms(associate(radius_m, false), &rep.correspondences);
-  }
+  rep.rms_after_m = rms(associate(radius_for(options.radius_end_px), false),
+                        &rep.correspondences);
   rep.mean_displacement_m.assign(num_views, 0);
   for (int v = 0; v < num_views; ++v) {
     const IcpView& view = views[v];

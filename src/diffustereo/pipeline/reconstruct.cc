@@ -217,28 +217,12 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     const auto start = Clock::now();
     StageTiming t{"fusion", 0, true};
     if (dirty || !fs::exists(result.mesh_path)) {
-      std::vector<cv::Mat> depths, confidences, images;
-      int missing = 0;
-      for (int i = 0; i < n; ++i) {
-        const std::string& name = rig.cameras[i].name;
-        const fs::path d = out / "depth" / (name + ".tiff");
-        const fs::path c = out / "confidence" / (name + ".tiff");
-        if (fs::exists(d)) {
-          depths.push_back(ReadFloatMap(d));
-          confidences.push_back(fs::exists(c) ? ReadFloatMap(c) : cv::Mat());
-        } else {
-          LogWarning("view '{}': no refined depth, fusing the others", name);
-          ++missing;
-          depths.emplace_back();
-          confidences.emplace_back();
-        }
-        images.push_back(capture.LoadImage(i));
-      }
-      if (missing == n) Fail("{}: no refined depth maps", out.string());
+      const ViewInputs in = LoadViewInputs(capture, out);
       FuseReport report;
       mesh = FuseViews(
-          rig.cameras, depths, confidences, images, coarse_mesh, options.fuse,
-          [&](const std::string& s) { progress.Show(s, -1); }, &report);
+          rig.cameras, in.depths, in.confidences, in.images, coarse_mesh,
+          options.fuse, [&](const std::string& s) { progress.Show(s, -1); },
+          &report);
       WriteMesh(result.mesh_path, mesh);
       t.skipped = false;
     } else {
