@@ -18,10 +18,20 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
+# ASan + UBSan for the test suite (build-asan/ in CI, which runs it with
+# UBSAN_OPTIONS=halt_on_error=1 so a finding fails its test).
 option(DIFFUSTEREO_SANITIZE "Build with ASan + UBSan" OFF)
-if(DIFFUSTEREO_SANITIZE)
+# libFuzzer targets for the file parsers only (needs clang; scripts/fuzz.sh).
+option(DIFFUSTEREO_FUZZ "Build the libFuzzer targets (clang)" OFF)
+if(DIFFUSTEREO_SANITIZE OR DIFFUSTEREO_FUZZ)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(DIFFUSTEREO_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "DIFFUSTEREO_FUZZ needs clang (CXX=clang++)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link -fno-sanitize-recover=all -g)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -46,6 +56,9 @@ set(DIFFUSTEREO_DATA_DIR ${CMAKE_SOURCE_DIR}/data)
 
 # ds_add_test(NAME SOURCES... LIBS ...): one gtest binary per module.
 function(ds_add_test name)
+  if(DIFFUSTEREO_FUZZ)
+    return()  # the fuzz build has fuzzers, not tests
+  endif()
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main)
@@ -56,6 +69,6 @@ function(ds_add_test name)
 endfunction()
 
 add_subdirectory(src/diffustereo)
-if(benchmark_FOUND)
+if(benchmark_FOUND AND NOT DIFFUSTEREO_FUZZ)
   add_subdirectory(bench)
 endif()

@@ -9,3 +9,9 @@ ds_add_test(cli_test SOURCES cli_test.cc LIBS ds_io opencv_imgcodecs)
 target_compile_definitions(cli_test PRIVATE
   DIFFUSTEREO_CLI="$<TARGET_FILE:diffustereo>")
 add_dependencies(cli_test diffustereo)
+
+ds_add_test(faults_test SOURCES faults_test.cc LIBS ds_util opencv_imgcodecs)
+target_compile_definitions(faults_test PRIVATE
+  DIFFUSTEREO_CLI="$<TARGET_FILE:diffustereo>"
+  DIFFUSTEREO_TEST_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
+add_dependencies(faults_test diffustereo)

@@ -1,13 +1,11 @@
 // Runs the built CLI on bad and good inputs: it must exit non-zero with one
 // clear message naming the file, never abort or crash.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
-#include <array>
-#include <cstdio>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
+#include "diffustereo/exe/cli_test_util.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/colmap.h"
@@ -17,32 +15,9 @@
 namespace diffustereo {
 namespace {
 
-struct Result {
-  int exit_code = -1;  // -1: killed by a signal
-  std::string output;  // stdout + stderr
-};
+using Result = CliResult;
 
-Result RunCli(const std::string& args) {
-  const std::string command =
-      std::string(DIFFUSTEREO_CLI) + " " + args + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  Result result;
-  std::array<char, 4096> buffer;
-  size_t n;
-  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0)
-    result.output.append(buffer.data(), n);
-  const int status = pclose(pipe);
-  if (WIFEXITED(status)) result.exit_code = WEXITSTATUS(status);
-  return result;
-}
-
-fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() /
-                       ("ds_cli_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
+fs::path TempDir(const std::string& name) { return CliTempDir(name); }
 
 Rig SmallRig() {
   RingRigOptions options;
@@ -174,10 +149,10 @@ TEST(Cli, ReconstructOnMissingOrBrokenInputFailsCleanly) {
                             " -o " + (dir / "out").string()),
                      "cam00");
   EXPECT_FALSE(fs::exists(dir / "out" / "mesh.ply"));
-  ExpectCleanFailure(RunCli("reconstruct " + (dir / "capture").string() +
-                            " -o " + (dir / "out").string() +
-                            " --method magic"),
-                     "magic");
+  ExpectCleanFailure(
+      RunCli("reconstruct " + (dir / "capture").string() + " -o " +
+             (dir / "out").string() + " --method magic"),
+      "magic");
 }
 
 // The README's first command, small: generate, reconstruct with the bundled

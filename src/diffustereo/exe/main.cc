@@ -4,6 +4,7 @@
 
 #include "diffustereo/exe/commands.h"
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/interrupt.h"
 #include "diffustereo/util/log.h"
 
 int main(int argc, char** argv) {
@@ -29,10 +30,17 @@ int main(int argc, char** argv) {
   app.parse_complete_callback([&] {
     if (quiet) SetLogLevel(LogLevel::kWarning);
   });
+  InstallInterruptHandlers();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  } catch (const Interrupted& e) {
+    std::fprintf(stderr,
+                 "\n%s: stopped; finished outputs are kept and no partial file "
+                 "is left. Run the same command again to resume.\n",
+                 e.what());
+    return 128 + e.signal();
   } catch (const Error& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 1;

@@ -12,8 +12,9 @@ namespace diffustereo {
 void PrintReconstructSummary(const ReconstructResult& r) {
   std::cout << "\nstage      seconds\n";
   for (const StageTiming& t : r.stages)
-    std::cout << fmt::format("{:<9} {:>8.1f}{}\n", t.name, t.seconds,
-                             t.skipped ? "  (skipped now: already done; time when it ran)" : "");
+    std::cout << fmt::format(
+        "{:<9} {:>8.1f}{}\n", t.name, t.seconds,
+        t.skipped ? "  (skipped now: already done; time when it ran)" : "");
   std::cout << fmt::format("peak memory {:.0f} MiB\n", r.peak_memory_mib);
   if (r.mesh_metrics && r.coarse_metrics) {
     std::cout << "\nmesh                 Chamfer    P2S    S2P   <1mm   <2mm   "

@@ -1,8 +1,6 @@
 // train: the stereo model on captures with ground truth.
 #include <fmt/format.h>
 
-#include <atomic>
-#include <csignal>
 #include <iostream>
 #include <memory>
 
@@ -13,8 +11,6 @@
 namespace diffustereo {
 
 namespace {
-std::atomic<bool> g_stop{false};
-void OnSignal(int) { g_stop = true; }
 
 struct TrainCommandOptions {
   std::vector<std::string> data;
@@ -59,12 +55,8 @@ void RegisterTrainCommand(CLI::App& app) {
     for (const auto& d : o->data) o->training.data.push_back(d);
     o->training.model_path = o->out;
     o->training.progress = [](const std::string& s) { LogInfo("{}", s); };
-    o->training.stop = &g_stop;
-    std::signal(SIGINT, OnSignal);
-    std::signal(SIGTERM, OnSignal);
     const int64_t steps = TrainStereoModel(o->training);
-    std::cout << fmt::format("{}: {} steps{}\n", o->out, steps,
-                             g_stop ? " (stopped; --resume continues)" : "");
+    std::cout << fmt::format("{}: {} steps\n", o->out, steps);
   });
 }
 

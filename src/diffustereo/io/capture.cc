@@ -98,7 +98,7 @@ Rig ParseCamerasJson(const std::string& text, const std::string& what) {
   json root;
   try {
     root = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // also number overflow (406)
     Fail("{}: invalid JSON ({})", what, e.what());
   }
   if (!root.is_object() || !root.contains("cameras") ||

@@ -244,15 +244,19 @@ ColmapModel ReadColmapText(const fs::path& model_dir) {
       Fail("{}: CAMERA_ID {} is not in {}", where, camera_id,
            cameras_path.string());
     // NAME is the rest of the line (names may hold spaces).
+    // Fields were split at any isspace() character; so is the NAME here.
     std::string name = line.text;
     {
+      constexpr const char* kSpace = " \t\v\f\r";
       size_t pos = 0;
-      for (int k = 0; k < 9; ++k) {
-        pos = name.find_first_not_of(" \t", pos);
-        pos = name.find_first_of(" \t", pos);
+      for (int k = 0; k < 9 && pos != std::string::npos; ++k) {
+        pos = name.find_first_not_of(kSpace, pos);
+        pos = name.find_first_of(kSpace, pos);
       }
-      name = name.substr(name.find_first_not_of(" \t", pos));
-      name = name.substr(0, name.find_last_not_of(" \t") + 1);
+      if (pos != std::string::npos) pos = name.find_first_not_of(kSpace, pos);
+      if (pos == std::string::npos) Fail("{}: missing NAME", where);
+      name = name.substr(pos);
+      name = name.substr(0, name.find_last_not_of(kSpace) + 1);
     }
 
     // The 2D point line follows (X Y POINT3D_ID triples, possibly empty).

@@ -2,6 +2,8 @@
 
 #include <tiffio.h>
 
+#include <cerrno>
+#include <cstring>
 #include <vector>
 
 #include "diffustereo/util/error.h"
@@ -33,8 +35,14 @@ void WriteFloatTiff(const std::filesystem::path& path, const cv::Mat& map) {
     row.assign(src, src + map.cols);
     ok = TIFFWriteScanline(tif, row.data(), static_cast<uint32_t>(y), 0) == 1;
   }
+  // Flush reports a failed write of the last strip or the directory.
+  errno = 0;
+  ok = ok && TIFFFlush(tif) == 1;
+  const int error = errno;
   TIFFClose(tif);
-  if (!ok) Fail("{}: TIFF write failed (disk full?)", path.string());
+  if (!ok)
+    Fail("{}: TIFF write failed ({})", path.string(),
+         error ? std::strerror(error) : "disk full?");
 }
 
 }  // namespace diffustereo

@@ -11,8 +11,23 @@
 namespace diffustereo {
 
 namespace {
+// libjpeg decodes a JPEG cut short with grey rows and only a warning: refuse
+// one whose last scan (SOS, FF DA) is not followed by the end marker (FF D9).
+// Entropy-coded data cannot hold FF D9 (FF is stuffed), so this is exact.
+void CheckJpegComplete(const fs::path& path, const char* what) {
+  const std::string bytes = ReadFile(path);
+  const size_t sos = bytes.rfind("\xFF\xDA");
+  if (bytes.size() < 4 || bytes.compare(0, 2, "\xFF\xD8") != 0 ||
+      sos == std::string::npos ||
+      bytes.find("\xFF\xD9", sos) == std::string::npos)
+    Fail("{}: cannot decode {} (truncated or corrupt JPEG: no end marker)",
+         path.string(), what);
+}
+
 cv::Mat ReadAny(const fs::path& path, int flags, const char* what) {
   RequireFile(path, what);
+  const std::string ext = LowerExtension(path);
+  if (ext == ".jpg" || ext == ".jpeg") CheckJpegComplete(path, what);
   cv::Mat image;
   try {
     image = cv::imread(path.string(), flags);
@@ -74,15 +89,17 @@ void WriteImageAtomic(const fs::path& path, const cv::Mat& image) {
                     [&](const fs::path& tmp) { WriteFloatTiff(tmp, image); });
     return;
   }
-  WriteFileAtomic(path, [&](const fs::path& tmp) {
-    bool ok = false;
-    try {
-      ok = cv::imwrite(tmp.string(), image);
-    } catch (const cv::Exception& e) {
-      Fail("{}: cannot write image ({})", path.string(), e.what());
-    }
-    if (!ok) Fail("{}: cannot write image", path.string());
-  });
+  // Encode in memory, then one checked write: OpenCV's file writers do not
+  // report a full disk.
+  std::vector<uchar> bytes;
+  bool ok = false;
+  try {
+    ok = cv::imencode(ext, image, bytes);
+  } catch (const cv::Exception& e) {
+    Fail("{}: cannot encode image ({})", path.string(), e.what());
+  }
+  if (!ok) Fail("{}: cannot encode image", path.string());
+  WriteFileAtomic(path, std::string(bytes.begin(), bytes.end()));
 }
 
 }  // namespace diffustereo

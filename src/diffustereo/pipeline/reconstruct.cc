@@ -17,6 +17,7 @@
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/interrupt.h"
 #include "diffustereo/util/log.h"
 
 namespace diffustereo {
@@ -59,6 +60,8 @@ class ProgressLine {
   }
   // `fraction` of the stage done (< 0: unknown).
   void Show(const std::string& detail, double fraction) {
+    // Every stage reports progress often: a safe point to stop at.
+    ThrowIfInterrupted();
     const auto now = Clock::now();
     if (!tty_ && fraction >= 0 &&
         std::chrono::duration<double>(now - last_).count() < 5.0)
@@ -111,7 +114,17 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
       : options.model_path.empty()
           ? (ModelsDir() / (method_name + ".dsm")).string()
           : options.model_path;
-  if (learned) RequireFile(model_path, "stereo model");
+  // Fail now, not after minutes of work: the model, the output directory.
+  if (learned) {
+    RequireFile(model_path, "stereo model");
+    StereoStageOptions check;
+    check.method = options.method;
+    check.model_path = model_path;
+    LoadStereoModel(check);
+  }
+  RequireWritableDirectory(out);
+  if (const int stale = RemoveStaleTempFiles(out))
+    LogInfo("removed {} temp file(s) of an earlier, killed run", stale);
   ReconstructResult result;
   ProgressLine progress;
   bool dirty = options.force;
@@ -138,6 +151,9 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     const auto start = Clock::now();
     StageTiming t{"coarse", 0, true};
     if (dirty || !fs::exists(work / "coarse.json")) {
+      // Its marker goes first, so a stop midway reruns the stage.
+      std::error_code ec;
+      fs::remove(work / "coarse.json", ec);
       CoarseOptions coarse;
       coarse.hull = options.hull;
       coarse.coarse_mesh = options.coarse_mesh;
@@ -174,6 +190,8 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
       stage.model_path = model_path;
       stage.inference.steps = options.steps;
       stage.inference.num_threads = options.num_threads;
+      // Inputs unchanged since the views on disk were made: keep them.
+      stage.resume = !dirty;
       // Fraction done: views, each with (up to) two pairs of `steps`.
       int view = -1;
       int pair = 0;
@@ -217,6 +235,8 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     const auto start = Clock::now();
     StageTiming t{"fusion", 0, true};
     if (dirty || !fs::exists(result.mesh_path)) {
+      std::error_code ec;
+      fs::remove(result.mesh_path, ec);
       const ViewInputs in = LoadViewInputs(capture, out);
       FuseReport report;
       mesh = FuseViews(

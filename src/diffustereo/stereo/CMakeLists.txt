@@ -1,9 +1,17 @@
+# The model file format, without torch (the fuzz build uses it alone).
+add_library(ds_model_file model_file.cc)
+target_link_libraries(ds_model_file PUBLIC ds_util nlohmann_json::nlohmann_json)
+ds_add_test(model_file_test SOURCES model_file_test.cc LIBS ds_model_file)
+if(DIFFUSTEREO_FUZZ)
+  return()
+endif()
+
 # The only module that includes torch; the rest sees stereo.h.
 find_package(Torch REQUIRED)
 add_library(ds_stereo schedule.cc pair_data.cc classical.cc model.cc diffusion.cc
             stereo_stage.cc training.cc)
 target_link_libraries(ds_stereo
-  PUBLIC ds_geometry ds_io nlohmann_json::nlohmann_json opencv_core
+  PUBLIC ds_geometry ds_io ds_model_file nlohmann_json::nlohmann_json opencv_core
   PRIVATE ds_synth ds_coarse ds_render ${TORCH_LIBRARIES} opencv_imgproc)
 target_compile_options(ds_stereo PRIVATE -Wno-unused-parameter)
 

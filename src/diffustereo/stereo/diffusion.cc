@@ -7,6 +7,8 @@
 #include "diffustereo/stereo/model_impl.h"
 #include "diffustereo/synth/random.h"
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+#include "diffustereo/util/interrupt.h"
 #include "diffustereo/util/threads.h"
 
 namespace diffustereo {
@@ -212,6 +214,7 @@ PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
   const std::vector<int> seq = m.schedule.StepSequence(options.steps);
   torch::Tensor y0;
   for (size_t k = 0; k + 1 < seq.size(); ++k) {
+    ThrowIfInterrupted();
     const int t = seq[k], s = seq[k + 1];
     y0 = TiledY0(m, region, tiling, y, t);
     if (noisy && options.deterministic) {
@@ -353,7 +356,14 @@ double StereoTrainer::Step(const std::vector<const PairData*>& pairs,
 }
 
 void StereoTrainer::SaveState(const std::filesystem::path& path) const {
-  torch::save(*impl_->adam, path.string());
+  WriteFileAtomic(path, [&](const std::filesystem::path& tmp) {
+    try {
+      torch::save(*impl_->adam, tmp.string());
+    } catch (const c10::Error& e) {
+      Fail("{}: cannot write optimiser state ({})", path.string(),
+           e.what_without_backtrace());
+    }
+  });
 }
 
 void StereoTrainer::LoadState(const std::filesystem::path& path) {

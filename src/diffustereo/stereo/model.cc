@@ -10,70 +10,6 @@ namespace diffustereo {
 
 namespace F = torch::nn::functional;
 
-// ---------------------------------------------------------------- config
-
-void StereoModelConfig::Check() const {
-  if (method != "diffusion" && method != "nodiff")
-    Fail("model: method must be 'diffusion' or 'nodiff', got '{}'", method);
-  if (base_channels < 2 || base_channels > 256)
-    Fail("model: base_channels {} out of range", base_channels);
-  if (levels < 1 || levels > 6) Fail("model: levels {} out of range", levels);
-  if (global_channels < 1 || global_channels > 64)
-    Fail("model: global_channels {} out of range", global_channels);
-  if (global_size < 16 || global_size > 1024 ||
-      global_size % (1 << (levels - 1)) != 0)
-    Fail("model: global_size {} must be in 16..1024 and a multiple of {}",
-         global_size, 1 << (levels - 1));
-  if (time_dim < 2 || time_dim % 2) Fail("model: time_dim must be even");
-  if (T < 1 || T > 1000) Fail("model: T {} out of range", T);
-  if (!(residual_scale_px > 0) || !(max_residual_px > 0))
-    Fail("model: residual scale and range must be positive");
-}
-
-nlohmann::json StereoModelConfig::ToJson() const {
-  return {{"method", method},
-          {"base_channels", base_channels},
-          {"levels", levels},
-          {"global_channels", global_channels},
-          {"global_size", global_size},
-          {"time_dim", time_dim},
-          {"T", T},
-          {"schedule", "quadratic"},
-          {"residual_scale_px", residual_scale_px},
-          {"max_residual_px", max_residual_px},
-          {"trained_on", trained_on},
-          {"train_steps", train_steps}};
-}
-
-StereoModelConfig StereoModelConfig::FromJson(const nlohmann::json& j,
-                                              const std::string& what) {
-  StereoModelConfig c;
-  try {
-    c.method = j.at("method").get<std::string>();
-    c.base_channels = j.at("base_channels").get<int>();
-    c.levels = j.at("levels").get<int>();
-    c.global_channels = j.at("global_channels").get<int>();
-    c.global_size = j.at("global_size").get<int>();
-    c.time_dim = j.at("time_dim").get<int>();
-    c.T = j.at("T").get<int>();
-    if (j.at("schedule").get<std::string>() != "quadratic")
-      Fail("{}: unknown schedule '{}'", what, j.at("schedule").dump());
-    c.residual_scale_px = j.at("residual_scale_px").get<double>();
-    c.max_residual_px = j.at("max_residual_px").get<double>();
-    c.trained_on = j.value("trained_on", nlohmann::json::object());
-    c.train_steps = j.value("train_steps", int64_t{0});
-  } catch (const nlohmann::json::exception& e) {
-    Fail("{}: model header is missing a field or has a wrong type ({})", what,
-         e.what());
-  }
-  try {
-    c.Check();
-  } catch (const Error& e) {
-    Fail("{}: {}", what, e.what());
-  }
-  return c;
-}
-
 // ---------------------------------------------------------------- modules
 
 BlockImpl::BlockImpl(int in, int out, int time_dim) {
@@ -209,108 +145,41 @@ int StereoModel::ReceptiveRadius() const {
   return r + (1 << (L - 1));
 }
 
-namespace {
-
-constexpr char kMagic[8] = {'D', 'S', 'T', 'E', 'R', 'E', 'O', '\0'};
-constexpr uint32_t kFormatVersion = 1;
-
-uint64_t Fnv1a(const char* data, size_t n) {
-  uint64_t h = 1469598103934665603ull;
-  for (size_t i = 0; i < n; ++i) {
-    h ^= static_cast<unsigned char>(data[i]);
-    h *= 1099511628211ull;
-  }
-  return h;
-}
-
-}  // namespace
-
 void StereoModel::Save(const std::filesystem::path& path) const {
   std::string payload;
-  nlohmann::json tensors = nlohmann::json::array();
+  std::vector<ModelFileTensor> tensors;
   for (const auto& [name, tensor] : impl_->NamedParameters()) {
     const torch::Tensor t = tensor.detach().contiguous().to(torch::kFloat);
-    tensors.push_back({{"name", name}, {"shape", t.sizes().vec()}});
+    tensors.push_back({name, t.sizes().vec(), t.numel()});
     payload.append(reinterpret_cast<const char*>(t.data_ptr<float>()),
                    t.numel() * sizeof(float));
   }
-  nlohmann::json header;
-  header["format_version"] = kFormatVersion;
-  header["config"] = impl_->config.ToJson();
-  header["parameters"] = NumParameters();
-  header["tensors"] = tensors;
-  header["payload_bytes"] = payload.size();
-  header["checksum_fnv1a64"] =
-      fmt::format("{:016x}", Fnv1a(payload.data(), payload.size()));
-  const std::string text = header.dump();
-  std::string bytes(kMagic, 8);
-  const uint32_t version = kFormatVersion;
-  const uint64_t length = text.size();
-  bytes.append(reinterpret_cast<const char*>(&version), 4);
-  bytes.append(reinterpret_cast<const char*>(&length), 8);
-  bytes += text;
-  bytes += payload;
-  WriteFileAtomic(path, bytes);
+  WriteFileAtomic(path, SerializeModelFile(impl_->config, NumParameters(),
+                                           tensors, payload));
 }
 
 StereoModel StereoModel::Load(const std::filesystem::path& path) {
   const std::string what = path.string();
   const std::string bytes = ReadFile(path);
-  if (bytes.size() < 20 || std::memcmp(bytes.data(), kMagic, 8) != 0)
-    Fail("{}: not a diffustereo model file (bad magic)", what);
-  uint32_t version;
-  uint64_t length;
-  std::memcpy(&version, bytes.data() + 8, 4);
-  std::memcpy(&length, bytes.data() + 12, 8);
-  if (version != kFormatVersion)
-    Fail("{}: model format version {} is not supported (this build reads {})",
-         what, version, kFormatVersion);
-  if (length > bytes.size() - 20) Fail("{}: truncated model header", what);
-  nlohmann::json header;
-  try {
-    header = nlohmann::json::parse(bytes.substr(20, length));
-  } catch (const nlohmann::json::exception& e) {
-    Fail("{}: model header is not valid JSON ({})", what, e.what());
-  }
-  if (!header.contains("config") || !header.contains("tensors") ||
-      !header["tensors"].is_array())
-    Fail("{}: model header lacks 'config' or 'tensors'", what);
-  StereoModel model =
-      Create(StereoModelConfig::FromJson(header["config"], what), 0);
-  const size_t offset = 20 + length;
-  const size_t payload_bytes = bytes.size() - offset;
-  if (header.value("payload_bytes", size_t{0}) != payload_bytes)
-    Fail("{}: model weights are {} bytes, the header says {} (truncated file?)",
-         what, payload_bytes, header.value("payload_bytes", size_t{0}));
-  const std::string checksum =
-      fmt::format("{:016x}", Fnv1a(bytes.data() + offset, payload_bytes));
-  if (header.value("checksum_fnv1a64", std::string()) != checksum)
-    Fail("{}: model weights fail their checksum (corrupt file)", what);
+  const ModelFile file = ParseModelFile(bytes, what);
+  StereoModel model = Create(file.config, 0);
   const auto params = model.impl_->NamedParameters();
-  const auto& tensors = header["tensors"];
-  if (tensors.size() != params.size())
+  if (file.tensors.size() != params.size())
     Fail("{}: {} tensors in the file, the architecture has {}", what,
-         tensors.size(), params.size());
-  size_t at = offset;
+         file.tensors.size(), params.size());
+  size_t at = file.payload_offset;
   torch::NoGradGuard no_grad;
   for (size_t i = 0; i < params.size(); ++i) {
     const auto& [name, tensor] = params[i];
-    const std::string file_name = tensors[i].value("name", std::string());
-    std::vector<int64_t> shape;
-    try {
-      shape = tensors[i].at("shape").get<std::vector<int64_t>>();
-    } catch (const nlohmann::json::exception&) {
-      Fail("{}: tensor #{} has no valid shape", what, i);
-    }
-    if (file_name != name || shape != tensor.sizes().vec())
+    const ModelFileTensor& t = file.tensors[i];
+    if (t.name != name || t.shape != tensor.sizes().vec())
       Fail("{}: tensor #{} is '{}' {}, the architecture expects '{}' {}", what,
-           i, file_name, tensors[i]["shape"].dump(), name,
+           i, t.name, nlohmann::json(t.shape).dump(), name,
            nlohmann::json(tensor.sizes().vec()).dump());
     const size_t n = tensor.numel() * sizeof(float);
     std::memcpy(tensor.data_ptr<float>(), bytes.data() + at, n);
     at += n;
   }
-  if (at != bytes.size()) Fail("{}: trailing bytes after the weights", what);
   return model;
 }
 

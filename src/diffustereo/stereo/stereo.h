@@ -16,6 +16,7 @@
 #include <string>
 
 #include "diffustereo/geometry/camera.h"
+#include "diffustereo/stereo/model_file.h"
 
 namespace diffustereo {
 
@@ -44,25 +45,6 @@ PairData MakePairData(const Camera& m, const Camera& n, const cv::Mat& image_m,
                       const cv::Mat& coarse_depth_m, const cv::Mat& gt_depth_m,
                       const cv::Mat& gt_depth_n, double beta_m = 0.01,
                       double visibility_tolerance_m = 0.005);
-
-struct StereoModelConfig {
-  std::string method = "diffusion";  // "diffusion" or "nodiff"
-  int base_channels = 12;            // UNet width at full resolution
-  int levels = 3;                    // UNet resolutions (full, 1/2, 1/4, ...)
-  int global_channels = 8;           // features the global net hands down
-  int global_size = 128;             // global level works on a G x G crop
-  int time_dim = 32;
-  int T = 30;                     // diffusion steps in training
-  double residual_scale_px = 16;  // y = residual / scale; y_T ~ N(0, 1)
-  double max_residual_px = 40;    // training targets are clamped to this
-  // What the model was trained on (free text / numbers for the card).
-  nlohmann::json trained_on = nlohmann::json::object();
-  int64_t train_steps = 0;
-  void Check() const;
-  nlohmann::json ToJson() const;
-  static StereoModelConfig FromJson(const nlohmann::json& j,
-                                    const std::string& what);
-};
 
 // The networks F_g and F_theta with their weights. Move-only.
 class StereoModel {

@@ -3,13 +3,14 @@
 #include <chrono>
 #include <cmath>
 #include <nlohmann/json.hpp>
-#include <optional>
 
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/interrupt.h"
+#include "diffustereo/util/log.h"
 
 namespace diffustereo {
 
@@ -77,8 +78,7 @@ FusedDepth FuseNeighbours(const std::vector<PairRefinement>& refined,
   return out;
 }
 
-void RunStereo(const Capture& capture, const fs::path& workdir,
-               const StereoStageOptions& options) {
+std::optional<StereoModel> LoadStereoModel(const StereoStageOptions& options) {
   options.Check();
   std::optional<StereoModel> model;
   if (options.method == StereoMethod::kDiffusion ||
@@ -90,6 +90,12 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
       Fail("{}: a '{}' model, but --method {} was asked for",
            options.model_path, model->config().method, expected);
   }
+  return model;
+}
+
+void RunStereo(const Capture& capture, const fs::path& workdir,
+               const StereoStageOptions& options) {
+  std::optional<StereoModel> model = LoadStereoModel(options);
   const Rig rig = capture.UndistortedRig();
   const int n = static_cast<int>(rig.cameras.size());
   const auto pairs = NeighbourPairs(rig, ComputeRingLayout(rig));
@@ -103,6 +109,17 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
     images[i] = capture.LoadImage(i);
   }
   const fs::path out_dir = StereoDir(workdir, options.method);
+  // The summary goes first: it marks the stage as finished.
+  std::error_code ec;
+  fs::remove(out_dir / "stereo.json", ec);
+  if (!options.resume) fs::remove_all(out_dir / "views", ec);
+  // What a finished view must have been computed with to be kept.
+  const nlohmann::json settings = {
+      {"method", StereoMethodName(options.method)},
+      {"steps", options.inference.steps},
+      {"deterministic", options.inference.deterministic},
+      {"seed", options.inference.seed},
+      {"model", options.model_path}};
   nlohmann::json info;
   info["method"] = StereoMethodName(options.method);
   info["steps"] = options.inference.steps;
@@ -116,12 +133,30 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
         std::find(options.views.begin(), options.views.end(), name) ==
             options.views.end())
       continue;
+    const fs::path depth_path = out_dir / "depth" / (name + ".tiff");
+    const fs::path confidence_path = out_dir / "confidence" / (name + ".tiff");
+    const fs::path view_path = out_dir / "views" / (name + ".json");
+    if (options.resume && fs::exists(view_path) && fs::exists(depth_path) &&
+        fs::exists(confidence_path)) {
+      const auto done =
+          nlohmann::json::parse(ReadFile(view_path), nullptr, false);
+      if (done.is_object() &&
+          done.value("settings", nlohmann::json()) == settings) {
+        if (options.progress)
+          options.progress(fmt::format("{} (kept from the earlier run)", name));
+        info["views"][name] = {{"seconds", done.value("seconds", 0.0)},
+                               {"resumed", true}};
+        LogInfo("stereo: {} kept from the earlier run", name);
+        continue;
+      }
+    }
     const auto start = std::chrono::steady_clock::now();
     const cv::Mat mask = capture.LoadMask(m);
     std::vector<PairRefinement> refined;
     std::vector<cv::Mat> seen;
     for (const CameraPair& pair : pairs) {
       if (pair.m != m) continue;
+      ThrowIfInterrupted();
       if (options.progress)
         options.progress(fmt::format("{} -> {} ({})", name,
                                      rig.cameras[pair.n].name,
@@ -144,13 +179,17 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
                                     rig.cameras[pair.n], coarse[pair.n], 0.02));
     }
     const FusedDepth fused = FuseNeighbours(refined, seen, options);
-    WriteImageAtomic(out_dir / "depth" / (name + ".tiff"), fused.depth);
-    WriteImageAtomic(out_dir / "confidence" / (name + ".tiff"),
-                     fused.confidence);
-    info["views"][name] = {
-        {"seconds",
-         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
-             .count()}};
+    WriteImageAtomic(depth_path, fused.depth);
+    WriteImageAtomic(confidence_path, fused.confidence);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count();
+    // After both maps: a view with a record is complete.
+    WriteFileAtomic(
+        view_path,
+        nlohmann::json({{"settings", settings}, {"seconds", seconds}}).dump(2) +
+            "\n");
+    info["views"][name] = {{"seconds", seconds}};
   }
   WriteFileAtomic(out_dir / "stereo.json", info.dump(2) + "\n");
 }

@@ -3,11 +3,14 @@
 //
 // WORKDIR/stereo/<method>/depth/<view>.tiff       refined depth (m, 0 = none)
 // WORKDIR/stereo/<method>/confidence/<view>.tiff  in [0, 1]
+// WORKDIR/stereo/<method>/views/<view>.json       one per finished view
 // WORKDIR/stereo/<method>/stereo.json             method, steps, timings
+//                                                 (written last: all done)
 #pragma once
 
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +29,10 @@ struct StereoStageOptions {
   double agreement_m = 0.01;
   double agreement_scale_m = 0.003;
   std::vector<std::string> views;  // empty = all
+  // Keep views an earlier, interrupted run finished with the same method,
+  // steps and model (WORKDIR/stereo/<method>/views/<view>.json). false: start
+  // over (the inputs changed).
+  bool resume = false;
   std::function<void(const std::string&)> progress;
   void Check() const;
 };
@@ -43,6 +50,10 @@ FusedDepth FuseNeighbours(const std::vector<PairRefinement>& refined,
 
 std::filesystem::path StereoDir(const std::filesystem::path& workdir,
                                 StereoMethod method);
+
+// Loads the model of a learned method and checks it is one (Error naming the
+// file otherwise); an empty optional for coarse and classical.
+std::optional<StereoModel> LoadStereoModel(const StereoStageOptions& options);
 
 // Runs the stage; reads WORKDIR/depth/ from `diffustereo coarse`.
 void RunStereo(const Capture& capture, const std::filesystem::path& workdir,

@@ -11,6 +11,7 @@
 #include "diffustereo/synth/random.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/interrupt.h"
 
 namespace diffustereo {
 
@@ -170,7 +171,16 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
   if (options.resume && fs::exists(options.model_path)) {
     step = model.config().train_steps;
     if (fs::exists(state_path)) trainer.LoadState(state_path);
-    if (fs::exists(log_path)) log = nlohmann::json::parse(ReadFile(log_path));
+    if (fs::exists(log_path)) {
+      log = nlohmann::json::parse(ReadFile(log_path), nullptr, false);
+      if (!log.is_object())
+        Fail(
+            "{}: not a training log (broken JSON); move it away to start "
+            "a new one",
+            log_path.string());
+      if (!log.contains("losses") || !log["losses"].is_array())
+        log["losses"] = nlohmann::json::array();
+    }
     say(fmt::format("resuming {} at step {}", options.model_path.string(),
                     step));
   }
@@ -193,7 +203,10 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
                   source.captures.size(), model.NumParameters(), options.pool));
   Random rng(options.seed * 7777 + step);
   std::vector<PairData> pool;
-  for (int i = 0; i < options.pool; ++i) pool.push_back(source.Make(rng));
+  for (int i = 0; i < options.pool; ++i) {
+    ThrowIfInterrupted();
+    pool.push_back(source.Make(rng));
+  }
   auto checkpoint = [&] {
     model.mutable_config().train_steps = step;
     model.Save(options.model_path);
@@ -206,7 +219,7 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
   double ema = -1, window = 0;
   int window_n = 0;
   while (step < options.steps) {
-    if (options.stop && options.stop->load()) break;
+    if (InterruptRequested()) break;
     std::vector<const PairData*> pointers;
     for (const PairData& p : pool) pointers.push_back(&p);
     const double loss = trainer.Step(pointers, options.seed * 1000003 + step);
@@ -233,6 +246,10 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
     if (step % options.checkpoint_every == 0) checkpoint();
   }
   checkpoint();
+  if (InterruptRequested()) {
+    say(fmt::format("checkpoint saved at step {}; --resume continues", step));
+    ThrowIfInterrupted();
+  }
   return step;
 }
 

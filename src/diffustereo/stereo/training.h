@@ -4,7 +4,6 @@
 // checkpoints and resume.
 #pragma once
 
-#include <atomic>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -31,7 +30,6 @@ struct TrainingOptions {
   TrainOptions train;
   StereoModelConfig config;  // for a new model
   std::function<void(const std::string&)> progress;
-  const std::atomic<bool>* stop = nullptr;  // set to end after a checkpoint
   void Check() const;
 };
 

@@ -1,4 +1,4 @@
-add_library(ds_util file.cc threads.cc log.cc data_dir.cc)
+add_library(ds_util file.cc threads.cc log.cc data_dir.cc interrupt.cc)
 target_link_libraries(ds_util PUBLIC fmt::fmt PRIVATE OpenMP::OpenMP_CXX)
 target_compile_definitions(ds_util PRIVATE
   DIFFUSTEREO_DATA_DIR="${DIFFUSTEREO_DATA_DIR}"

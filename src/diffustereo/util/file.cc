@@ -1,14 +1,20 @@
 #include "diffustereo/util/file.h"
 
+#include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cctype>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/log.h"
 
 namespace diffustereo {
 
@@ -52,12 +58,69 @@ void WriteFileAtomic(const fs::path& path,
 
 void WriteFileAtomic(const fs::path& path, const std::string& bytes) {
   WriteFileAtomic(path, [&](const fs::path& tmp) {
-    std::ofstream out(tmp, std::ios::binary);
-    if (!out) Fail("{}: cannot open for writing", path.string());
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out.close();
-    if (!out) Fail("{}: write failed (disk full?)", path.string());
+    // POSIX calls, so the error says why (ENOSPC, EFBIG, EACCES, EIO).
+    const int fd =
+        ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0)
+      Fail("{}: cannot open for writing ({})", path.string(),
+           std::strerror(errno));
+    size_t done = 0;
+    while (done < bytes.size()) {
+      const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        const int error = n < 0 ? errno : ENOSPC;
+        ::close(fd);
+        Fail("{}: write failed after {} of {} bytes ({})", path.string(), done,
+             bytes.size(), std::strerror(error));
+      }
+      done += static_cast<size_t>(n);
+    }
+    if (::close(fd) != 0)
+      Fail("{}: write failed ({})", path.string(), std::strerror(errno));
   });
+}
+
+void RequireWritableDirectory(const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec)
+    Fail("{}: cannot create the output directory ({})", dir.string(),
+         ec.message());
+  if (!fs::is_directory(dir, ec)) Fail("{}: not a directory", dir.string());
+  const fs::path probe = dir / fmt::format(".write_probe.tmp.{}.0", getpid());
+  const int fd =
+      ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0)
+    Fail("{}: cannot write in the output directory ({})", dir.string(),
+         std::strerror(errno));
+  ::close(fd);
+  fs::remove(probe, ec);
+  const fs::space_info space = fs::space(dir, ec);
+  if (!ec && space.available < (uint64_t{200} << 20))
+    LogWarning("{}: only {} MiB free; a reconstruction needs about 100 MiB",
+               dir.string(), space.available >> 20);
+}
+
+int RemoveStaleTempFiles(const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return 0;
+  int removed = 0;
+  const pid_t self = getpid();
+  for (auto it = fs::recursive_directory_iterator(dir, ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (!it->is_regular_file(ec)) continue;
+    // ".<stem>.tmp.<pid>.<counter><ext>", as WriteFileAtomic names them.
+    const std::string name = it->path().filename().string();
+    const size_t at = name.find(".tmp.");
+    if (name.empty() || name[0] != '.' || at == std::string::npos) continue;
+    const long pid = std::strtol(name.c_str() + at + 5, nullptr, 10);
+    if (pid <= 0 || pid == self) continue;
+    // A live writer keeps its file (kill(pid, 0) succeeds or is refused).
+    if (::kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH) continue;
+    if (fs::remove(it->path(), ec)) ++removed;
+  }
+  return removed;
 }
 
 void RequireFile(const fs::path& path, const std::string& what) {

@@ -22,6 +22,16 @@ void WriteFileAtomic(const fs::path& path,
 // Atomic write of a byte string.
 void WriteFileAtomic(const fs::path& path, const std::string& bytes);
 
+// Creates `dir` if needed and checks a file can be written in it; throws
+// Error naming the directory and the reason (permission, read-only file
+// system, a file in the way) otherwise. Warns when little space is left.
+void RequireWritableDirectory(const fs::path& dir);
+
+// Removes temp files that WriteFileAtomic left under `dir` (recursively)
+// when a process was killed mid-write: those whose writer is no longer
+// running. Returns how many.
+int RemoveStaleTempFiles(const fs::path& dir);
+
 // Throws Error if `path` is not an existing regular file; `what` says what the
 // file is for ("camera file", "mask").
 void RequireFile(const fs::path& path, const std::string& what);

@@ -8,6 +8,8 @@
 #include <mutex>
 #include <thread>
 
+#include "diffustereo/util/interrupt.h"
+
 namespace diffustereo {
 
 int NumThreads(int requested) {
@@ -33,6 +35,7 @@ void ParallelFor(int64_t n, const std::function<void(int64_t)>& body,
   for (int64_t i = 0; i < n; ++i) {
     if (failed.load(std::memory_order_relaxed)) continue;
     try {
+      ThrowIfInterrupted();
       body(i);
     } catch (...) {
       std::lock_guard<std::mutex> lock(mutex);

@@ -1,0 +1,61 @@
+// The model file, without torch (so it can be fuzzed and read anywhere):
+//
+//   8 bytes  "DSTEREO\0"
+//   4 bytes  format version (uint32, little-endian), 1
+//   8 bytes  header length L (uint64)
+//   L bytes  JSON: config, tensors [{name, shape}], payload_bytes,
+//            checksum_fnv1a64 (hex of FNV-1a 64 over the payload)
+//   payload  float32 tensors in header order, C order
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace diffustereo {
+
+struct StereoModelConfig {
+  std::string method = "diffusion";  // "diffusion" or "nodiff"
+  int base_channels = 12;            // UNet width at full resolution
+  int levels = 3;                    // UNet resolutions (full, 1/2, 1/4, ...)
+  int global_channels = 8;           // features the global net hands down
+  int global_size = 128;             // global level works on a G x G crop
+  int time_dim = 32;                 // 2..1024, even
+  int T = 30;                        // diffusion steps in training
+  double residual_scale_px = 16;     // y = residual / scale; y_T ~ N(0, 1)
+  double max_residual_px = 40;       // training targets are clamped to this
+  // What the model was trained on (free text / numbers for the card).
+  nlohmann::json trained_on = nlohmann::json::object();
+  int64_t train_steps = 0;
+  void Check() const;
+  nlohmann::json ToJson() const;
+  static StereoModelConfig FromJson(const nlohmann::json& j,
+                                    const std::string& what);
+};
+
+struct ModelFileTensor {
+  std::string name;
+  std::vector<int64_t> shape;
+  int64_t numel = 0;
+};
+
+struct ModelFile {
+  StereoModelConfig config;
+  std::vector<ModelFileTensor> tensors;
+  size_t payload_offset = 0;  // into the parsed bytes
+};
+
+// Checks the container: magic, version, header JSON, config, tensor list,
+// payload size and checksum. Throws Error starting with `what` otherwise.
+// Whether the tensors fit the architecture is StereoModel::Load's check.
+ModelFile ParseModelFile(const std::string& bytes, const std::string& what);
+
+// The bytes of a model file; `payload` holds the tensors' float32 values.
+std::string SerializeModelFile(const StereoModelConfig& config,
+                               int64_t num_parameters,
+                               const std::vector<ModelFileTensor>& tensors,
+                               const std::string& payload);
+
+}  // namespace diffustereo
