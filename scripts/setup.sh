@@ -32,8 +32,10 @@ if ((${#missing[@]})); then
 fi
 [ "${1:-}" = "--deps-only" ] && exit 0
 
-# Build (incremental; ccache keeps rebuilds cheap). The log is shown only on
+# Build (incremental; ccache keeps rebuilds cheap, also across clones: paths
+# below the source tree are hashed relative to it). The log is shown only on
 # failure, so an up-to-date tree prints nothing.
+export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$PWD} CCACHE_NOHASHDIR=${CCACHE_NOHASHDIR:-1}
 BUILD_DIR=${BUILD_DIR:-build}
 jobs=$(nproc)
 mkdir -p "$BUILD_DIR"

@@ -44,11 +44,6 @@ class Faults : public ::testing::Test {
         RunCli("synth -q -o " + Capture().string() +
                " --resolution 128 --views 6 --supersample 1 --subdivisions 1");
     ASSERT_EQ(r.exit_code, 0) << r.output;
-    // Training needs pairs 20-50 degrees apart: 8 views.
-    const CliResult t =
-        RunCli("synth -q -o " + TrainCapture().string() +
-               " --resolution 192 --views 8 --supersample 1 --subdivisions 1");
-    ASSERT_EQ(t.exit_code, 0) << t.output;
   }
   static void TearDownTestSuite() {
     fs::remove_all(*root_);
@@ -125,6 +120,11 @@ TEST_F(Faults, SigtermMidStereoKeepsFinishedViewsAndTheRerunResumes) {
 }
 
 TEST_F(Faults, SigintDuringTrainingSavesACheckpointThatResumes) {
+  // Training needs pairs 20-50 degrees apart: 8 views.
+  const CliResult t =
+      RunCli("synth -q -o " + TrainCapture().string() +
+             " --resolution 192 --views 8 --supersample 1 --subdivisions 1");
+  ASSERT_EQ(t.exit_code, 0) << t.output;
   const fs::path model = Root() / "train" / "m.dsm";
   {
     CliProcess run(
@@ -186,7 +186,7 @@ TEST_F(Faults, UnwritableOutputFailsBeforeAnyWork) {
   EXPECT_FALSE(Contains(r.output, "[1/3]")) << r.output;
 }
 
-TEST_F(Faults, FullDiskFailsCleanlyAndTheRerunFinishes) {
+TEST_F(Faults, FullDiskFailsCleanlyAndLeavesNoPartialFile) {
   // A file-size limit stands in for a full disk: writes past it fail (EFBIG)
   // the way they fail with ENOSPC.
   const fs::path out = Root() / "full";
@@ -205,11 +205,7 @@ TEST_F(Faults, FullDiskFailsCleanlyAndTheRerunFinishes) {
   for (const auto& e : fs::recursive_directory_iterator(out))
     if (e.is_regular_file()) EXPECT_LT(e.file_size(), limit) << e.path();
   EXPECT_FALSE(fs::exists(out / "mesh.ply"));
-
-  const CliResult again = RunCli("reconstruct " + Capture().string() + " -o " +
-                                 out.string() + " --method coarse --no-report");
-  ASSERT_EQ(again.exit_code, 0) << again.output;
-  EXPECT_TRUE(fs::exists(out / "mesh.ply"));
+  // (Resuming after a stop is the SIGTERM test's part.)
 }
 
 TEST_F(Faults, CorruptImagesAreNamed) {
@@ -241,6 +237,8 @@ TEST_F(Faults, CorruptImagesAreNamed) {
     EXPECT_EQ(r.exit_code, 1) << r.output;
     EXPECT_TRUE(Contains(r.output, "error: " + c.path.string())) << r.output;
     EXPECT_TRUE(Contains(r.output, "cannot decode")) << r.output;
+    // Refused before any work.
+    EXPECT_FALSE(Contains(r.output, "[1/3]")) << r.output;
   }
 }
 

@@ -123,6 +123,12 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     LoadStereoModel(check);
   }
   RequireWritableDirectory(out);
+  // Every image and mask decodes and has its camera's size.
+  for (int i = 0; i < n; ++i) {
+    ThrowIfInterrupted();
+    capture.LoadImage(i);
+    capture.LoadMask(i);
+  }
   if (const int stale = RemoveStaleTempFiles(out))
     LogInfo("removed {} temp file(s) of an earlier, killed run", stale);
   ReconstructResult result;

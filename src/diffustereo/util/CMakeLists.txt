@@ -4,4 +4,4 @@ target_compile_definitions(ds_util PRIVATE
   DIFFUSTEREO_DATA_DIR="${DIFFUSTEREO_DATA_DIR}"
   DIFFUSTEREO_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
 
-ds_add_test(util_test SOURCES file_test.cc threads_test.cc LIBS ds_util)
+ds_add_test(util_test SOURCES file_test.cc threads_test.cc interrupt_test.cc LIBS ds_util)

@@ -48,6 +48,43 @@ TEST(File, FailedWriteKeepsOldFileAndRemovesTemp) {
   EXPECT_EQ(entries, 1);
 }
 
+TEST(File, StaleTempFilesOfDeadWritersAreRemoved) {
+  const fs::path dir = TempDir("stale");
+  // pid 4194999 is above Linux's largest pid: its writer cannot be alive.
+  const fs::path dead = dir / "a" / ".mesh.tmp.4194999.3.ply";
+  const fs::path live = dir / ".mesh.tmp.1.0.ply";  // pid 1 is alive
+  const fs::path other = dir / "a" / "mesh.tmp.4194999.ply";  // not ours
+  for (const fs::path& p : {dead, live, other})
+    WriteFileAtomic(p, std::string("x"));
+  EXPECT_EQ(RemoveStaleTempFiles(dir), 1);
+  EXPECT_FALSE(fs::exists(dead));
+  EXPECT_TRUE(fs::exists(live));
+  EXPECT_TRUE(fs::exists(other));
+  EXPECT_EQ(RemoveStaleTempFiles(dir / "missing"), 0);
+}
+
+TEST(File, WritableDirectoryIsCreatedOrRefusedByName) {
+  const fs::path dir = TempDir("writable");
+  EXPECT_NO_THROW(RequireWritableDirectory(dir / "new" / "out"));
+  EXPECT_TRUE(fs::is_directory(dir / "new" / "out"));
+  WriteFileAtomic(dir / "file", std::string("x"));
+  try {
+    RequireWritableDirectory(dir / "file" / "out");
+    FAIL() << "accepted a path below a file";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find((dir / "file" / "out").string()),
+              std::string::npos)
+        << e.what();
+  }
+  // The probe file does not stay.
+  int entries = 0;
+  for (const auto& e : fs::directory_iterator(dir / "new" / "out")) {
+    (void)e;
+    ++entries;
+  }
+  EXPECT_EQ(entries, 0);
+}
+
 TEST(File, MissingFileNamesPath) {
   try {
     ReadFile("/nonexistent/dir/file.json");

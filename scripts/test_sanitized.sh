@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# The whole test suite under AddressSanitizer + UndefinedBehaviorSanitizer,
+# built into build-asan/ (a second build directory; incremental like
+# setup.sh). Any finding fails its test: UBSan halts on the first error, ASan
+# always does, and LeakSanitizer checks every test process at exit.
+# Usage: bash scripts/test_sanitized.sh [ctest arguments, e.g. -R Fusion]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BUILD_DIR=build-asan CMAKE_ARGS="-DDIFFUSTEREO_SANITIZE=ON" bash scripts/setup.sh
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:strict_string_checks=1}
+export UBSAN_OPTIONS=${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}
+ctest --test-dir build-asan --output-on-failure -j2 --timeout 1200 "$@"
