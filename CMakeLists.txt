@@ -69,6 +69,7 @@ function(ds_add_test name)
 endfunction()
 
 add_subdirectory(src/diffustereo)
-if(benchmark_FOUND AND NOT DIFFUSTEREO_FUZZ)
+# Benchmarks time the Release build; the sanitizer and fuzz builds skip them.
+if(benchmark_FOUND AND NOT DIFFUSTEREO_FUZZ AND NOT DIFFUSTEREO_SANITIZE)
   add_subdirectory(bench)
 endif()
