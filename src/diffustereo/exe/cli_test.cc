@@ -159,8 +159,9 @@ TEST(Cli, ReconstructOnMissingOrBrokenInputFailsCleanly) {
 // model, evaluate, report.
 TEST(Cli, DemoRunsEveryStageAndPointsToTheReport) {
   const fs::path dir = TempDir("demo");
-  const Result r = RunCli("demo -o " + dir.string() +
-                          " --resolution 128 --views 6 --steps 2");
+  const Result r =
+      RunCli("demo -o " + dir.string() +
+             " --resolution 128 --views 6 --steps 2 --eval-samples 20000");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("final "), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("report.html"), std::string::npos) << r.output;

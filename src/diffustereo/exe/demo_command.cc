@@ -29,6 +29,7 @@ struct DemoOptions {
   int views = 8;
   uint64_t seed = 1;
   int steps = 10;
+  int eval_samples = MeshEvalOptions().samples;
   void Check() const {
     if (resolution < 64 || resolution > 8192)
       Fail("demo: --resolution must be within 64..8192, got {}", resolution);
@@ -67,6 +68,7 @@ void RunDemo(const DemoOptions& options) {
           options.steps);
   ReconstructOptions reconstruct;
   reconstruct.steps = options.steps;
+  reconstruct.eval.samples = options.eval_samples;
   reconstruct.force = true;
   const ReconstructResult r = Reconstruct(
       capture_dir, fs::path(options.out) / "reconstruction", reconstruct);
@@ -94,6 +96,9 @@ void RegisterDemoCommand(CLI::App& app) {
   cmd->add_option("--views", options->views, "Number of cameras")
       ->capture_default_str();
   cmd->add_option("--seed", options->seed, "Seed of the generated person")
+      ->capture_default_str();
+  cmd->add_option("--eval-samples", options->eval_samples,
+                  "Surface samples per mesh for the evaluation")
       ->capture_default_str();
   cmd->add_option("--steps", options->steps, "Reverse diffusion steps")
       ->capture_default_str();

@@ -23,11 +23,13 @@ std::vector<fs::path> TempFiles(const fs::path& dir) {
   return found;
 }
 
+// Finished files in `dir` (not the temp files of a write in progress).
 int CountFiles(const fs::path& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) return 0;
   int n = 0;
-  for (const auto& e : fs::directory_iterator(dir)) n += e.is_regular_file();
+  for (const auto& e : fs::directory_iterator(dir, ec))
+    n += e.is_regular_file() && e.path().filename().string()[0] != '.';
   return n;
 }
 
@@ -71,7 +73,7 @@ TEST_F(Faults, SigtermMidStereoKeepsFinishedViewsAndTheRerunResumes) {
   int finished = 0;
   {
     CliProcess run("reconstruct " + Capture().string() + " -o " + out.string() +
-                   " --steps 3 --no-report");
+                   " --steps 3 --no-report --eval-samples 20000");
     // Stop once the first view is finished, in the middle of the stage.
     ASSERT_TRUE(run.WaitFor([&] { return CountFiles(views) >= 1; }, 120))
         << run.Output();
@@ -104,8 +106,9 @@ TEST_F(Faults, SigtermMidStereoKeepsFinishedViewsAndTheRerunResumes) {
   const fs::path stale = depth_dir / ".cam05.tmp.4194999.0.tiff";
   WriteFileAtomic(stale, std::string("partial"));
 
-  const CliResult again = RunCli("reconstruct " + Capture().string() + " -o " +
-                                 out.string() + " --steps 3 --no-report");
+  const CliResult again =
+      RunCli("reconstruct " + Capture().string() + " -o " + out.string() +
+             " --steps 3 --no-report --eval-samples 20000");
   ASSERT_EQ(again.exit_code, 0) << again.output;
   EXPECT_TRUE(Contains(again.output, "kept from the earlier run"))
       << again.output;

@@ -62,6 +62,9 @@ void RegisterReconstructCommand(CLI::App& app) {
   cmd->add_flag(
       "--no-report", [o](int64_t) { o->reconstruct.report = false; },
       "Skip report.html");
+  cmd->add_option("--eval-samples", o->reconstruct.eval.samples,
+                  "Surface samples per mesh for the evaluation against GT")
+      ->capture_default_str();
   cmd->callback([o] {
     o->reconstruct.method = ParseStereoMethod(o->method);
     PrintReconstructSummary(Reconstruct(o->capture, o->out, o->reconstruct));

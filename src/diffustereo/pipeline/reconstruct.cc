@@ -29,6 +29,7 @@ void ReconstructOptions::Check() const {
     Fail("reconstruct: --steps must be within 1..1000, got {}", steps);
   fuse.Check();
   hull.Check();
+  eval.Check();
   if (!coarse_mesh.empty()) RequireFile(coarse_mesh, "coarse mesh");
 }
 
@@ -263,8 +264,8 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
   if (fs::exists(capture.GtMeshPath())) {
     LogInfo("evaluating against {}", capture.GtMeshPath().string());
     const TriangleMesh gt = ReadMesh(capture.GtMeshPath());
-    result.coarse_metrics = EvaluateMesh(coarse_mesh, gt);
-    result.mesh_metrics = EvaluateMesh(mesh, gt);
+    result.coarse_metrics = EvaluateMesh(coarse_mesh, gt, options.eval);
+    result.mesh_metrics = EvaluateMesh(mesh, gt, options.eval);
     metrics_json = {{"coarse", result.coarse_metrics->ToJson()},
                     {"mesh", result.mesh_metrics->ToJson()}};
     WriteFileAtomic(out / "metrics.json", metrics_json.dump(2) + "\n");

@@ -37,6 +37,7 @@ struct ReconstructOptions {
   bool report = true;
   FuseOptions fuse;
   VisualHullOptions hull;
+  MeshEvalOptions eval;  // against CAPTURE/gt/mesh.ply, when it exists
   int num_threads = 0;
   void Check() const;
 };

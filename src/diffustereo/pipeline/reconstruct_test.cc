@@ -58,14 +58,15 @@ class ReconstructRigs : public ::testing::Test {
     options.method = StereoMethod::kCoarse;
     options.report = false;
     options.fuse.poisson_depth = 7;
+    options.eval.samples = 20000;  // the checks are relative; fewer is faster
     const ReconstructResult r = Reconstruct(capture, root_ / "out", options);
     const TriangleMesh mesh = ReadMesh(r.mesh_path);
     ASSERT_GT(mesh.NumFaces(), 1000);
     EXPECT_EQ(CountEdges(mesh).boundary, 0) << "boundary edges";
     const TriangleMesh gt = ReadMesh(gt_mesh);
-    const MeshMetrics m = EvaluateMesh(mesh, gt);
+    const MeshMetrics m = EvaluateMesh(mesh, gt, options.eval);
     const MeshMetrics hull =
-        EvaluateMesh(ReadMesh(root_ / "out/coarse.ply"), gt);
+        EvaluateMesh(ReadMesh(root_ / "out/coarse.ply"), gt, options.eval);
     EXPECT_LT(m.chamfer_mm, 1.2 * hull.chamfer_mm)
         << "visual hull " << hull.chamfer_mm << " mm";
   }

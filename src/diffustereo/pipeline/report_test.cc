@@ -83,6 +83,7 @@ class Reconstructed : public ::testing::Test {
     ReconstructOptions options;
     options.steps = 3;
     options.fuse.poisson_depth = 7;
+    options.eval.samples = 20000;
     first_ = Reconstruct(root_ / "capture", root_ / "out", options);
     second_ = Reconstruct(root_ / "capture", root_ / "out", options);
   }
