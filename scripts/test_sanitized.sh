@@ -9,4 +9,8 @@ cd "$(dirname "$0")/.."
 BUILD_DIR=build-asan CMAKE_ARGS="-DDIFFUSTEREO_SANITIZE=ON" bash scripts/setup.sh
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:strict_string_checks=1}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}
-ctest --test-dir build-asan --output-on-failure -j2 --timeout 1200 "$@"
+# Without address-space randomisation: older ASan runtimes fail to map their
+# shadow memory under the high mmap entropy of recent kernels.
+run=()
+setarch "$(uname -m)" -R true 2>/dev/null && run=(setarch "$(uname -m)" -R)
+"${run[@]}" ctest --test-dir build-asan --output-on-failure -j2 --timeout 1200 "$@"
