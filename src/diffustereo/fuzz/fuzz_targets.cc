@@ -61,10 +61,6 @@ const fs::path& Scratch() {
   return g_scratch;
 }
 
-void Put(const fs::path& path, const std::string& bytes) {
-  WriteFileAtomic(path, bytes);
-}
-
 // Runs a parser; an Error is a refusal, anything else escapes.
 template <typename F>
 bool Refusable(F&& parse) {
@@ -99,8 +95,8 @@ bool FuzzCamerasJson(const uint8_t* data, size_t size) {
 bool FuzzColmapText(const uint8_t* data, size_t size) {
   const std::vector<std::string> parts = Split(Bytes(data, size), 2);
   const fs::path dir = Scratch() / "colmap";
-  Put(dir / "cameras.txt", parts[0]);
-  Put(dir / "images.txt", parts[1]);
+  WriteFileAtomic(dir / "cameras.txt", parts[0]);
+  WriteFileAtomic(dir / "images.txt", parts[1]);
   return Refusable([&] {
     const ColmapModel model = ReadColmapText(dir);
     DS_CHECK(model.rig.cameras.size() == model.image_names.size());
@@ -120,7 +116,7 @@ bool FuzzNpy(const uint8_t* data, size_t size) {
 
 bool FuzzPly(const uint8_t* data, size_t size) {
   const fs::path path = Scratch() / "mesh.ply";
-  Put(path, Bytes(data, size));
+  WriteFileAtomic(path, Bytes(data, size));
   MeshReadOptions options;
   options.load_texture = false;
   return Refusable([&] { CheckMesh(ReadMesh(path, options)); });
@@ -129,8 +125,8 @@ bool FuzzPly(const uint8_t* data, size_t size) {
 bool FuzzObj(const uint8_t* data, size_t size) {
   const std::vector<std::string> parts = Split(Bytes(data, size), 2);
   const fs::path dir = Scratch() / "obj";
-  Put(dir / "mesh.obj", parts[0]);
-  Put(dir / "mesh.mtl", parts[1]);
+  WriteFileAtomic(dir / "mesh.obj", parts[0]);
+  WriteFileAtomic(dir / "mesh.mtl", parts[1]);
   MeshReadOptions options;
   options.load_texture = false;
   return Refusable([&] { CheckMesh(ReadMesh(dir / "mesh.obj", options)); });

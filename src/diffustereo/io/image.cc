@@ -14,23 +14,26 @@ namespace {
 // libjpeg decodes a JPEG cut short with grey rows and only a warning: refuse
 // one whose last scan (SOS, FF DA) is not followed by the end marker (FF D9).
 // Entropy-coded data cannot hold FF D9 (FF is stuffed), so this is exact.
-void CheckJpegComplete(const fs::path& path, const char* what) {
-  const std::string bytes = ReadFile(path);
+bool JpegComplete(const std::string& bytes) {
   const size_t sos = bytes.rfind("\xFF\xDA");
-  if (bytes.size() < 4 || bytes.compare(0, 2, "\xFF\xD8") != 0 ||
-      sos == std::string::npos ||
-      bytes.find("\xFF\xD9", sos) == std::string::npos)
-    Fail("{}: cannot decode {} (truncated or corrupt JPEG: no end marker)",
-         path.string(), what);
+  return bytes.size() >= 4 && bytes.compare(0, 2, "\xFF\xD8") == 0 &&
+         sos != std::string::npos &&
+         bytes.find("\xFF\xD9", sos) != std::string::npos;
 }
 
+// One read of the file (clear errors), then decode from memory.
 cv::Mat ReadAny(const fs::path& path, int flags, const char* what) {
   RequireFile(path, what);
+  const std::string bytes = ReadFile(path);
   const std::string ext = LowerExtension(path);
-  if (ext == ".jpg" || ext == ".jpeg") CheckJpegComplete(path, what);
+  if ((ext == ".jpg" || ext == ".jpeg") && !JpegComplete(bytes))
+    Fail("{}: cannot decode {} (truncated or corrupt JPEG: no end marker)",
+         path.string(), what);
   cv::Mat image;
   try {
-    image = cv::imread(path.string(), flags);
+    image = cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U,
+                                 const_cast<char*>(bytes.data())),
+                         flags);
   } catch (const cv::Exception& e) {
     Fail("{}: cannot decode {} ({})", path.string(), what, e.what());
   }
