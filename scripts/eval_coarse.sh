@@ -1,29 +1,58 @@
 #!/usr/bin/env bash
-# The "coarse" row: visual hull vs ground truth for the 10 evaluation people
-# (seeds 1000-1009, 8 views, 1024^2). Usage: scripts/eval_coarse.sh [OUT]
+# The coarse stage against ground truth on the 10 evaluation people (seeds
+# 1000-1009, 8 views, 1024^2), with exact cameras and with cameras.json off by
+# 2 mm / 0.1 deg (--calib-noise 2,0.1): the visual hull and the coarse mesh
+# (multi-view matching inside it), per person and the mean, and the coarse
+# stage's time. Usage: scripts/eval_coarse.sh [OUT] [COUNT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-out/eval_coarse}
+COUNT=${2:-10}
 BIN=build/bin/diffustereo
-$BIN synth-set -q -o "$OUT/captures" --count 10 --seed 1000
-printf "%-12s %10s %8s %8s %7s %7s %7s\n" person chamfer_mm p2s_mm s2p_mm "<1mm" "<2mm" "<5mm"
-for dir in "$OUT"/captures/person_*; do
-  name=$(basename "$dir")
-  [ -f "$OUT/work/$name/coarse.json" ] ||
-    $BIN coarse -q "$dir" -o "$OUT/work/$name" --no-maps >/dev/null
-  $BIN eval-mesh "$OUT/work/$name/coarse.ply" "$dir/gt/mesh.ply" \
-    --json "$OUT/work/$name/eval.json" >/dev/null
-  python3 - "$name" "$OUT/work/$name/eval.json" <<'PY'
-import json, sys
-m = json.load(open(sys.argv[2]))
-print(f"{sys.argv[1]:<12} {m['chamfer_mm']:10.3f} {m['p2s_mm']:8.3f} {m['s2p_mm']:8.3f} "
-      f"{m['within_1mm']:6.1f}% {m['within_2mm']:6.1f}% {m['within_5mm']:6.1f}%")
-PY
-done | tee "$OUT/rows.txt"
-python3 - "$OUT/rows.txt" <<'PY'
-import sys
-rows = [l.split() for l in open(sys.argv[1])]
-cols = list(zip(*[[float(x.rstrip('%')) for x in r[1:]] for r in rows]))
-mean = [sum(c) / len(c) for c in cols]
-print(f"{'mean':<12} {mean[0]:10.3f} {mean[1]:8.3f} {mean[2]:8.3f} {mean[3]:6.1f}% {mean[4]:6.1f}% {mean[5]:6.1f}%")
+$BIN synth-set -q -o "$OUT/clean" --count "$COUNT" --seed 1000
+$BIN synth-set -q -o "$OUT/noisy" --count "$COUNT" --seed 1000 --calib-noise 2,0.1
+for set in clean noisy; do
+  for cap in "$OUT/$set"/person_*; do
+    name=$(basename "$cap")
+    work="$OUT/work/$set/$name"
+    [ -f "$work/coarse.json" ] ||
+      $BIN coarse -q "$cap" -o "$work" --no-maps >/dev/null
+    for mesh in hull coarse; do
+      [ -f "$work/eval_$mesh.json" ] ||
+        $BIN eval-mesh "$work/$mesh.ply" "$cap/gt/mesh.ply" \
+          --json "$work/eval_$mesh.json" >/dev/null
+    done
+  done
+done
+python3 - "$OUT" <<'PY'
+import glob, json, os, statistics, sys
+out = sys.argv[1]
+keys = ["chamfer_mm", "p2s_mm", "s2p_mm", "within_1mm", "within_2mm", "within_5mm", "beyond_20mm"]
+head = f"{'':22}{'Chamfer':>9}{'P2S':>8}{'S2P':>8}{'<1mm':>8}{'<2mm':>8}{'<5mm':>8}{'>20mm':>8}"
+summary = {}
+for s in ("clean", "noisy"):
+    print(f"\n{s}: {'exact cameras' if s == 'clean' else 'calib noise 2 mm / 0.1 deg'}")
+    print(head)
+    rows = {"hull": [], "coarse": []}
+    for work in sorted(glob.glob(f"{out}/work/{s}/person_*")):
+        for mesh in rows:
+            m = json.load(open(f"{work}/eval_{mesh}.json"))
+            rows[mesh].append(m)
+            print(f"{os.path.basename(work) + ' ' + mesh:22}" +
+                  "".join(f"{m[k]:8.2f}" + ("%" if "in" in k or "beyond" in k else " ") for k in keys))
+    for mesh, ms in rows.items():
+        mean = {k: statistics.mean(m[k] for m in ms) for k in keys}
+        summary.setdefault(s, {})[mesh] = mean
+        print(f"{'mean ' + mesh:22}" +
+              "".join(f"{mean[k]:8.2f}" + ("%" if "in" in k or "beyond" in k else " ") for k in keys))
+secs = []
+for f in glob.glob(f"{out}/work/clean/person_*/coarse.json"):
+    t = json.load(open(f))["seconds"]
+    secs.append(t)
+if secs:
+    med = {k: statistics.median(t[k] for t in secs) for k in secs[0]}
+    print("\ncoarse stage (median over people, s): " +
+          ", ".join(f"{k} {v:.1f}" for k, v in med.items()))
+    summary["seconds_median"] = med
+json.dump(summary, open(f"{out}/summary.json", "w"), indent=2)
 PY

@@ -1,5 +1,6 @@
-# Modules, low to high: util -> geometry -> io -> render -> synth -> coarse -> stereo
-# -> eval -> fusion -> pipeline -> exe.
+# Modules, low to high: util -> geometry -> io -> render -> synth -> eval
+# (mesh metrics) -> fusion -> coarse -> stereo -> eval (stereo table) ->
+# pipeline -> exe.
 include_directories(${CMAKE_SOURCE_DIR}/src)
 add_subdirectory(util)
 add_subdirectory(geometry)

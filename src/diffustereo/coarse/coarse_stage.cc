@@ -1,8 +1,10 @@
 #include "diffustereo/coarse/coarse_stage.h"
 
 #include <chrono>
+#include <cmath>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <unordered_set>
 
 #include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/io/image.h"
@@ -17,8 +19,29 @@ namespace diffustereo {
 
 namespace fs = std::filesystem;
 
+CoarseMethod ParseCoarseMethod(const std::string& name) {
+  if (name == "hull") return CoarseMethod::kHull;
+  if (name == "mvs") return CoarseMethod::kMvs;
+  Fail("unknown coarse method '{}' (hull, mvs)", name);
+}
+
+const char* CoarseMethodName(CoarseMethod method) {
+  return method == CoarseMethod::kHull ? "hull" : "mvs";
+}
+
+FuseOptions DefaultCoarseFuseOptions() {
+  FuseOptions o;
+  o.icp = false;
+  o.points.erode_px = 1;
+  o.voxel_m = 0.003;
+  o.completion_radius_m = 0.02;
+  return o;
+}
+
 void CoarseOptions::Check() const {
   hull.Check();
+  mvs.Check();
+  fuse.Check();
   if (!(beta_m > 0 && beta_m < 0.5))
     Fail("coarse: beta {} m must be within (0, 0.5)", beta_m);
   if (!(visibility_tolerance_m > 0))
@@ -49,7 +72,182 @@ double Seconds(std::chrono::steady_clock::time_point since) {
       .count();
 }
 
+TriangleMesh BuildHull(const Capture& capture, const Rig& rig,
+                       const CoarseOptions& options, nlohmann::json* info) {
+  const int n = static_cast<int>(rig.cameras.size());
+  if (options.progress)
+    options.progress(fmt::format("visual hull of {} views at {} mm", n,
+                                 1000 * options.hull.voxel_m));
+  std::vector<cv::Mat> masks;
+  for (int i = 0; i < n; ++i) masks.push_back(capture.LoadMask(i));
+  VisualHullStats stats;
+  TriangleMesh hull = VisualHull(rig, masks, options.hull, &stats);
+  (*info)["voxel_m"] = options.hull.voxel_m;
+  (*info)["grid"] = {stats.nx, stats.ny, stats.nz};
+  (*info)["tolerance_px"] = options.hull.tolerance_px;
+  (*info)["allowed_disagreeing_views"] = options.hull.allowed_disagreeing_views;
+  return hull;
+}
+
+// The part of the hull that completes the matched surface: faces that fewer
+// than two views see at a usable angle (no stereo there), and faces far
+// from every matched point (large holes, plain regions). Elsewhere the
+// hull is only an upper bound, often centimetres off (phantom volume), and
+// Poisson bridges the small holes between matches better than it does.
+TriangleMesh CompletionPart(const TriangleMesh& hull, const Rig& rig,
+                            const MvsResult& match,
+                            const CoarseOptions& options) {
+  const RayCaster caster(hull);
+  RenderOptions render;
+  render.normals = false;
+  render.ids = false;
+  const MatrixX3dR normals = hull.FaceNormals();
+  MatrixX3dR centroids(hull.NumFaces(), 3);
+  for (int f = 0; f < hull.NumFaces(); ++f)
+    centroids.row(f) = (hull.vertices.row(hull.faces(f, 0)) +
+                        hull.vertices.row(hull.faces(f, 1)) +
+                        hull.vertices.row(hull.faces(f, 2))) /
+                       3.0;
+  std::vector<int> seen(hull.NumFaces(), 0);
+  for (const Camera& full : rig.cameras) {
+    // Visibility is coarse information: a 256-pixel depth map suffices.
+    const Camera cam = ScaledCamera(
+        full, std::min(1.0, 256.0 / std::max(full.width, full.height)));
+    const cv::Mat depth = caster.Render(cam, render).depth_m;
+    const double tolerance = 2.0 * depth.cols / cam.FocalX();  // 2 pixels
+    const Eigen::Vector3d center = cam.Center();
+    ParallelFor(hull.NumFaces(), [&](int64_t f) {
+      const Eigen::Vector3d c = centroids.row(f).transpose();
+      const Eigen::Vector3d ray = (c - center).normalized();
+      if (-ray.dot(normals.row(f).transpose()) <= options.completion_min_cos)
+        return;
+      Eigen::Vector2d uv;
+      if (!cam.ProjectIfInFront(c, &uv)) return;
+      const int x = static_cast<int>(std::lround(uv.x()));
+      const int y = static_cast<int>(std::lround(uv.y()));
+      if (x < 0 || y < 0 || x >= depth.cols || y >= depth.rows) return;
+      const float z = depth.at<float>(y, x);
+      if (z > 0 && std::abs(cam.CamFromWorld(c).z() - z) < tolerance * z)
+        ++seen[f];
+    });
+  }
+  // Matched points, subsampled, in a hash of the hole radius.
+  const double r = options.completion_hole_m;
+  std::unordered_set<int64_t> cells;
+  auto key = [r](const Eigen::Vector3d& p) {
+    const int64_t i = static_cast<int64_t>(std::floor(p.x() / r)) + (1 << 20);
+    const int64_t j = static_cast<int64_t>(std::floor(p.y() / r)) + (1 << 20);
+    const int64_t k = static_cast<int64_t>(std::floor(p.z() / r)) + (1 << 20);
+    return (i << 42) | (j << 21) | k;
+  };
+  for (size_t v = 0; v < match.cameras.size(); ++v) {
+    const cv::Mat& d = match.depth_m[v];
+    for (int y = 0; y < d.rows; y += 2)
+      for (int x = 0; x < d.cols; x += 2)
+        if (d.at<float>(y, x) > 0)
+          cells.insert(
+              key(match.cameras[v].Unproject({x, y}, d.at<float>(y, x))));
+  }
+  auto near_data = [&](const Eigen::Vector3d& p) {
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx)
+          if (cells.count(key(p + r * Eigen::Vector3d(dx, dy, dz))))
+            return true;
+    return false;
+  };
+  TriangleMesh part = hull;
+  int kept = 0;
+  for (int f = 0; f < hull.NumFaces(); ++f) {
+    const Eigen::Vector3d c = centroids.row(f).transpose();
+    if (seen[f] < options.completion_min_views || !near_data(c))
+      part.faces.row(kept++) = hull.faces.row(f);
+  }
+  part.faces.conservativeResize(kept, 3);
+  return RemoveUnreferencedVertices(part);
+}
+
+// Depth search inside the hull in every view, then the consistent depths
+// fused with the hull (which fills what no view matched).
+TriangleMesh MatchAndFuse(const Capture& capture, const Rig& rig,
+                          const fs::path& workdir, const CoarseOptions& options,
+                          CoarseResult* result, nlohmann::json* info) {
+  const TriangleMesh& hull = result->mesh;
+  auto start = std::chrono::steady_clock::now();
+  std::vector<cv::Mat> images;
+  for (int i = 0; i < static_cast<int>(rig.cameras.size()); ++i)
+    images.push_back(capture.LoadImage(i));
+  const MvsOptions& mvs = options.mvs;
+  const MvsResult match = MatchViews(
+      rig, images,
+      [&](const std::vector<Camera>& cameras, std::vector<cv::Mat>* near,
+          std::vector<cv::Mat>* far) {
+        HullBands(cameras, hull, mvs, near, far);
+      },
+      mvs, options.progress);
+  for (size_t i = 0; i < rig.cameras.size(); ++i) {
+    const std::string& name = rig.cameras[i].name;
+    WriteImageAtomic(workdir / "mvs" / "depth" / (name + ".tiff"),
+                     match.depth_m[i]);
+    WriteImageAtomic(workdir / "mvs" / "status" / (name + ".png"),
+                     match.status[i]);
+  }
+  result->mvs = match.stats;
+  result->match_seconds = Seconds(start);
+  const MvsStats& st = match.stats;
+  (*info)["mvs"] = {
+      {"matching_size", {match.cameras[0].width, match.cameras[0].height}},
+      {"pixels", st.pixels},
+      {"matched", st.matched},
+      {"consistent", st.consistent},
+      {"seconds",
+       {{"bands", st.band_s}, {"match", st.match_s}, {"check", st.check_s}}}};
+  if (options.progress)
+    options.progress(fmt::format(
+        "matched {:.0f} % of {} pixels, {:.0f} % consistent; meshing",
+        100.0 * st.matched / std::max<int64_t>(1, st.pixels), st.pixels,
+        100.0 * st.consistent / std::max<int64_t>(1, st.pixels)));
+  start = std::chrono::steady_clock::now();
+  TriangleMesh completion;
+  TriangleMesh mesh = CoarseFromMatches(rig, match, hull, options, &completion);
+  (*info)["mvs"]["completion_faces"] = completion.NumFaces();
+  if (completion.NumFaces() > 0)
+    WriteMesh(workdir / "mvs" / "completion.ply", completion);
+  result->mesh_seconds = Seconds(start);
+  return mesh;
+}
+
 }  // namespace
+
+TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
+                               const TriangleMesh& hull,
+                               const CoarseOptions& options,
+                               TriangleMesh* completion_part) {
+  // Too few matches to build on (an untextured subject): the hull.
+  if (match.stats.consistent <
+      options.min_consistent_share * std::max<int64_t>(1, match.stats.pixels)) {
+    LogWarning(
+        "only {} of {} pixels matched consistently: the coarse mesh is the "
+        "visual hull",
+        match.stats.consistent, match.stats.pixels);
+    if (completion_part) *completion_part = hull;
+    return hull;
+  }
+  // Confidence 1 where consistent: the fusion drops nothing more.
+  std::vector<cv::Mat> confidence;
+  for (const cv::Mat& d : match.depth_m)
+    confidence.push_back(cv::Mat(d.size(), CV_32F, cv::Scalar(1)));
+  const TriangleMesh completion = CompletionPart(hull, rig, match, options);
+  FuseOptions fuse = options.fuse;
+  if (fuse.poisson_depth == 0)  // 8 at 1024 px: 8 mm cells suffice here
+    fuse.poisson_depth = std::clamp(8 + static_cast<int>(std::lround(std::log2(
+                                            match.cameras[0].width / 1024.0))),
+                                    6, 10);
+  if (completion_part) *completion_part = completion;
+  return FuseViews(match.cameras, match.depth_m, confidence, match.images,
+                   completion, fuse, {}, nullptr,
+                   options.carve_with_raw ? &match.raw_depth_m : nullptr);
+}
 
 CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
                        const CoarseOptions& options) {
@@ -65,28 +263,27 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
   // Coarse mesh.
   auto start = std::chrono::steady_clock::now();
   nlohmann::json info;
+  info["method"] =
+      options.coarse_mesh.empty() ? CoarseMethodName(options.method) : "given";
   if (!options.coarse_mesh.empty()) {
     result.mesh = ReadMesh(options.coarse_mesh);
     if (result.mesh.NumFaces() == 0)
       Fail("{}: coarse mesh has no faces", options.coarse_mesh);
     info["source"] = options.coarse_mesh;
   } else {
-    say(fmt::format("visual hull of {} views at {} mm", n,
-                    1000 * options.hull.voxel_m));
-    std::vector<cv::Mat> masks;
-    for (int i = 0; i < n; ++i) masks.push_back(capture.LoadMask(i));
-    VisualHullStats stats;
-    result.mesh = VisualHull(rig, masks, options.hull, &stats);
+    result.mesh = BuildHull(capture, rig, options, &info);
     info["source"] = "visual hull";
-    info["voxel_m"] = options.hull.voxel_m;
-    info["grid"] = {stats.nx, stats.ny, stats.nz};
-    info["tolerance_px"] = options.hull.tolerance_px;
-    info["allowed_disagreeing_views"] = options.hull.allowed_disagreeing_views;
   }
   result.hull_seconds = Seconds(start);
+  if (options.coarse_mesh.empty() && options.method == CoarseMethod::kMvs) {
+    WriteMesh(workdir / "hull.ply", result.mesh);
+    result.mesh = MatchAndFuse(capture, rig, workdir, options, &result, &info);
+    info["source"] = "multi-view matching in the visual hull";
+  }
 
   // Coarse depth per view.
   start = std::chrono::steady_clock::now();
+  say("coarse depth and pair maps");
   const RayCaster caster(result.mesh);
   RenderOptions render;
   render.normals = false;
@@ -159,7 +356,9 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
   result.maps_seconds = Seconds(start);
   info["beta_m"] = options.beta_m;
   info["visibility_tolerance_m"] = options.visibility_tolerance_m;
-  info["seconds"] = {{"coarse_mesh", result.hull_seconds},
+  info["seconds"] = {{"hull", result.hull_seconds},
+                     {"matching", result.match_seconds},
+                     {"meshing", result.mesh_seconds},
                      {"maps", result.maps_seconds}};
   info["faces"] = result.mesh.NumFaces();
   WriteFileAtomic(workdir / "coarse.json", info.dump(2) + "\n");

@@ -1,16 +1,20 @@
 // The coarse stage: a coarse mesh (visual hull, or a given one), the coarse
 // depth of every view, and the geometry maps of every neighbour pair.
 //
+// clang-format off
 // WORKDIR layout (float maps are float32 TIFF, masks 8-bit PNG, 255 = yes):
-//   coarse.ply                      the coarse mesh (world frame, metres)
-//   coarse.json                     what was done: source, voxel, pairs, time
-//   depth/<view>.tiff               coarse depth D_c (camera-z metres, 0 =
-//   none) pairs/<m>__<n>/flow_x.tiff      coarse flow x_c to view n (pixels of
-//   n) pairs/<m>__<n>/flow_y.tiff pairs/<m>__<n>/epipolar_x.tiff  unit epipolar
-//   direction e^m pairs/<m>__<n>/epipolar_y.tiff pairs/<m>__<n>/visible.png
-//   coarse point of m seen by n pairs/<m>__<n>/gt_flow_x.tiff   with ground
-//   truth: GT flow, GT visibility pairs/<m>__<n>/gt_flow_y.tiff
-//   pairs/<m>__<n>/gt_visible.png
+//
+//   coarse.ply                       the coarse mesh (world frame, metres)
+//   hull.ply                         the visual hull (method mvs)
+//   coarse.json                      source, voxel, pairs, timings
+//   depth/<view>.tiff                coarse depth D_c (camera-z m, 0 = none)
+//   mvs/depth/<view>.tiff            consistent matched depth (method mvs,
+//                                    matching resolution)
+//   pairs/<m>__<n>/flow_{x,y}.tiff   coarse flow x_c (pixels of n)
+//   pairs/<m>__<n>/epipolar_{x,y}.tiff  unit epipolar direction e^m
+//   pairs/<m>__<n>/visible.png       coarse point of m seen by n
+//   pairs/<m>__<n>/gt_flow_{x,y}.tiff, gt_visible.png   with ground truth
+// clang-format on
 #pragma once
 
 #include <filesystem>
@@ -18,14 +22,44 @@
 #include <string>
 #include <vector>
 
+#include "diffustereo/coarse/mvs.h"
 #include "diffustereo/coarse/visual_hull.h"
+#include "diffustereo/fusion/fusion.h"
 #include "diffustereo/geometry/rig.h"
 #include "diffustereo/io/capture.h"
 
 namespace diffustereo {
 
+// Fusion settings for the coarse mesh: no ICP (the views' depths already
+// agree by construction), one pixel of border erosion at the matching
+// resolution.
+FuseOptions DefaultCoarseFuseOptions();
+
+enum class CoarseMethod { kHull, kMvs };
+CoarseMethod ParseCoarseMethod(const std::string& name);  // throws Error
+const char* CoarseMethodName(CoarseMethod method);
+
 struct CoarseOptions {
+  // kMvs: the visual hull, then multi-view matching inside it, fused with
+  // the hull where nothing matched consistently.
+  CoarseMethod method = CoarseMethod::kMvs;
   VisualHullOptions hull;
+  MvsOptions mvs;
+  FuseOptions fuse = DefaultCoarseFuseOptions();
+  // Confident matches that no neighbour confirmed still carve the hull
+  // (the free-space test of the fusion), they do not become points.
+  bool carve_with_raw = true;
+  // Hull completion: only hull faces further than completion_hole_m from
+  // every consistent match, and those that fewer than completion_min_views
+  // views see with cos(angle) > completion_min_cos. Measured on validation
+  // people: hull faces 5 cm from any match lie 67 mm from the body on
+  // average (phantom volume), so Poisson bridges such holes better.
+  double completion_hole_m = 0.10;
+  // Below this share of consistent pixels the coarse mesh is the hull
+  // (people at 1024^2: 55-70 %; tiny or plain captures: under 15 %).
+  double min_consistent_share = 0.3;
+  int completion_min_views = 0;
+  double completion_min_cos = 0.3;
   std::string coarse_mesh;  // use this mesh (world frame) instead
   double beta_m = 0.01;     // depth step for the epipolar direction
   double visibility_tolerance_m = 0.005;
@@ -37,8 +71,20 @@ struct CoarseOptions {
 struct CoarseResult {
   TriangleMesh mesh;
   std::vector<CameraPair> pairs;
-  double hull_seconds = 0, maps_seconds = 0;
+  double hull_seconds = 0, match_seconds = 0, mesh_seconds = 0,
+         maps_seconds = 0;
+  MvsStats mvs;
 };
+
+// The coarse mesh from consistent matches (MatchViews in the hull's bands)
+// and the hull: screened Poisson of the matched points, completed with the
+// hull only where matches are absent (CoarseOptions::completion_*). With no
+// consistent match at all, the hull itself. `completion_part` (optional)
+// receives the hull faces used for completion.
+TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
+                               const TriangleMesh& hull,
+                               const CoarseOptions& options,
+                               TriangleMesh* completion_part = nullptr);
 
 // Runs the stage on `capture` and writes WORKDIR (coarse.json last).
 CoarseResult RunCoarse(const Capture& capture,

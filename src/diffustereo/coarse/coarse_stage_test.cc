@@ -35,6 +35,7 @@ TEST(CoarseStage, WritesMeshDepthAndPairMaps) {
   const auto work = SmallCapture().parent_path() /
                     ("ds_coarse_work_" + std::to_string(::getpid()));
   CoarseOptions options;
+  options.method = CoarseMethod::kHull;
   options.hull.voxel_m = 0.008;
   const CoarseResult result = RunCoarse(capture, work, options);
   EXPECT_EQ(result.pairs.size(), 12u);

@@ -16,10 +16,10 @@ void MeshEvalOptions::Check() const {
 }
 
 nlohmann::json MeshMetrics::ToJson() const {
-  return {{"chamfer_mm", chamfer_mm}, {"p2s_mm", p2s_mm},
-          {"s2p_mm", s2p_mm},         {"within_1mm", within_1mm},
-          {"within_2mm", within_2mm}, {"within_5mm", within_5mm},
-          {"samples", samples}};
+  return {{"chamfer_mm", chamfer_mm},   {"p2s_mm", p2s_mm},
+          {"s2p_mm", s2p_mm},           {"within_1mm", within_1mm},
+          {"within_2mm", within_2mm},   {"within_5mm", within_5mm},
+          {"beyond_20mm", beyond_20mm}, {"samples", samples}};
 }
 
 namespace {
@@ -80,8 +80,9 @@ MeshMetrics EvaluateMesh(const TriangleMesh& predicted,
       SampleSurface(ground_truth, options.samples, options.seed + 1));
   MeshMetrics m;
   m.samples = options.samples;
-  int w1 = 0, w2 = 0, w5 = 0;
+  int w1 = 0, w2 = 0, w5 = 0, b20 = 0;
   for (double d : to_gt) {
+    b20 += d > 0.02;
     m.p2s_mm += 1000 * d;
     w1 += d < 0.001;
     w2 += d < 0.002;
@@ -94,6 +95,7 @@ MeshMetrics EvaluateMesh(const TriangleMesh& predicted,
   m.within_1mm = 100.0 * w1 / to_gt.size();
   m.within_2mm = 100.0 * w2 / to_gt.size();
   m.within_5mm = 100.0 * w5 / to_gt.size();
+  m.beyond_20mm = 100.0 * b20 / to_gt.size();
   return m;
 }
 

@@ -22,6 +22,9 @@ struct MeshMetrics {
   double within_1mm = 0;  // % of predicted samples within 1 mm of GT
   double within_2mm = 0;
   double within_5mm = 0;
+  // % of predicted samples (= of its area) further than 20 mm: phantom
+  // volume a visual hull keeps.
+  double beyond_20mm = 0;
   int samples = 0;
   nlohmann::json ToJson() const;
 };

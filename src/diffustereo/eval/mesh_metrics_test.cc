@@ -71,6 +71,24 @@ TEST(MeshMetrics, ChamferSeesMissingParts) {
   const MeshMetrics m = EvaluateMesh(half, gt, options);
   EXPECT_LT(m.p2s_mm, 1e-6);
   EXPECT_GT(m.s2p_mm, 100.0);
+  EXPECT_EQ(m.beyond_20mm, 0.0);
+}
+
+TEST(MeshMetrics, BeyondTwentyMillimetresIsTheFarAreaShare) {
+  // A sphere plus a second one 10 cm away of a quarter of its area: 20 %
+  // of the prediction's area is phantom.
+  const TriangleMesh gt = MakeIcosphere(5, 0.2, {0, 0, 0});
+  TriangleMesh pred = gt;
+  const TriangleMesh far = MakeIcosphere(5, 0.1, {0.5, 0, 0});
+  const int nv = pred.NumVertices(), nf = pred.NumFaces();
+  pred.vertices.conservativeResize(nv + far.NumVertices(), 3);
+  pred.vertices.bottomRows(far.NumVertices()) = far.vertices;
+  pred.faces.conservativeResize(nf + far.NumFaces(), 3);
+  pred.faces.bottomRows(far.NumFaces()) = far.faces.array() + nv;
+  MeshEvalOptions options;
+  options.samples = 40000;
+  const MeshMetrics m = EvaluateMesh(pred, gt, options);
+  EXPECT_NEAR(m.beyond_20mm, 20.0, 1.0);
 }
 
 TEST(MeshMetrics, EmptyMeshIsRefused) {

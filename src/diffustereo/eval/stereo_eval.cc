@@ -5,6 +5,7 @@
 #include <chrono>
 #include <optional>
 
+#include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/coarse/visual_hull.h"
 #include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/io/capture.h"
@@ -64,19 +65,33 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
     const int m = rig.Find(options.reference);
     if (m < 0)
       Fail("{}: no reference camera '{}'", dir.string(), options.reference);
-    // Coarse: the visual hull of the ring cameras (not the extra ones).
+    // Coarse: the coarse stage on the ring cameras (not the extra ones),
+    // as a real 8-view rig would have.
     Rig ring;
-    std::vector<cv::Mat> masks;
+    std::vector<cv::Mat> masks, images;
     for (size_t i = 0; i < rig.cameras.size(); ++i)
       if (rig.cameras[i].name.rfind("extra", 0) != 0) {
         ring.cameras.push_back(rig.cameras[i]);
         masks.push_back(capture.LoadMask(static_cast<int>(i)));
+        if (options.coarse_matching)
+          images.push_back(capture.LoadImage(static_cast<int>(i)));
       }
-    VisualHullOptions hull;
-    hull.voxel_m = options.hull_voxel_m;
+    CoarseOptions coarse;
+    coarse.hull.voxel_m = options.hull_voxel_m;
     if (options.progress)
-      options.progress(fmt::format("{}: visual hull", dir.filename().string()));
-    const RayCaster caster(VisualHull(ring, masks, hull));
+      options.progress(fmt::format("{}: coarse", dir.filename().string()));
+    TriangleMesh coarse_mesh = VisualHull(ring, masks, coarse.hull);
+    if (options.coarse_matching) {
+      const MvsResult match = MatchViews(
+          ring, images,
+          [&](const std::vector<Camera>& cameras, std::vector<cv::Mat>* near,
+              std::vector<cv::Mat>* far) {
+            HullBands(cameras, coarse_mesh, coarse.mvs, near, far);
+          },
+          coarse.mvs);
+      coarse_mesh = CoarseFromMatches(ring, match, coarse_mesh, coarse);
+    }
+    const RayCaster caster(coarse_mesh);
     RenderOptions render;
     render.normals = render.ids = false;
     const cv::Mat coarse_m = caster.Render(rig.cameras[m], render).depth_m;

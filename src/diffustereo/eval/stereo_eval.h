@@ -30,6 +30,9 @@ struct StereoEvalOptions {
   std::map<std::string, std::string> models;  // method -> model file
   InferenceOptions inference;
   double hull_voxel_m = 0.004;
+  // The coarse surface is the pipeline's coarse stage on the ring cameras:
+  // the visual hull refined by multi-view matching (false: the hull only).
+  bool coarse_matching = true;
   // Reference camera and the partners: every camera named extra<angle>.
   std::string reference = "cam00";
   std::function<void(const std::string&)> progress;

@@ -22,6 +22,7 @@ struct CoarseCommandOptions {
   std::string workdir;
   CoarseOptions coarse;
   bool no_maps = false;
+  std::string method = "mvs";
 };
 
 struct EvalMeshCommandOptions {
@@ -42,6 +43,62 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_option("capture", o->capture, "Capture directory")->required();
   cmd->add_option("-o,--output", o->workdir, "Work directory to write")
       ->required();
+  cmd->add_option("--method", o->method,
+                  "hull (visual hull) | mvs (matching inside the hull)")
+      ->capture_default_str();
+  cmd->add_option("--match-scale", o->coarse.mvs.scale,
+                  "mvs: matching resolution / image resolution (0 = longest "
+                  "side 512 px)")
+      ->capture_default_str();
+  cmd->add_option("--consistency", o->coarse.mvs.consistency_m,
+                  "mvs: depth agreement between views (metres)")
+      ->capture_default_str();
+  cmd->add_option("--window-radius", o->coarse.mvs.window_radius,
+                  "mvs: ZNCC window radius (pixels)")
+      ->capture_default_str();
+  cmd->add_option("--label-step", o->coarse.mvs.label_step_px,
+                  "mvs: epipolar motion per depth label (pixels)")
+      ->capture_default_str();
+  cmd->add_option("--p1", o->coarse.mvs.sgm.p1, "mvs: SGM small penalty")
+      ->capture_default_str();
+  cmd->add_option("--p2", o->coarse.mvs.sgm.p2, "mvs: SGM large penalty")
+      ->capture_default_str();
+  cmd->add_option("--consistency-views", o->coarse.mvs.consistency_views,
+                  "mvs: neighbours that must agree with a depth")
+      ->capture_default_str();
+  cmd->add_option("--speckle", o->coarse.mvs.speckle_px,
+                  "mvs: smallest kept depth region (pixels)")
+      ->capture_default_str();
+  cmd->add_option("--min-texture", o->coarse.mvs.min_texture,
+                  "mvs: window standard deviation around its plane fit "
+                  "(intensity 0..1) below which a pixel has no evidence")
+      ->capture_default_str();
+  cmd->add_option("--completion-radius", o->coarse.fuse.completion_radius_m,
+                  "mvs: hull points fill only holes wider than this (m)")
+      ->capture_default_str();
+  cmd->add_option("--carve-with-raw", o->coarse.carve_with_raw,
+                  "mvs: unconfirmed matches carve the hull")
+      ->capture_default_str();
+  cmd->add_option("--speckle-range", o->coarse.mvs.speckle_range_m,
+                  "mvs: depth step that separates speckle regions (m)")
+      ->capture_default_str();
+  cmd->add_option("--completion-hole", o->coarse.completion_hole_m,
+                  "mvs: hull faces this far from every match complete the "
+                  "mesh (m)")
+      ->capture_default_str();
+  cmd->add_option("--completion-min-cos", o->coarse.completion_min_cos,
+                  "mvs: a view sees a hull face at cos(angle) above this")
+      ->capture_default_str();
+  cmd->add_option("--completion-min-views", o->coarse.completion_min_views,
+                  "mvs: hull faces fewer views see complete the mesh")
+      ->capture_default_str();
+  cmd->add_option("--max-cost", o->coarse.mvs.max_match_cost,
+                  "mvs: largest accepted 1 - ZNCC at the winner")
+      ->capture_default_str();
+  cmd->add_option("--coarse-poisson-depth", o->coarse.fuse.poisson_depth,
+                  "mvs: Poisson depth of the coarse mesh (0 = from the "
+                  "matching resolution)")
+      ->capture_default_str();
   cmd->add_option("--voxel", o->coarse.hull.voxel_m, "Voxel size (metres)")
       ->capture_default_str();
   cmd->add_option("--tolerance-px", o->coarse.hull.tolerance_px,
@@ -65,13 +122,15 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_flag("--no-maps", o->no_maps, "Skip the per-pair maps");
   cmd->callback([o] {
     o->coarse.write_pair_maps = !o->no_maps;
+    o->coarse.method = ParseCoarseMethod(o->method);
     o->coarse.progress = [](const std::string& s) { LogInfo("  {}", s); };
     const Capture capture = ReadCapture(o->capture);
     const CoarseResult r = RunCoarse(capture, o->workdir, o->coarse);
     std::cout << fmt::format(
-        "{}: coarse mesh {} faces ({:.1f} s), {} pairs ({:.1f} s)\n",
-        o->workdir, r.mesh.NumFaces(), r.hull_seconds, r.pairs.size(),
-        r.maps_seconds);
+        "{}: coarse mesh {} faces (hull {:.1f} s, matching {:.1f} s, meshing "
+        "{:.1f} s), {} pairs ({:.1f} s)\n",
+        o->workdir, r.mesh.NumFaces(), r.hull_seconds, r.match_seconds,
+        r.mesh_seconds, r.pairs.size(), r.maps_seconds);
   });
 
   auto e = std::make_shared<EvalMeshCommandOptions>();

@@ -19,9 +19,12 @@ void PrintReconstructSummary(const ReconstructResult& r) {
   if (r.mesh_metrics && r.coarse_metrics) {
     std::cout << "\nmesh                 Chamfer    P2S    S2P   <1mm   <2mm   "
                  "<5mm\n";
-    for (const auto& [name, m] :
-         {std::pair{"coarse (visual hull)", *r.coarse_metrics},
-          std::pair{"final", *r.mesh_metrics}})
+    std::vector<std::pair<const char*, MeshMetrics>> rows;
+    if (r.hull_metrics) rows.emplace_back("visual hull", *r.hull_metrics);
+    rows.emplace_back(r.hull_metrics ? "coarse (matching)" : "coarse",
+                      *r.coarse_metrics);
+    rows.emplace_back("final", *r.mesh_metrics);
+    for (const auto& [name, m] : rows)
       std::cout << fmt::format(
           "{:<20} {:>7.2f} {:>6.2f} {:>6.2f} {:>5.1f}% {:>5.1f}% {:>5.1f}%\n",
           name, m.chamfer_mm, m.p2s_mm, m.s2p_mm, m.within_1mm, m.within_2mm,
@@ -34,7 +37,7 @@ void PrintReconstructSummary(const ReconstructResult& r) {
 
 void RegisterReconstructCommand(CLI::App& app) {
   struct Options {
-    std::string capture, out, method = "diffusion";
+    std::string capture, out, method = "diffusion", coarse_method = "mvs";
     ReconstructOptions reconstruct;
   };
   auto o = std::make_shared<Options>();
@@ -51,7 +54,10 @@ void RegisterReconstructCommand(CLI::App& app) {
   cmd->add_option("--steps", o->reconstruct.steps, "Reverse diffusion steps")
       ->capture_default_str();
   cmd->add_option("--coarse", o->reconstruct.coarse_mesh,
-                  "Coarse mesh to start from instead of the visual hull");
+                  "Coarse mesh to start from instead of the coarse stage's");
+  cmd->add_option("--coarse-method", o->coarse_method,
+                  "Coarse stage: mvs (matching inside the visual hull) | hull")
+      ->capture_default_str();
   cmd->add_flag("--force", o->reconstruct.force, "Re-run finished stages");
   cmd->add_flag(
       "--no-icp", [o](int64_t) { o->reconstruct.fuse.icp = false; },
@@ -67,6 +73,7 @@ void RegisterReconstructCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->callback([o] {
     o->reconstruct.method = ParseStereoMethod(o->method);
+    o->reconstruct.coarse_method = ParseCoarseMethod(o->coarse_method);
     PrintReconstructSummary(Reconstruct(o->capture, o->out, o->reconstruct));
   });
 }

@@ -6,6 +6,7 @@
 #include <memory>
 #include <sstream>
 
+#include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/eval/stereo_eval.h"
 #include "diffustereo/exe/commands.h"
 #include "diffustereo/stereo/stereo_stage.h"
@@ -77,7 +78,7 @@ void RegisterEvalStereoCommand(CLI::App& app) {
   struct Options {
     std::vector<std::string> data;
     std::string model, nodiff_model, json,
-        methods = "coarse,classical,nodiff,diffusion";
+        methods = "coarse,classical,nodiff,diffusion", coarse_method = "mvs";
     StereoEvalOptions eval;
   };
   auto o = std::make_shared<Options>();
@@ -99,7 +100,12 @@ void RegisterEvalStereoCommand(CLI::App& app) {
   cmd->add_option("--steps", o->eval.inference.steps, "Reverse-process steps")
       ->capture_default_str();
   cmd->add_option("--json", o->json, "Also write the table as JSON");
+  cmd->add_option("--coarse-method", o->coarse_method,
+                  "Coarse stage on the ring cameras: mvs | hull")
+      ->capture_default_str();
   cmd->callback([o] {
+    o->eval.coarse_matching =
+        ParseCoarseMethod(o->coarse_method) == CoarseMethod::kMvs;
     for (const auto& d : o->data) o->eval.data.push_back(d);
     o->eval.methods.clear();
     std::stringstream in(o->methods);

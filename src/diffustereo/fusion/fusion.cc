@@ -227,7 +227,8 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
                        const std::vector<cv::Mat>& images,
                        const TriangleMesh& coarse, const FuseOptions& options,
                        const std::function<void(const std::string&)>& progress,
-                       FuseReport* report) {
+                       FuseReport* report,
+                       const std::vector<cv::Mat>* free_space_depths) {
   options.Check();
   DS_CHECK(cameras.size() == depths.size());
   auto say = [&](const std::string& s) {
@@ -319,15 +320,17 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
       // the ray) shows it is empty space: the visual hull's phantom volume
       // between legs or between arm and chest, not an unseen surface.
       bool free_space = false;
+      const std::vector<cv::Mat>& carving =
+          free_space_depths ? *free_space_depths : depths;
       for (size_t v = 0; v < cameras.size() && !free_space; ++v) {
-        if (depths[v].empty()) continue;
+        if (carving[v].empty()) continue;
         Eigen::Vector2d uv;
         if (!cameras[v].ProjectIfInFront(p, &uv)) continue;
         const int x = static_cast<int>(std::lround(uv.x()));
         const int y = static_cast<int>(std::lround(uv.y()));
-        if (x < 0 || y < 0 || x >= depths[v].cols || y >= depths[v].rows)
+        if (x < 0 || y < 0 || x >= carving[v].cols || y >= carving[v].rows)
           continue;
-        const float observed = depths[v].at<float>(y, x);
+        const float observed = carving[v].at<float>(y, x);
         free_space =
             observed > 0 && cameras[v].CamFromWorld(p).z() < observed - margin;
       }

@@ -76,12 +76,16 @@ struct FuseReport {
 };
 
 // Views' depth maps (+ confidence, images) and the coarse mesh -> mesh.
+// `free_space_depths` (optional, one per camera, may be empty mats): depth
+// maps that only carve, in the completion's free-space test, instead of
+// `depths` (e.g. matches too uncertain to become points).
 TriangleMesh FuseViews(
     const std::vector<Camera>& cameras, const std::vector<cv::Mat>& depths,
     const std::vector<cv::Mat>& confidences, const std::vector<cv::Mat>& images,
     const TriangleMesh& coarse, const FuseOptions& options,
     const std::function<void(const std::string&)>& progress = {},
-    FuseReport* report = nullptr);
+    FuseReport* report = nullptr,
+    const std::vector<cv::Mat>* free_space_depths = nullptr);
 
 struct Capture;
 

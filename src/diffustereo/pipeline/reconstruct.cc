@@ -154,22 +154,43 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
 
   // 1. Coarse.
   {
-    progress.Stage(1, 3, "coarse (visual hull, coarse depth, pair maps)");
+    progress.Stage(1, 3,
+                   options.coarse_method == CoarseMethod::kMvs &&
+                           options.coarse_mesh.empty()
+                       ? "coarse (visual hull, matching, meshing, pair maps)"
+                       : "coarse (visual hull, coarse depth, pair maps)");
     const auto start = Clock::now();
     StageTiming t{"coarse", 0, true};
-    if (dirty || !fs::exists(work / "coarse.json")) {
+    bool done = !dirty && fs::exists(work / "coarse.json");
+    if (done) {
+      // Finished, but with another coarse method: run again.
+      const auto info =
+          nlohmann::json::parse(ReadFile(work / "coarse.json"), nullptr, false);
+      const std::string want = options.coarse_mesh.empty()
+                                   ? CoarseMethodName(options.coarse_method)
+                                   : "given";
+      done = !info.is_discarded() && info.value("method", "") == want;
+    }
+    if (!done) {
       // Its marker goes first, so a stop midway reruns the stage.
       std::error_code ec;
       fs::remove(work / "coarse.json", ec);
       CoarseOptions coarse;
       coarse.hull = options.hull;
+      coarse.method = options.coarse_method;
       coarse.coarse_mesh = options.coarse_mesh;
       coarse.progress = [&](const std::string& s) { progress.Show(s, -1); };
       RunCoarse(capture, work, coarse);
+      std::error_code none;
+      fs::remove(out / "hull.ply", none);
       t.skipped = false;
       dirty = true;
     }
     CopyAtomic(work / "coarse.ply", out / "coarse.ply");
+    const bool has_hull = options.coarse_mesh.empty() &&
+                          options.coarse_method == CoarseMethod::kMvs &&
+                          fs::exists(work / "hull.ply");
+    if (has_hull) CopyAtomic(work / "hull.ply", out / "hull.ply");
     finish(t, start);
   }
 
@@ -268,6 +289,11 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     result.mesh_metrics = EvaluateMesh(mesh, gt, options.eval);
     metrics_json = {{"coarse", result.coarse_metrics->ToJson()},
                     {"mesh", result.mesh_metrics->ToJson()}};
+    if (fs::exists(out / "hull.ply")) {
+      result.hull_metrics =
+          EvaluateMesh(ReadMesh(out / "hull.ply"), gt, options.eval);
+      metrics_json["hull"] = result.hull_metrics->ToJson();
+    }
     WriteFileAtomic(out / "metrics.json", metrics_json.dump(2) + "\n");
   }
   result.peak_memory_mib = PeakMemoryMiB();
@@ -280,6 +306,13 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
   for (const StageTiming& t : result.stages)
     timings["stages"].push_back(
         {{"name", t.name}, {"seconds", t.seconds}, {"skipped", t.skipped}});
+  // The coarse stage's parts (hull, matching, meshing, maps), as it ran.
+  if (fs::exists(work / "coarse.json")) {
+    const auto info =
+        nlohmann::json::parse(ReadFile(work / "coarse.json"), nullptr, false);
+    if (!info.is_discarded() && info.contains("seconds"))
+      timings["coarse_parts"] = info["seconds"];
+  }
   WriteFileAtomic(out / "timings.json", timings.dump(2) + "\n");
 
   if (options.report) {
@@ -291,6 +324,7 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     in.mesh = &mesh;
     in.coarse = &coarse_mesh;
     in.coarse_metrics = result.coarse_metrics;
+    in.hull_metrics = result.hull_metrics;
     in.mesh_metrics = result.mesh_metrics;
     in.timings = timings;
     result.report_path = WriteReport(in);

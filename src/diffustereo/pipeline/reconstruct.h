@@ -4,6 +4,7 @@
 // OUT layout:
 //   mesh.ply               the final watertight mesh (world frame, metres)
 //   coarse.ply             the coarse mesh
+//   hull.ply               the visual hull it refined (method mvs)
 //   depth/<view>.tiff      refined depth (camera-z metres, 0 = none)
 //   confidence/<view>.tiff its confidence in [0, 1]
 //   metrics.json           mesh metrics of coarse and final (with gt/mesh.ply)
@@ -33,6 +34,7 @@ struct ReconstructOptions {
   std::string model_path;   // "" = the bundled models/<method>.dsm
   int steps = 10;           // reverse diffusion steps
   std::string coarse_mesh;  // use this coarse mesh instead of the hull
+  CoarseMethod coarse_method = CoarseMethod::kMvs;
   bool force = false;       // re-run finished stages
   bool report = true;
   FuseOptions fuse;
@@ -52,7 +54,8 @@ struct ReconstructResult {
   std::filesystem::path mesh_path, report_path;
   std::vector<StageTiming> stages;
   double peak_memory_mib = 0;
-  std::optional<MeshMetrics> coarse_metrics, mesh_metrics;  // with GT
+  // With GT; hull_metrics when the coarse stage made a hull and refined it.
+  std::optional<MeshMetrics> hull_metrics, coarse_metrics, mesh_metrics;
 };
 
 ReconstructResult Reconstruct(const std::filesystem::path& capture_dir,

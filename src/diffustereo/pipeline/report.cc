@@ -391,7 +391,11 @@ fs::path WriteReport(const ReportInputs& in) {
     html << "<table><tr><th>mesh</th><th>Chamfer (mm)</th><th>P2S (mm)</th>"
             "<th>S2P (mm)</th><th>&lt; 1 mm (%)</th><th>&lt; 2 mm (%)</th>"
             "<th>&lt; 5 mm (%)</th></tr>\n"
-         << MetricsRow("coarse (visual hull)", *in.coarse_metrics)
+         << (in.hull_metrics ? MetricsRow("visual hull", *in.hull_metrics)
+                             : std::string())
+         << MetricsRow(
+                in.hull_metrics ? "coarse (matching in the hull)" : "coarse",
+                *in.coarse_metrics)
          << MetricsRow("final (refined + fused)", *in.mesh_metrics)
          << "</table>\n<p class=\"note\">Points sampled uniformly on both "
             "surfaces; P2S = predicted → ground truth, S2P = ground truth → "

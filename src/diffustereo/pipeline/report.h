@@ -21,7 +21,7 @@ struct ReportInputs {
   std::filesystem::path work;  // OUT/work (coarse depth in work/depth/)
   const TriangleMesh* mesh = nullptr;
   const TriangleMesh* coarse = nullptr;
-  std::optional<MeshMetrics> coarse_metrics, mesh_metrics;
+  std::optional<MeshMetrics> hull_metrics, coarse_metrics, mesh_metrics;
   nlohmann::json timings;
   int thumb_width = 320;          // pixels of each image tile
   int render_width = 480;         // shaded renders of the mesh

@@ -15,6 +15,7 @@
 #include <opencv2/core.hpp>
 #include <string>
 
+#include "diffustereo/coarse/mvs.h"
 #include "diffustereo/geometry/camera.h"
 #include "diffustereo/stereo/model_file.h"
 
@@ -108,15 +109,17 @@ PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
 cv::Mat PredictY0(const StereoModel& model, const PairData& pair,
                   const cv::Mat& y_t, int t, int tile);
 
+// Classical: the coarse stage's matcher (coarse/mvs.h) on the pair, in a
+// band of +- band_m around the coarse depth. `matched` (optional) receives
+// the pixels with a confident match (CV_8U); the rest keep the coarse flow.
 struct ClassicalOptions {
-  double search_px = 24;  // +- range along e around the coarse flow
-  int patch_radius = 3;   // (2r+1)^2 ZNCC window
-  double min_zncc = 0.3;  // below: keep the coarse flow
+  double band_m = 0.03;
+  MvsOptions matcher;
   void Check() const;
 };
 PairRefinement RefineClassical(const PairData& pair,
                                const ClassicalOptions& options,
-                               cv::Mat* zncc = nullptr);
+                               cv::Mat* matched = nullptr);
 
 // Training (one optimiser step over random patches of the given pairs).
 struct TrainOptions {

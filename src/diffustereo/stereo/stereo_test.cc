@@ -109,18 +109,18 @@ TEST(StereoPair, GroundTruthResidualGivesGroundTruthDepth) {
 }
 
 TEST(Classical, RecoversSubPixelShiftOnTexturedPlane) {
-  const PairData pair = PlanePair(0.03, 0.0, 320, 256);
-  cv::Mat zncc;
-  const PairRefinement r = RefineClassical(pair, ClassicalOptions{}, &zncc);
+  const PairData pair = PlanePair(0.02, 0.0, 320, 256);
+  cv::Mat matched;
+  const PairRefinement r = RefineClassical(pair, ClassicalOptions{}, &matched);
   std::vector<double> errors;
   for (int y = 8; y < pair.valid.rows - 8; ++y)
     for (int x = 8; x < pair.valid.cols - 8; ++x)
-      if (pair.gt_weight.at<uint8_t>(y, x) && zncc.at<float>(y, x) > 0.9)
+      if (pair.gt_weight.at<uint8_t>(y, x) && matched.at<uint8_t>(y, x))
         errors.push_back(std::abs(r.residual_px.at<float>(y, x) -
                                   pair.gt_residual.at<float>(y, x)));
   ASSERT_GT(errors.size(), 5000u);
   std::sort(errors.begin(), errors.end());
-  // The coarse plane is a few pixels off; the search finds it sub-pixel.
+  // The coarse plane is a few pixels off; the matcher finds it sub-pixel.
   double mean_gt = cv::mean(cv::abs(pair.gt_residual), pair.gt_weight)[0];
   EXPECT_GT(mean_gt, 1.5);
   EXPECT_LT(errors[errors.size() / 2], 0.1);
