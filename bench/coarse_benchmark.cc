@@ -1,4 +1,5 @@
-// Visual hull at 4 mm plus the maps of 16 neighbour pairs at 1024^2.
+// Visual hull at 4 mm, the maps of 16 neighbour pairs and the whole coarse
+// stage (hull or matching in the hull) at 8 x 1024^2.
 #include <benchmark/benchmark.h>
 
 #include <filesystem>
@@ -58,19 +59,31 @@ BENCHMARK(BM_DepthAndMaps16Pairs)
     ->UseRealTime()
     ->Iterations(3);
 
+// The whole coarse stage with its files: arg 0 = visual hull only, 1 = the
+// default (matching inside the hull, meshing). Median of 3 runs.
 void BM_CoarseStageWithFiles(benchmark::State& state) {
   const Capture& capture = BenchCapture();
   const auto work =
       std::filesystem::temp_directory_path() / "ds_bench_coarse_work";
+  CoarseResult r;
   for (auto _ : state) {
     CoarseOptions options;
-    RunCoarse(capture, work, options);
+    options.method = state.range(0) ? CoarseMethod::kMvs : CoarseMethod::kHull;
+    r = RunCoarse(capture, work, options);
   }
+  state.counters["hull_s"] = r.hull_seconds;
+  state.counters["match_s"] = r.match_seconds;
+  state.counters["mesh_s"] = r.mesh_seconds;
+  state.counters["maps_s"] = r.maps_seconds;
 }
 BENCHMARK(BM_CoarseStageWithFiles)
+    ->Arg(0)
+    ->Arg(1)
     ->Unit(benchmark::kSecond)
     ->UseRealTime()
-    ->Iterations(3);
+    ->Iterations(1)
+    ->Repetitions(3)
+    ->ReportAggregatesOnly(true);
 
 }  // namespace
 }  // namespace diffustereo

@@ -89,6 +89,22 @@ TriangleMesh BuildHull(const Capture& capture, const Rig& rig,
   return hull;
 }
 
+// The body lies inside its visual hull: Poisson's overshoot beyond it
+// (below the soles, past the silhouettes where data is thin) is moved onto
+// the hull. Vertices move, faces stay: the mesh stays closed.
+void ClampIntoHull(const TriangleMesh& hull, TriangleMesh* mesh) {
+  const RayCaster caster(hull);
+  const MatrixX3dR normals = hull.FaceNormals();
+  ParallelFor(mesh->NumVertices(), [&](int64_t v) {
+    const Eigen::Vector3d p = mesh->vertices.row(v).transpose();
+    const RayCaster::ClosestPoint c = caster.Closest(p);
+    if (c.primitive_id < 0) return;
+    const Eigen::Vector3d n = normals.row(c.primitive_id).transpose();
+    if ((p - c.point_in_world).dot(n) > 0)  // outside
+      mesh->vertices.row(v) = c.point_in_world.transpose();
+  });
+}
+
 // The part of the hull that completes the matched surface: faces that fewer
 // than two views see at a usable angle (no stereo there), and faces far
 // from every matched point (large holes, plain regions). Elsewhere the
@@ -110,6 +126,7 @@ TriangleMesh CompletionPart(const TriangleMesh& hull, const Rig& rig,
                        3.0;
   std::vector<int> seen(hull.NumFaces(), 0);
   for (const Camera& full : rig.cameras) {
+    if (options.completion_min_views <= 0) break;  // visibility unused
     // Visibility is coarse information: a 256-pixel depth map suffices.
     const Camera cam = ScaledCamera(
         full, std::min(1.0, 256.0 / std::max(full.width, full.height)));
@@ -244,9 +261,12 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
                                             match.cameras[0].width / 1024.0))),
                                     6, 10);
   if (completion_part) *completion_part = completion;
-  return FuseViews(match.cameras, match.depth_m, confidence, match.images,
-                   completion, fuse, {}, nullptr,
-                   options.carve_with_raw ? &match.raw_depth_m : nullptr);
+  TriangleMesh mesh =
+      FuseViews(match.cameras, match.depth_m, confidence, match.images,
+                completion, fuse, {}, nullptr,
+                options.carve_with_raw ? &match.raw_depth_m : nullptr);
+  ClampIntoHull(hull, &mesh);
+  return mesh;
 }
 
 CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
