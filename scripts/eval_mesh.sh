@@ -2,7 +2,7 @@
 # The mesh table: the 10 evaluation people (seeds 1000-1009, 8 views,
 # 1024^2), exact cameras and cameras.json off by 2 mm / 0.1 deg
 # (--calib-noise 2,0.1), for
-#   (a) the visual hull,
+#   (a) the visual hull and the coarse mesh (matching inside it),
 #   (b) fusion of the ground-truth depths (this stage's upper bound),
 #   (c) fusion of the refined depths (bundled diffusion model),
 # (b) and (c) with and without non-rigid ICP. Also the reconstruct timings.
@@ -28,6 +28,7 @@ for set in clean noisy; do
       [ -f "$run/work/coarse.json" ] ||
         $BIN coarse "$cap" -o "$run/work" >"$run.coarse.log" 2>&1
       cp "$run/work/coarse.ply" "$run/coarse.ply"
+      [ -f "$run/work/hull.ply" ] && cp "$run/work/hull.ply" "$run/hull.ply"
       [ -f "$run/gt_icp.ply" ] ||
         $BIN fuse "$cap" "$run/work" --depth gt -o "$run/gt_icp.ply" >>"$run.gt.log" 2>&1
       [ -f "$run/gt_noicp.ply" ] ||
@@ -38,7 +39,7 @@ for set in clean noisy; do
       [ -f "$run/mesh_noicp.ply" ] && [ "$run/mesh_noicp.ply" -nt "$run/mesh.ply" ] ||
         $BIN fuse "$cap" "$run/work" -o "$run/mesh_noicp.ply" --no-icp >>"$run.log" 2>&1
     fi
-    for mesh in coarse gt_icp gt_noicp mesh mesh_noicp; do
+    for mesh in hull coarse gt_icp gt_noicp mesh mesh_noicp; do
       [ -f "$run/$mesh.ply" ] || continue
       [ -f "$run/eval_$mesh.json" ] && [ "$run/eval_$mesh.json" -nt "$run/$mesh.ply" ] ||
         $BIN eval-mesh "$run/$mesh.ply" "$cap/gt/mesh.ply" --json "$run/eval_$mesh.json" >/dev/null
@@ -48,7 +49,8 @@ done
 python3 - "$OUT" "$STEPS" <<'PY'
 import glob, json, os, statistics, sys
 out, steps = sys.argv[1], sys.argv[2]
-rows = [("coarse", "(a) visual hull"),
+rows = [("hull", "(a) visual hull"),
+        ("coarse", "(a) coarse: matching in the hull"),
         ("gt_noicp", "(b) GT depths, no ICP"),
         ("gt_icp", "(b) GT depths, ICP"),
         ("mesh_noicp", f"(c) refined ({steps} steps), no ICP"),

@@ -56,8 +56,9 @@ struct CoarseOptions {
   // average (phantom volume), so Poisson bridges such holes better.
   double completion_hole_m = 0.10;
   // Below this share of consistent pixels the coarse mesh is the hull
-  // (people at 1024^2: 55-70 %; tiny or plain captures: under 15 %).
-  double min_consistent_share = 0.3;
+  // (people at 1024^2: 55-70 %, 20-30 % with 0.1 deg calibration error;
+  // tiny or plain captures: 10 % or less).
+  double min_consistent_share = 0.15;
   int completion_min_views = 0;
   double completion_min_cos = 0.3;
   std::string coarse_mesh;  // use this mesh (world frame) instead

@@ -92,6 +92,10 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_option("--completion-min-views", o->coarse.completion_min_views,
                   "mvs: hull faces fewer views see complete the mesh")
       ->capture_default_str();
+  cmd->add_option("--min-consistent-share", o->coarse.min_consistent_share,
+                  "mvs: below this share of consistent pixels the coarse mesh "
+                  "is the visual hull")
+      ->capture_default_str();
   cmd->add_option("--max-cost", o->coarse.mvs.max_match_cost,
                   "mvs: largest accepted 1 - ZNCC at the winner")
       ->capture_default_str();
