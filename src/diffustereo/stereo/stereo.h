@@ -114,8 +114,15 @@ cv::Mat PredictY0(const StereoModel& model, const PairData& pair,
 // the pixels with a confident match (CV_8U); the rest keep the coarse flow.
 struct ClassicalOptions {
   double band_m = 0.03;
-  MvsOptions matcher;
+  MvsOptions matcher = StrictMatcher();
   void Check() const;
+  // Around a good coarse surface only strong matches are worth more than
+  // the coarse flow: ZNCC >= 0.8 (chosen on validation seeds 2000-2001).
+  static MvsOptions StrictMatcher() {
+    MvsOptions o;
+    o.max_match_cost = 0.2;
+    return o;
+  }
 };
 PairRefinement RefineClassical(const PairData& pair,
                                const ClassicalOptions& options,
