@@ -81,6 +81,46 @@ void BM_DiffusionStep128(benchmark::State& state) {
 }
 BENCHMARK(BM_DiffusionStep128)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// One optimiser step (batch 8 x 96^2, one thread) on view 0's pairs with
+// ground truth; Arg = feature channels (0: no matching evidence).
+void BM_TrainStep(benchmark::State& state) {
+  StereoModelConfig config;
+  config.feature_channels = static_cast<int>(state.range(0));
+  StereoModel model = StereoModel::Create(config, 1);
+  const Capture& capture = BenchCapture();
+  const Rig rig = capture.rig;
+  const auto pairs = NeighbourPairs(rig, ComputeRingLayout(rig));
+  std::vector<PairData> data;
+  for (const CameraPair& p : pairs)
+    if (p.m == 0) {
+      const cv::Mat gt_m = capture.LoadGtDepth(p.m);
+      cv::Mat coarse = gt_m + 0.003f;
+      coarse.setTo(0, gt_m <= 0);
+      data.push_back(MakePairData(rig.cameras[p.m], rig.cameras[p.n],
+                                  capture.LoadImage(p.m),
+                                  capture.LoadImage(p.n), capture.LoadMask(p.m),
+                                  coarse, gt_m, capture.LoadGtDepth(p.n)));
+    }
+  TrainOptions options;
+  options.num_threads = 1;
+  StereoTrainer trainer(&model, options);
+  std::vector<const PairData*> pointers;
+  for (const PairData& p : data) pointers.push_back(&p);
+  int64_t step = 0;
+  for (auto _ : state) {
+    const TrainStepResult r = trainer.Step(pointers, step, step);
+    benchmark::DoNotOptimize(r.loss);
+    ++step;
+  }
+  state.counters["params"] = model.NumParameters();
+}
+BENCHMARK(BM_TrainStep)
+    ->Arg(0)
+    ->Arg(8)
+    ->Arg(16)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
 void BM_View1024(benchmark::State& state) {
   const StereoModel model = StereoModel::Create(StereoModelConfig{}, 1);
   const std::vector<PairData> pairs = ViewPairs(1);

@@ -261,12 +261,35 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
                                             match.cameras[0].width / 1024.0))),
                                     6, 10);
   if (completion_part) *completion_part = completion;
-  TriangleMesh mesh =
-      FuseViews(match.cameras, match.depth_m, confidence, match.images,
-                completion, fuse, {}, nullptr,
-                options.carve_with_raw ? &match.raw_depth_m : nullptr);
+  TriangleMesh mesh = FuseViews(
+      match.cameras, match.depth_m, confidence, match.images, completion, fuse,
+      {}, nullptr, options.carve_with_raw ? &match.raw_depth_m : nullptr);
   ClampIntoHull(hull, &mesh);
   return mesh;
+}
+
+TriangleMesh RingCoarseMesh(const Capture& capture,
+                            const CoarseOptions& options) {
+  const Rig rig = capture.UndistortedRig();
+  Rig ring;
+  std::vector<cv::Mat> masks, images;
+  for (size_t i = 0; i < rig.cameras.size(); ++i)
+    if (rig.cameras[i].name.rfind("extra", 0) != 0) {
+      ring.cameras.push_back(rig.cameras[i]);
+      masks.push_back(capture.LoadMask(static_cast<int>(i)));
+      if (options.method == CoarseMethod::kMvs)
+        images.push_back(capture.LoadImage(static_cast<int>(i)));
+    }
+  const TriangleMesh hull = VisualHull(ring, masks, options.hull);
+  if (options.method != CoarseMethod::kMvs) return hull;
+  const MvsResult match = MatchViews(
+      ring, images,
+      [&](const std::vector<Camera>& cameras, std::vector<cv::Mat>* near,
+          std::vector<cv::Mat>* far) {
+        HullBands(cameras, hull, options.mvs, near, far);
+      },
+      options.mvs);
+  return CoarseFromMatches(ring, match, hull, options);
 }
 
 CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,

@@ -87,6 +87,12 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
                                const CoarseOptions& options,
                                TriangleMesh* completion_part = nullptr);
 
+// The coarse mesh an 8-view rig gives: the visual hull of the capture's
+// ring cameras (not those named extra*), refined by matching when
+// options.method is kMvs. No files; for evaluation and training.
+TriangleMesh RingCoarseMesh(const Capture& capture,
+                            const CoarseOptions& options);
+
 // Runs the stage on `capture` and writes WORKDIR (coarse.json last).
 CoarseResult RunCoarse(const Capture& capture,
                        const std::filesystem::path& workdir,

@@ -65,32 +65,14 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
     const int m = rig.Find(options.reference);
     if (m < 0)
       Fail("{}: no reference camera '{}'", dir.string(), options.reference);
-    // Coarse: the coarse stage on the ring cameras (not the extra ones),
-    // as a real 8-view rig would have.
-    Rig ring;
-    std::vector<cv::Mat> masks, images;
-    for (size_t i = 0; i < rig.cameras.size(); ++i)
-      if (rig.cameras[i].name.rfind("extra", 0) != 0) {
-        ring.cameras.push_back(rig.cameras[i]);
-        masks.push_back(capture.LoadMask(static_cast<int>(i)));
-        if (options.coarse_matching)
-          images.push_back(capture.LoadImage(static_cast<int>(i)));
-      }
+    // Coarse: the coarse stage on the ring cameras, as an 8-view rig has.
     CoarseOptions coarse;
     coarse.hull.voxel_m = options.hull_voxel_m;
+    coarse.method =
+        options.coarse_matching ? CoarseMethod::kMvs : CoarseMethod::kHull;
     if (options.progress)
       options.progress(fmt::format("{}: coarse", dir.filename().string()));
-    TriangleMesh coarse_mesh = VisualHull(ring, masks, coarse.hull);
-    if (options.coarse_matching) {
-      const MvsResult match = MatchViews(
-          ring, images,
-          [&](const std::vector<Camera>& cameras, std::vector<cv::Mat>* near,
-              std::vector<cv::Mat>* far) {
-            HullBands(cameras, coarse_mesh, coarse.mvs, near, far);
-          },
-          coarse.mvs);
-      coarse_mesh = CoarseFromMatches(ring, match, coarse_mesh, coarse);
-    }
+    const TriangleMesh coarse_mesh = RingCoarseMesh(capture, coarse);
     const RayCaster caster(coarse_mesh);
     RenderOptions render;
     render.normals = render.ids = false;

@@ -13,7 +13,7 @@ namespace diffustereo {
 namespace {
 
 struct TrainCommandOptions {
-  std::vector<std::string> data;
+  std::vector<std::string> data, validation;
   std::string out;
   TrainingOptions training;
 };
@@ -51,8 +51,54 @@ void RegisterTrainCommand(CLI::App& app) {
   cmd->add_option("--base-channels", o->training.config.base_channels,
                   "UNet width")
       ->capture_default_str();
+  cmd->add_option("--feature-channels", o->training.config.feature_channels,
+                  "Matching features per pixel (0: no correlation inputs)")
+      ->capture_default_str();
+  cmd->add_option("--corr-radius", o->training.config.corr_radius,
+                  "Correlation samples on each side of the estimate")
+      ->capture_default_str();
+  cmd->add_option("--residual-scale", o->training.config.residual_scale_px,
+                  "Residual scale S in pixels (y = residual / S)")
+      ->capture_default_str();
+  cmd->add_option("--max-residual", o->training.config.max_residual_px,
+                  "Training targets are clamped to this many pixels")
+      ->capture_default_str();
+  cmd->add_option("--val", o->validation,
+                  "Validation captures (repeatable; never the evaluation "
+                  "people)");
+  cmd->add_option("--validate-every", o->training.validate_every,
+                  "Steps between validations")
+      ->capture_default_str();
+  cmd->add_option("--validation-pairs", o->training.validation_pairs,
+                  "Whole pairs scored at 10 steps per validation")
+      ->capture_default_str();
+  cmd->add_option("--coarse", o->training.coarse,
+                  "Coarse depth to train on: mvs (the coarse stage) | hull")
+      ->capture_default_str();
+  cmd->add_option("--perturbation", o->training.coarse_perturbation_m,
+                  "Smooth random offset of the coarse depth on half the "
+                  "pairs (m)")
+      ->capture_default_str();
+  cmd->add_flag("--prepare", o->training.prepare_only,
+                "Only compute the coarse depth of every capture (cached in "
+                "MODEL.dsm.cache/) and exit");
+  cmd->add_flag("!--no-augment", o->training.augment,
+                "No colour / noise / blur augmentation");
+  cmd->add_option("--warmup", o->training.train.warmup_steps,
+                  "Steps of linear learning-rate warm-up")
+      ->capture_default_str();
+  cmd->add_option("--final-lr", o->training.train.final_lr_fraction,
+                  "Learning rate at the last step, as a fraction of --lr")
+      ->capture_default_str();
+  cmd->add_option("--ema", o->training.train.ema_decay,
+                  "Decay of the weights' moving average")
+      ->capture_default_str();
+  cmd->add_option("--threads", o->training.train.num_threads,
+                  "Threads (0: all cores)")
+      ->capture_default_str();
   cmd->callback([o] {
     for (const auto& d : o->data) o->training.data.push_back(d);
+    for (const auto& d : o->validation) o->training.validation.push_back(d);
     o->training.model_path = o->out;
     o->training.progress = [](const std::string& s) { LogInfo("{}", s); };
     const int64_t steps = TrainStereoModel(o->training);

@@ -1,6 +1,7 @@
 // Tiled inference of the reverse process, and training steps.
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <opencv2/imgproc.hpp>
 #include <unordered_map>
 
@@ -33,6 +34,7 @@ torch::Tensor CropPad(const torch::Tensor& full, int x0, int y0, int w, int h) {
 
 struct FullTensors {
   torch::Tensor image_m, flow, epipolar, valid, image_n;
+  torch::Tensor feat_m, feat_n;  // inference with matching evidence
 };
 
 FullTensors MakeFull(const PairData& pair) {
@@ -45,6 +47,53 @@ FullTensors MakeFull(const PairData& pair) {
   f.valid = MatTensor(v);
   f.image_n = ImageTensor(pair.image_n).unsqueeze(0);
   return f;
+}
+
+// Inference: features of both whole images, once per pair.
+FullTensors MakeFullWithFeatures(const StereoModel::Impl& model,
+                                 const PairData& pair) {
+  FullTensors f = MakeFull(pair);
+  if (model.features) {
+    f.feat_m = ImageFeatures(model, f.image_m);
+    f.feat_n = ImageFeatures(model, f.image_n[0]).unsqueeze(0);
+  }
+  return f;
+}
+
+// Training: features of m's patch and of the window of n that the patch's
+// correlations sample at noisy residual y (with gradients).
+void PatchFeatures(const StereoModel::Impl& model, const FullTensors& full,
+                   const torch::Tensor& y, RegionTensors* r) {
+  const int R = FeatureNetImpl::kRadius;
+  const int P = r->width, Q = r->height;
+  r->feat_m = ImageFeatures(model, CropPad(full.image_m, r->x0 - R, r->y0 - R,
+                                           P + 2 * R, Q + 2 * R))
+                  .narrow(1, R, Q)
+                  .narrow(2, R, P);
+  const auto [qx, qy] = SamplePoints(model, *r, y);
+  double reach = 0;
+  for (double o : CorrelationOffsets(model.config))
+    reach = std::max(reach, std::abs(o));
+  const int64_t wn = full.image_n.size(3), hn = full.image_n.size(2);
+  // Samples outside n read zeros: the window need not extend past n's
+  // border by more than the feature net's radius.
+  auto span = [&](const torch::Tensor& q, int64_t size, int* lo, int* hi) {
+    const double a = q.min().item<double>() - reach,
+                 b = q.max().item<double>() + reach;
+    const double lo_limit = -R - 1.0, hi_limit = size + R + 1.0;
+    *lo = static_cast<int>(
+        std::clamp(std::floor(a) - R - 1, lo_limit, hi_limit - 4));
+    *hi =
+        static_cast<int>(std::clamp(std::ceil(b) + R + 2, *lo + 4.0, hi_limit));
+  };
+  int x0, x1, y0, y1;
+  span(qx, wn, &x0, &x1);
+  span(qy, hn, &y0, &y1);
+  r->feat_n =
+      ImageFeatures(model, CropPad(full.image_n[0], x0, y0, x1 - x0, y1 - y0))
+          .unsqueeze(0);
+  r->feat_n_x0 = x0;
+  r->feat_n_y0 = y0;
 }
 
 RegionTensors MakeRegion(const FullTensors& full, const GlobalInputs& global,
@@ -61,6 +110,10 @@ RegionTensors MakeRegion(const FullTensors& full, const GlobalInputs& global,
   r.valid = CropPad(full.valid, x0, y0, w, h);
   r.image_n = full.image_n;
   r.global = GlobalOverRegion(global, global_low_res, x0, y0, w, h);
+  if (full.feat_m.defined()) {
+    r.feat_m = CropPad(full.feat_m, x0, y0, w, h);
+    r.feat_n = full.feat_n;
+  }
   return r;
 }
 
@@ -80,6 +133,7 @@ RegionTensors SliceRegion(const RegionTensors& r, int dx, int dy, int w,
   out.epipolar = s(r.epipolar);
   out.valid = s(r.valid);
   out.global = s(r.global);
+  if (r.feat_m.defined()) out.feat_m = s(r.feat_m);
   return out;
 }
 
@@ -182,7 +236,7 @@ cv::Mat PredictY0(const StereoModel& model, const PairData& pair,
   torch::NoGradGuard no_grad;
   const StereoModel::Impl& m = *model.impl();
   const Tiling tiling = MakeTiling(model, pair, tile);
-  const FullTensors full = MakeFull(pair);
+  const FullTensors full = MakeFullWithFeatures(m, pair);
   const GlobalInputs global = MakeGlobalInputs(m, pair);
   const RegionTensors region =
       MakeRegion(full, global, RunGlobal(m, global), tiling.x0, tiling.y0,
@@ -202,7 +256,7 @@ PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
   torch::set_num_threads(NumThreads(options.num_threads));
   const StereoModel::Impl& m = *model.impl();
   const Tiling tiling = MakeTiling(model, pair, options.tile);
-  const FullTensors full = MakeFull(pair);
+  const FullTensors full = MakeFullWithFeatures(m, pair);
   const GlobalInputs global = MakeGlobalInputs(m, pair);
   const RegionTensors region =
       MakeRegion(full, global, RunGlobal(m, global), tiling.x0, tiling.y0,
@@ -240,8 +294,66 @@ PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
 
 // ---------------------------------------------------------------- training
 
+int TimeBand(int t, int T) {
+  return std::clamp((t - 1) * kTimeBands / std::max(1, T), 0, kTimeBands - 1);
+}
+
+void CopyWeights(const StereoModel& from, StereoModel* to) {
+  torch::NoGradGuard no_grad;
+  const auto a = from.impl()->NamedParameters();
+  const auto b = to->impl()->NamedParameters();
+  DS_CHECK(a.size() == b.size());
+  for (size_t i = 0; i < a.size(); ++i) b[i].second.copy_(a[i].second);
+}
+
+double WeightDistance(const StereoModel& a, const StereoModel& b) {
+  torch::NoGradGuard no_grad;
+  const auto pa = a.impl()->NamedParameters();
+  const auto pb = b.impl()->NamedParameters();
+  DS_CHECK(pa.size() == pb.size());
+  double sum = 0;
+  for (size_t i = 0; i < pa.size(); ++i)
+    sum += (pa[i].second - pb[i].second).abs().sum().item<double>();
+  return sum;
+}
+
+std::vector<double> CorrelationOffsetsPx(const StereoModelConfig& config) {
+  return CorrelationOffsets(config);
+}
+
+std::vector<cv::Mat> CorrelationMaps(const StereoModel& model,
+                                     const PairData& pair,
+                                     const cv::Mat& residual_px) {
+  const StereoModel::Impl& m = *model.impl();
+  if (!m.features) return {};
+  DS_CHECK(residual_px.type() == CV_32F &&
+           residual_px.size() == pair.valid.size());
+  torch::NoGradGuard no_grad;
+  const FullTensors full = MakeFullWithFeatures(m, pair);
+  RegionTensors r;
+  r.width = pair.valid.cols;
+  r.height = pair.valid.rows;
+  r.flow = full.flow;
+  r.epipolar = full.epipolar;
+  r.feat_m = full.feat_m;
+  r.feat_n = full.feat_n;
+  const torch::Tensor y = MatTensor(residual_px) / m.config.residual_scale_px;
+  const auto [qx, qy] = SamplePoints(m, r, y);
+  const torch::Tensor c = (Correlation(m, r, qx, qy) * full.valid).contiguous();
+  std::vector<cv::Mat> out;
+  for (int64_t k = 0; k < c.size(0); ++k) {
+    cv::Mat map(r.height, r.width, CV_32F);
+    std::memcpy(map.data, c[k].data_ptr<float>(),
+                sizeof(float) * r.width * r.height);
+    out.push_back(map);
+  }
+  return out;
+}
+
 struct StereoTrainer::Impl {
   StereoModel* model;
+  StereoModel ema;
+  int64_t ema_updates = 0;
   TrainOptions options;
   std::unique_ptr<torch::optim::Adam> adam;
   struct Cache {
@@ -252,6 +364,11 @@ struct StereoTrainer::Impl {
     std::vector<cv::Point> samples;  // pixels with supervision
   };
   std::unordered_map<const PairData*, Cache> cache;
+
+  explicit Impl(StereoModel* m)
+      : model(m), ema(StereoModel::Create(m->config(), 0)) {
+    CopyWeights(*m, &ema);
+  }
 
   Cache& Get(const PairData* pair) {
     auto it = cache.find(pair);
@@ -277,11 +394,97 @@ struct StereoTrainer::Impl {
     if (cache.size() > 512) cache.clear();  // bounded memory
     return cache.emplace(pair, std::move(c)).first->second;
   }
+
+  struct Batch {
+    torch::Tensor loss;        // L_d + lambda L_g (scalar)
+    torch::Tensor patch_loss;  // #B: L1 per patch
+    std::vector<int> times;    // #B
+  };
+
+  // The losses of `batch` random patches under the networks of `m`; with
+  // `band` >= 0 every t is drawn from that time band.
+  Batch Forward(const StereoModel::Impl& m,
+                const std::vector<const PairData*>& pairs, uint64_t seed,
+                int batch, int band) {
+    const int P = options.patch;
+    Random rng(seed);
+    torch::Generator gen = at::detail::createCPUGenerator(seed);
+    const bool noisy = m.config.method == "diffusion";
+    std::vector<torch::Tensor> inputs, targets, weights, times;
+    Batch out;
+    torch::Tensor global_loss = torch::zeros({});
+    int global_terms = 0;
+    // One global forward per distinct pair in the batch.
+    std::unordered_map<uint64_t, torch::Tensor> global_out;
+    for (int b = 0; b < batch; ++b) {
+      const PairData* pair = pairs[rng.Index(static_cast<int>(pairs.size()))];
+      Cache& c = Get(pair);
+      const cv::Point centre =
+          c.samples[rng.Index(static_cast<int>(c.samples.size()))];
+      const int W = pair->valid.cols, H = pair->valid.rows;
+      const int x0 = std::clamp(centre.x - P / 2, 0, std::max(0, W - P));
+      const int y0 = std::clamp(centre.y - P / 2, 0, std::max(0, H - P));
+      auto found = global_out.find(pair->serial);
+      if (found == global_out.end()) {
+        const torch::Tensor g = RunGlobal(m, c.global);
+        const torch::Tensor& gw = c.global.weight;
+        if (gw.sum().item<float>() > 0) {
+          global_loss =
+              global_loss +
+              ((g.narrow(1, 0, 1) - c.global.target).abs() * gw).sum() /
+                  gw.sum();
+          ++global_terms;
+        }
+        found = global_out.emplace(pair->serial, g).first;
+      }
+      RegionTensors region =
+          MakeRegion(c.full, c.global, found->second, x0, y0, P, P);
+      const int T = m.config.T;
+      int t = 1 + rng.Index(T);
+      if (band >= 0) {
+        const int lo = 1 + (band * T + kTimeBands - 1) / kTimeBands;
+        const int hi = std::max(lo, ((band + 1) * T) / kTimeBands);
+        t = lo + rng.Index(hi - lo + 1);
+      }
+      const double gamma = m.schedule.gamma[t];
+      const torch::Tensor target0 = CropPad(c.target, x0, y0, P, P);
+      const torch::Tensor w = CropPad(c.weight, x0, y0, P, P);
+      torch::Tensor yt = (1 - gamma) * target0;
+      if (noisy) yt = yt + std::sqrt(gamma) * torch::randn({1, P, P}, gen);
+      if (m.features) PatchFeatures(m, c.full, yt, &region);
+      inputs.push_back(DiffusionInput(m, region, yt));
+      targets.push_back(target0);
+      weights.push_back(w);
+      times.push_back(torch::full({1}, static_cast<float>(t) / T));
+      out.times.push_back(t);
+    }
+    const torch::Tensor temb = m.time->forward(torch::cat(times));
+    const torch::Tensor pred =
+        m.diffusion->forward(torch::stack(inputs), temb).first;
+    const torch::Tensor target = torch::stack(targets),
+                        weight = torch::stack(weights);
+    const torch::Tensor err = (pred - target).abs() * weight;
+    out.patch_loss = err.sum({1, 2, 3}) / weight.sum({1, 2, 3}).clamp_min(1.0);
+    out.loss = err.sum() / weight.sum().clamp_min(1.0);
+    if (global_terms > 0)
+      out.loss = out.loss + options.global_weight * global_loss / global_terms;
+    return out;
+  }
+
+  void UpdateEma() {
+    torch::NoGradGuard no_grad;
+    ++ema_updates;
+    const double d =
+        std::min(options.ema_decay, (1.0 + ema_updates) / (10.0 + ema_updates));
+    const auto a = model->impl()->NamedParameters();
+    const auto b = ema.impl()->NamedParameters();
+    for (size_t i = 0; i < a.size(); ++i)
+      b[i].second.mul_(d).add_(a[i].second, 1.0 - d);
+  }
 };
 
 StereoTrainer::StereoTrainer(StereoModel* model, const TrainOptions& options)
-    : impl_(std::make_unique<Impl>()) {
-  impl_->model = model;
+    : impl_(std::make_unique<Impl>(model)) {
   impl_->options = options;
   std::vector<torch::Tensor> params;
   for (auto& p : model->impl()->NamedParameters()) params.push_back(p.second);
@@ -291,68 +494,73 @@ StereoTrainer::StereoTrainer(StereoModel* model, const TrainOptions& options)
 
 StereoTrainer::~StereoTrainer() = default;
 
-double StereoTrainer::Step(const std::vector<const PairData*>& pairs,
-                           uint64_t seed) {
+double StereoTrainer::LearningRate(int64_t step) const {
+  const TrainOptions& o = impl_->options;
+  const double peak = o.learning_rate;
+  if (o.warmup_steps > 0 && step < o.warmup_steps)
+    return peak * (step + 1.0) / o.warmup_steps;
+  if (o.total_steps <= o.warmup_steps) return peak;
+  const double progress =
+      std::clamp(static_cast<double>(step - o.warmup_steps) /
+                     (o.total_steps - o.warmup_steps),
+                 0.0, 1.0);
+  const double low = o.final_lr_fraction;
+  return peak * (low + (1 - low) * 0.5 * (1 + std::cos(M_PI * progress)));
+}
+
+const StereoModel& StereoTrainer::ema() const { return impl_->ema; }
+
+void StereoTrainer::SetEma(const StereoModel& weights) {
+  CopyWeights(weights, &impl_->ema);
+  impl_->ema_updates = 1000000;  // resumed: the full decay
+}
+
+TrainStepResult StereoTrainer::Step(const std::vector<const PairData*>& pairs,
+                                    uint64_t seed, int64_t step) {
   DS_CHECK(!pairs.empty());
   torch::set_num_threads(NumThreads(impl_->options.num_threads));
-  StereoModel::Impl& m = *impl_->model->impl();
-  const int P = impl_->options.patch;
-  Random rng(seed);
-  torch::Generator gen = at::detail::createCPUGenerator(seed);
-  const bool noisy = m.config.method == "diffusion";
-  std::vector<torch::Tensor> inputs, targets, weights, times;
-  torch::Tensor global_loss = torch::zeros({});
-  int global_terms = 0;
-  // One global forward per distinct pair in the batch.
-  std::unordered_map<uint64_t, torch::Tensor> global_out;
-  for (int b = 0; b < impl_->options.batch; ++b) {
-    const PairData* pair = pairs[rng.Index(static_cast<int>(pairs.size()))];
-    Impl::Cache& c = impl_->Get(pair);
-    const cv::Point centre =
-        c.samples[rng.Index(static_cast<int>(c.samples.size()))];
-    const int W = pair->valid.cols, H = pair->valid.rows;
-    const int x0 = std::clamp(centre.x - P / 2, 0, std::max(0, W - P));
-    const int y0 = std::clamp(centre.y - P / 2, 0, std::max(0, H - P));
-    auto found = global_out.find(pair->serial);
-    if (found == global_out.end()) {
-      const torch::Tensor out = RunGlobal(m, c.global);
-      const torch::Tensor& gw = c.global.weight;
-      if (gw.sum().item<float>() > 0) {
-        global_loss =
-            global_loss +
-            ((out.narrow(1, 0, 1) - c.global.target).abs() * gw).sum() /
-                gw.sum();
-        ++global_terms;
-      }
-      found = global_out.emplace(pair->serial, out).first;
-    }
-    const RegionTensors region =
-        MakeRegion(c.full, c.global, found->second, x0, y0, P, P);
-    const int t = 1 + rng.Index(m.config.T);
-    const double gamma = m.schedule.gamma[t];
-    const torch::Tensor target0 = CropPad(c.target, x0, y0, P, P);
-    const torch::Tensor w = CropPad(c.weight, x0, y0, P, P);
-    torch::Tensor yt = (1 - gamma) * target0;
-    if (noisy) yt = yt + std::sqrt(gamma) * torch::randn({1, P, P}, gen);
-    inputs.push_back(DiffusionInput(m, region, yt));
-    targets.push_back(target0);
-    weights.push_back(w);
-    times.push_back(torch::full({1}, static_cast<float>(t) / m.config.T));
-  }
-  const torch::Tensor temb = m.time->forward(torch::cat(times));
-  const torch::Tensor pred =
-      m.diffusion->forward(torch::stack(inputs), temb).first;
-  const torch::Tensor target = torch::stack(targets),
-                      weight = torch::stack(weights);
-  const torch::Tensor diffusion_loss =
-      ((pred - target).abs() * weight).sum() / weight.sum().clamp_min(1.0);
-  torch::Tensor loss = diffusion_loss;
-  if (global_terms > 0)
-    loss = loss + impl_->options.global_weight * global_loss / global_terms;
+  const double lr = LearningRate(step);
+  for (auto& group : impl_->adam->param_groups())
+    static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+  Impl::Batch batch = impl_->Forward(*impl_->model->impl(), pairs, seed,
+                                     impl_->options.batch, -1);
   impl_->adam->zero_grad();
-  loss.backward();
+  batch.loss.backward();
   impl_->adam->step();
-  return loss.item<double>();
+  impl_->UpdateEma();
+  TrainStepResult r;
+  r.loss = batch.loss.item<double>();
+  double sum[kTimeBands] = {};
+  const int T = impl_->model->config().T;
+  for (size_t b = 0; b < batch.times.size(); ++b) {
+    const int k = TimeBand(batch.times[b], T);
+    sum[k] += batch.patch_loss[b].item<double>();
+    ++r.band_count[k];
+  }
+  for (int k = 0; k < kTimeBands; ++k)
+    r.band_loss[k] = r.band_count[k] ? sum[k] / r.band_count[k] : NAN;
+  return r;
+}
+
+std::vector<double> StereoTrainer::ValidationLoss(
+    const std::vector<const PairData*>& pairs, uint64_t seed, int patches) {
+  DS_CHECK(!pairs.empty() && patches > 0);
+  torch::NoGradGuard no_grad;
+  torch::set_num_threads(NumThreads(impl_->options.num_threads));
+  std::vector<double> out;
+  for (int band = 0; band < kTimeBands; ++band) {
+    double sum = 0;
+    for (int done = 0; done < patches; done += impl_->options.batch) {
+      const int n = std::min(impl_->options.batch, patches - done);
+      const Impl::Batch b = impl_->Forward(*impl_->ema.impl(), pairs,
+                                           seed + 7919 * band + done, n, band);
+      sum += b.patch_loss.sum().item<double>();
+    }
+    out.push_back(sum / patches);
+  }
+  // The validation pairs are not training pairs: free their cache.
+  for (const PairData* p : pairs) impl_->cache.erase(p);
+  return out;
 }
 
 void StereoTrainer::SaveState(const std::filesystem::path& path) const {

@@ -87,19 +87,41 @@ torch::Tensor TimeEmbeddingImpl::forward(const torch::Tensor& t01) {
   return l2(torch::silu(l1(emb)));
 }
 
+FeatureNetImpl::FeatureNetImpl(int channels) {
+  const int widths[5] = {3, 16, 16, 16, channels};
+  for (int l = 0; l < 4; ++l)
+    convs.push_back(register_module(
+        "c" + std::to_string(l),
+        torch::nn::Conv2d(
+            torch::nn::Conv2dOptions(widths[l], widths[l + 1], 3).padding(1))));
+}
+
+torch::Tensor FeatureNetImpl::forward(const torch::Tensor& image) {
+  torch::Tensor h = image;
+  for (size_t l = 0; l < convs.size(); ++l) {
+    h = convs[l](h);
+    if (l + 1 < convs.size()) h = torch::silu(h);
+  }
+  return h / h.norm(2, 1, true).clamp_min(1e-4);
+}
+
 StereoModel::Impl::Impl(const StereoModelConfig& c)
     : config(c), schedule(DiffusionSchedule::Quadratic(c.T)) {
   global = UNet(kGlobalInputs, 1, c.base_channels, c.levels, 0);
   global_features = torch::nn::Conv2d(torch::nn::Conv2dOptions(
       c.base_channels, std::max(1, c.global_channels), 1));
-  diffusion = UNet(kDiffusionBase + c.global_channels, 1, c.base_channels,
-                   c.levels, c.time_dim);
+  diffusion = UNet(kDiffusionBase + c.global_channels + c.CorrelationChannels(),
+                   1, c.base_channels, c.levels, c.time_dim);
   time = TimeEmbedding(c.time_dim);
   root = std::make_shared<torch::nn::Module>("StereoModel");
   root->register_module("global", global.ptr());
   root->register_module("global_features", global_features.ptr());
   root->register_module("diffusion", diffusion.ptr());
   root->register_module("time", time.ptr());
+  if (c.feature_channels > 0) {
+    features = FeatureNet(c.feature_channels);
+    root->register_module("features", features.ptr());
+  }
 }
 
 std::vector<std::pair<std::string, torch::Tensor>>
@@ -317,17 +339,62 @@ torch::Tensor GlobalOverRegion(const GlobalInputs& in,
       .squeeze(0);
 }
 
-torch::Tensor DiffusionInput(const StereoModel::Impl& model,
-                             const RegionTensors& r, const torch::Tensor& y) {
+torch::Tensor ImageFeatures(const StereoModel::Impl& model,
+                            const torch::Tensor& image) {
+  DS_CHECK(model.features);
+  return model.features->forward(image.unsqueeze(0)).squeeze(0);
+}
+
+std::vector<double> CorrelationOffsets(const StereoModelConfig& config) {
+  std::vector<double> out = {0.0};
+  for (double spacing : config.corr_spacings_px)
+    for (int k = -config.corr_radius; k <= config.corr_radius; ++k)
+      if (k != 0) out.push_back(spacing * k);
+  return out;
+}
+
+torch::Tensor Correlation(const StereoModel::Impl& model,
+                          const RegionTensors& r, const torch::Tensor& qx,
+                          const torch::Tensor& qy) {
+  DS_CHECK(r.feat_m.defined() && r.feat_n.defined());
+  const int64_t wf = r.feat_n.size(3), hf = r.feat_n.size(2);
+  const torch::Tensor gx = (qx - r.feat_n_x0) * (2.0 / (wf - 1)) - 1.0;
+  const torch::Tensor gy = (qy - r.feat_n_y0) * (2.0 / (hf - 1)) - 1.0;
+  const torch::Tensor ex = r.epipolar[0] * (2.0 / (wf - 1));
+  const torch::Tensor ey = r.epipolar[1] * (2.0 / (hf - 1));
+  std::vector<torch::Tensor> out;
+  // One offset at a time: memory stays at one F x H x W sample.
+  for (double o : CorrelationOffsets(model.config)) {
+    const torch::Tensor grid =
+        torch::stack({gx + ex * o, gy + ey * o}, 2).unsqueeze(0);
+    const torch::Tensor sampled =
+        F::grid_sample(r.feat_n, grid,
+                       F::GridSampleFuncOptions()
+                           .mode(torch::kBilinear)
+                           .padding_mode(torch::kZeros)
+                           .align_corners(true))
+            .squeeze(0);
+    out.push_back((sampled * r.feat_m).sum(0, true));
+  }
+  return torch::cat(out, 0);
+}
+
+std::pair<torch::Tensor, torch::Tensor> SamplePoints(
+    const StereoModel::Impl& model, const RegionTensors& r,
+    const torch::Tensor& y) {
   const int h = r.height, w = r.width;
-  const double scale = model.config.residual_scale_px;
   const torch::Tensor xs =
       torch::arange(r.x0, r.x0 + w, torch::kFloat).unsqueeze(0).expand({h, w});
   const torch::Tensor ys =
       torch::arange(r.y0, r.y0 + h, torch::kFloat).unsqueeze(1).expand({h, w});
-  const torch::Tensor shift = y[0] * scale;
-  const torch::Tensor qx = xs + r.flow[0] + r.epipolar[0] * shift;
-  const torch::Tensor qy = ys + r.flow[1] + r.epipolar[1] * shift;
+  const torch::Tensor shift = y[0] * model.config.residual_scale_px;
+  return {xs + r.flow[0] + r.epipolar[0] * shift,
+          ys + r.flow[1] + r.epipolar[1] * shift};
+}
+
+torch::Tensor DiffusionInput(const StereoModel::Impl& model,
+                             const RegionTensors& r, const torch::Tensor& y) {
+  const auto [qx, qy] = SamplePoints(model, r, y);
   const int64_t wn = r.image_n.size(3), hn = r.image_n.size(2);
   const torch::Tensor grid =
       torch::stack({qx * (2.0 / (wn - 1)) - 1.0, qy * (2.0 / (hn - 1)) - 1.0},
@@ -340,9 +407,12 @@ torch::Tensor DiffusionInput(const StereoModel::Impl& model,
                                               .align_corners(true))
                                .squeeze(0);
   const torch::Tensor& v = r.valid;
-  return torch::cat({r.image_m * v, iw * v, (r.image_m - iw) * v, y * v,
-                     r.epipolar, v, r.global},
-                    0);
+  std::vector<torch::Tensor> parts = {
+      r.image_m * v, iw * v, (r.image_m - iw) * v, y * v, r.epipolar, v,
+      r.global};
+  if (model.config.feature_channels > 0)
+    parts.push_back(Correlation(model, r, qx, qy) * v);
+  return torch::cat(parts, 0);
 }
 
 }  // namespace diffustereo

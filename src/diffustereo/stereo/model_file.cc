@@ -26,6 +26,17 @@ void StereoModelConfig::Check() const {
   if (T < 1 || T > 1000) Fail("model: T {} out of range", T);
   if (!(residual_scale_px > 0) || !(max_residual_px > 0))
     Fail("model: residual scale and range must be positive");
+  if (feature_channels < 0 || feature_channels > 128)
+    Fail("model: feature_channels {} out of range", feature_channels);
+  if (feature_channels > 0) {
+    if (corr_radius < 0 || corr_radius > 16)
+      Fail("model: corr_radius {} out of range", corr_radius);
+    if (corr_spacings_px.empty() || corr_spacings_px.size() > 8)
+      Fail("model: 1..8 correlation spacings expected");
+    for (double s : corr_spacings_px)
+      if (!(s > 0 && s < 100))
+        Fail("model: correlation spacing {} px out of range", s);
+  }
 }
 
 nlohmann::json StereoModelConfig::ToJson() const {
@@ -39,6 +50,9 @@ nlohmann::json StereoModelConfig::ToJson() const {
           {"schedule", "quadratic"},
           {"residual_scale_px", residual_scale_px},
           {"max_residual_px", max_residual_px},
+          {"feature_channels", feature_channels},
+          {"corr_radius", corr_radius},
+          {"corr_spacings_px", corr_spacings_px},
           {"trained_on", trained_on},
           {"train_steps", train_steps}};
 }
@@ -58,6 +72,11 @@ StereoModelConfig StereoModelConfig::FromJson(const nlohmann::json& j,
       Fail("{}: unknown schedule '{}'", what, j.at("schedule").dump());
     c.residual_scale_px = j.at("residual_scale_px").get<double>();
     c.max_residual_px = j.at("max_residual_px").get<double>();
+    // Absent in the first model files: no matching evidence.
+    c.feature_channels = j.value("feature_channels", 0);
+    c.corr_radius = j.value("corr_radius", 3);
+    if (j.contains("corr_spacings_px"))
+      c.corr_spacings_px = j.at("corr_spacings_px").get<std::vector<double>>();
     c.trained_on = j.value("trained_on", nlohmann::json::object());
     c.train_steps = j.value("train_steps", int64_t{0});
   } catch (const nlohmann::json::exception& e) {

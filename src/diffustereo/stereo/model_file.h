@@ -24,8 +24,25 @@ struct StereoModelConfig {
   int global_size = 128;             // global level works on a G x G crop
   int time_dim = 32;                 // 2..1024, even
   int T = 30;                        // diffusion steps in training
-  double residual_scale_px = 16;     // y = residual / scale; y_T ~ N(0, 1)
-  double max_residual_px = 40;       // training targets are clamped to this
+  // y = residual / scale; y_T ~ N(0, 1). 4 px: the matching coarse stage
+  // is off by 1.2-2 px on average, 92-95 % of pixels within 3 px.
+  double residual_scale_px = 4;
+  double max_residual_px = 24;  // training targets are clamped to this
+  // Matching evidence (0 = none, the first bundled models): a shared
+  // feature net of this many channels runs once per image, and at every
+  // step n's features are correlated with m's at the current estimate
+  // + k * spacing along e, k = -corr_radius..corr_radius, for each spacing
+  // (offset 0 once). Defaults: 8 channels x 13 offsets (0, +-0.5, 1, 1.5,
+  // 3, 4.5, 9 px), 1.4x the cost of a step without them; 16 x 21 cost 2.6x
+  // (grid-sample gradients dominate a training step).
+  int feature_channels = 8;
+  int corr_radius = 2;
+  std::vector<double> corr_spacings_px = {0.5, 1.5, 4.5};
+  int CorrelationChannels() const {
+    return feature_channels > 0
+               ? static_cast<int>(corr_spacings_px.size()) * 2 * corr_radius + 1
+               : 0;
+  }
   // What the model was trained on (free text / numbers for the card).
   nlohmann::json trained_on = nlohmann::json::object();
   int64_t train_steps = 0;

@@ -43,6 +43,16 @@ struct TimeEmbeddingImpl : torch::nn::Module {
 };
 TORCH_MODULE(TimeEmbedding);
 
+// Per-pixel features for matching: four 3x3 convs (radius 4 px, like a 9x9
+// window), unit length per pixel so that a correlation is a cosine.
+struct FeatureNetImpl : torch::nn::Module {
+  explicit FeatureNetImpl(int channels);
+  torch::Tensor forward(const torch::Tensor& image);  // #B x 3 x H x W
+  static constexpr int kRadius = 4;
+  std::vector<torch::nn::Conv2d> convs;
+};
+TORCH_MODULE(FeatureNet);
+
 constexpr int kGlobalInputs = 12;  // Im 3, In warped 3, diff 3, e 2, valid 1
 constexpr int kDiffusionBase =
     14;  // Im 3, Iw 3, diff 3, y 1, e 2, valid 1, Rg 1
@@ -56,6 +66,7 @@ struct StereoModel::Impl {
       nullptr};  // base -> global_channels
   mutable UNet diffusion{nullptr};
   mutable TimeEmbedding time{nullptr};
+  mutable FeatureNet features{nullptr};     // only if config.feature_channels
   std::shared_ptr<torch::nn::Module> root;  // every module, named, for saving
 
   explicit Impl(const StereoModelConfig& c);
@@ -71,7 +82,25 @@ struct RegionTensors {
   torch::Tensor valid;     // 1 x H x W (0/1)
   torch::Tensor global;    // (1 + Cg) x H x W: upsampled R_g and features
   torch::Tensor image_n;   // 1 x 3 x Hn x Wn in [-1, 1]: all of view n
+  // With matching evidence: m's features over the region (F x H x W) and
+  // n's over a window of n whose pixel (0, 0) is n's (feat_n_x0, feat_n_y0).
+  torch::Tensor feat_m;  // F x H x W
+  torch::Tensor feat_n;  // 1 x F x Hf x Wf
+  int feat_n_x0 = 0, feat_n_y0 = 0;
 };
+
+// Features of an image (3 x H x W in [-1, 1]) -> F x H x W.
+torch::Tensor ImageFeatures(const StereoModel::Impl& model,
+                            const torch::Tensor& image);
+
+// Correlations of m's features with n's at (qx, qy) + o e for every offset
+// o of the config: #C x H x W (C = config.CorrelationChannels()).
+torch::Tensor Correlation(const StereoModel::Impl& model,
+                          const RegionTensors& r, const torch::Tensor& qx,
+                          const torch::Tensor& qy);
+
+// Offsets (pixels along e) at which Correlation samples, in channel order.
+std::vector<double> CorrelationOffsets(const StereoModelConfig& config);
 
 // Image (BGR8) -> 3 x H x W float in [-1, 1] (RGB).
 torch::Tensor ImageTensor(const cv::Mat& bgr);
@@ -95,6 +124,12 @@ torch::Tensor RunGlobal(const StereoModel::Impl& model, const GlobalInputs& in);
 torch::Tensor GlobalOverRegion(const GlobalInputs& in,
                                const torch::Tensor& low_res, int x0, int y0,
                                int w, int h);
+
+// Where n is sampled for the region's pixels at noisy residual y
+// (1 x H x W): x + x_c + e * y * scale, as (qx, qy), each H x W.
+std::pair<torch::Tensor, torch::Tensor> SamplePoints(
+    const StereoModel::Impl& model, const RegionTensors& r,
+    const torch::Tensor& y);
 
 // Diffusion-net input for the region at noisy residual y (1 x H x W).
 torch::Tensor DiffusionInput(const StereoModel::Impl& model,

@@ -130,20 +130,49 @@ PairRefinement RefineClassical(const PairData& pair,
 
 // Training (one optimiser step over random patches of the given pairs).
 struct TrainOptions {
-  int patch = 96;  // patch side for the diffusion level
-  int batch = 8;   // patches per step
-  double learning_rate = 1e-3;
+  int patch = 96;               // patch side for the diffusion level
+  int batch = 8;                // patches per step
+  double learning_rate = 1e-3;  // peak, after the warm-up
+  int warmup_steps = 200;       // linear warm-up from 0
+  // Cosine decay from the peak to final_lr_fraction * peak at total_steps
+  // (0: constant after the warm-up).
+  int64_t total_steps = 0;
+  double final_lr_fraction = 0.05;
+  // Exponential moving average of the weights (what is bundled); the
+  // decay ramps up as (1 + n) / (10 + n) over the first steps.
+  double ema_decay = 0.999;
   double global_weight = 0.5;  // lambda of L_g
   int num_threads = 0;
+};
+
+// Diffusion times are reported in three bands: t <= T/3, <= 2T/3, above.
+constexpr int kTimeBands = 3;
+int TimeBand(int t, int T);
+
+struct TrainStepResult {
+  double loss = 0;  // L_d + lambda L_g
+  // Mean L1 diffusion loss of the batch's patches in each time band (NaN
+  // where no patch fell into it).
+  double band_loss[kTimeBands] = {};
+  int band_count[kTimeBands] = {};
 };
 
 class StereoTrainer {
  public:
   StereoTrainer(StereoModel* model, const TrainOptions& options);
   ~StereoTrainer();
-  // One Adam step; returns the loss (L_d + lambda L_g). Pairs need
-  // gt_residual and gt_weight.
-  double Step(const std::vector<const PairData*>& pairs, uint64_t seed);
+  // One Adam step at optimiser step `step` (for the learning rate), then an
+  // EMA update. Pairs need gt_residual and gt_weight.
+  TrainStepResult Step(const std::vector<const PairData*>& pairs, uint64_t seed,
+                       int64_t step);
+  double LearningRate(int64_t step) const;
+  // The averaged weights (same config as the model).
+  const StereoModel& ema() const;
+  void SetEma(const StereoModel& weights);
+  // Mean L1 diffusion loss of the EMA weights per time band over
+  // `patches` fixed patches per band (deterministic for a seed).
+  std::vector<double> ValidationLoss(const std::vector<const PairData*>& pairs,
+                                     uint64_t seed, int patches);
   // Optimiser state for resuming.
   void SaveState(const std::filesystem::path& path) const;
   void LoadState(const std::filesystem::path& path);
@@ -152,5 +181,19 @@ class StereoTrainer {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// Copies every weight of `from` into `to` (same architecture).
+void CopyWeights(const StereoModel& from, StereoModel* to);
+// Sum of |a - b| over all weights (same architecture).
+double WeightDistance(const StereoModel& a, const StereoModel& b);
+
+// The matching evidence the denoiser sees with n sampled at residual
+// `residual_px` (CV_32F): one CV_32F map per correlation offset (config
+// order, see CorrelationOffsetsPx), 0 where invalid. Empty for a model
+// without a feature net.
+std::vector<cv::Mat> CorrelationMaps(const StereoModel& model,
+                                     const PairData& pair,
+                                     const cv::Mat& residual_px);
+std::vector<double> CorrelationOffsetsPx(const StereoModelConfig& config);
 
 }  // namespace diffustereo

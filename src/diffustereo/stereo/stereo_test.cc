@@ -12,6 +12,7 @@
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/stereo/stereo_stage.h"
+#include "diffustereo/stereo/training.h"
 #include "diffustereo/synth/noise.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
@@ -77,12 +78,25 @@ StereoModelConfig TinyConfig(const std::string& method = "diffusion") {
   c.time_dim = 8;
   c.T = 10;
   c.residual_scale_px = 8;
+  c.feature_channels = 4;
+  c.corr_radius = 1;
+  c.corr_spacings_px = {1.0, 3.0};
   return c;
 }
 
 fs::path TempPath(const std::string& name) {
   return fs::temp_directory_path() /
          ("ds_stereo_" + name + "_" + std::to_string(::getpid()));
+}
+
+// Small patches, a high constant learning rate: a few steps move weights.
+TrainOptions QuickTrainOptions() {
+  TrainOptions o;
+  o.patch = 32;
+  o.batch = 2;
+  o.learning_rate = 1e-2;
+  o.warmup_steps = 0;
+  return o;
 }
 
 TEST(StereoPair, GroundTruthResidualGivesGroundTruthDepth) {
@@ -178,8 +192,8 @@ TEST(StereoModel, TiledInferenceEqualsWholeImage) {
   StereoModel model = StereoModel::Create(TinyConfig(), 2);
   const PairData pair = PlanePair(0.02, 0.1, 200, 150);
   // A few training steps make the head non-zero.
-  StereoTrainer trainer(&model, TrainOptions{32, 2, 1e-2, 0.5, 0});
-  for (int i = 0; i < 3; ++i) trainer.Step({&pair}, i);
+  StereoTrainer trainer(&model, QuickTrainOptions());
+  for (int i = 0; i < 3; ++i) trainer.Step({&pair}, i, i);
   cv::Mat y(pair.valid.size(), CV_32F);
   cv::randn(y, 0, 1);
   const cv::Mat whole = PredictY0(model, pair, y, 7, 0);
@@ -192,15 +206,16 @@ TEST(StereoModel, TinyModelOverfitsOnePair) {
   StereoModel model = StereoModel::Create(TinyConfig(), 3);
   const PairData pair = PlanePair(0.02, 0.1, 128, 96);
   TrainOptions options;
-  options.patch = 40;
-  options.batch = 4;
-  options.learning_rate = 3e-3;
+  options.patch = 32;
+  options.batch = 3;
+  options.learning_rate = 4e-3;
+  options.warmup_steps = 10;
   StereoTrainer trainer(&model, options);
   const auto start = std::chrono::steady_clock::now();
   double first = 0, last = 0;
-  const int steps = 400;
+  const int steps = 250;
   for (int i = 0; i < steps; ++i) {
-    const double loss = trainer.Step({&pair}, 100 + i);
+    const double loss = trainer.Step({&pair}, 100 + i, i).loss;
     if (i < 3) first += loss / 3;
     if (i >= steps - 20) last += loss / 20;
   }
@@ -218,6 +233,114 @@ TEST(StereoModel, TinyModelOverfitsOnePair) {
   const double after =
       cv::mean(cv::abs(r.residual_px - pair.gt_residual), pair.gt_weight)[0];
   EXPECT_LT(after, 0.3 * before);
+}
+
+TEST(StereoModel, OldModelFilesLoadWithoutMatchingEvidence) {
+  // The first bundled models have no feature net and no correlation inputs.
+  StereoModelConfig config = TinyConfig();
+  config.feature_channels = 0;
+  const StereoModel model = StereoModel::Create(config, 5);
+  nlohmann::json j = config.ToJson();
+  j.erase("feature_channels");
+  j.erase("corr_radius");
+  j.erase("corr_spacings_px");
+  const StereoModelConfig parsed = StereoModelConfig::FromJson(j, "old");
+  EXPECT_EQ(parsed.feature_channels, 0);
+  EXPECT_EQ(parsed.CorrelationChannels(), 0);
+  const StereoModel with = StereoModel::Create(TinyConfig(), 5);
+  EXPECT_GT(with.NumParameters(), model.NumParameters());
+}
+
+TEST(StereoModel, CorrelationPeaksAtTheTrueMatch) {
+  // Even untrained, the features are local descriptors: at the ground-truth
+  // residual the zero offset correlates best, and sampling at residual r
+  // with offset o equals sampling at r + o with offset 0.
+  StereoModelConfig config = TinyConfig();
+  config.feature_channels = 8;
+  config.corr_radius = 1;
+  config.corr_spacings_px = {3.0};
+  const StereoModel model = StereoModel::Create(config, 11);
+  const PairData pair = PlanePair(0.02, 0.1, 160, 128);
+  const std::vector<double> offsets = CorrelationOffsetsPx(config);
+  ASSERT_EQ(offsets, (std::vector<double>{0.0, -3.0, 3.0}));
+  const std::vector<cv::Mat> c = CorrelationMaps(model, pair, pair.gt_residual);
+  ASSERT_EQ(c.size(), 3u);
+  cv::Mat inner;
+  cv::erode(pair.gt_weight, inner, cv::Mat(), cv::Point(-1, -1), 8);
+  ASSERT_GT(cv::countNonZero(inner), 2000);
+  int best_at_zero = 0, n = 0;
+  for (int y = 0; y < inner.rows; ++y)
+    for (int x = 0; x < inner.cols; ++x) {
+      if (!inner.at<uint8_t>(y, x)) continue;
+      ++n;
+      const float z = c[0].at<float>(y, x);
+      best_at_zero += z > c[1].at<float>(y, x) && z > c[2].at<float>(y, x);
+    }
+  EXPECT_GT(best_at_zero, 0.8 * n);
+  EXPECT_GT(cv::mean(c[0], inner)[0], 0.9);
+  const cv::Mat shifted = pair.gt_residual + 3.0f;
+  const std::vector<cv::Mat> d = CorrelationMaps(model, pair, shifted);
+  EXPECT_LT(cv::norm(c[2], d[0], cv::NORM_INF, inner), 1e-4);
+}
+
+TEST(Training, LearningRateWarmsUpThenDecaysToTheFloor) {
+  StereoModel model = StereoModel::Create(TinyConfig(), 1);
+  TrainOptions options;
+  options.learning_rate = 1e-3;
+  options.warmup_steps = 100;
+  options.total_steps = 1100;
+  options.final_lr_fraction = 0.1;
+  StereoTrainer trainer(&model, options);
+  EXPECT_NEAR(trainer.LearningRate(0), 1e-5, 1e-12);
+  EXPECT_NEAR(trainer.LearningRate(49), 5e-4, 1e-12);
+  EXPECT_NEAR(trainer.LearningRate(100), 1e-3, 1e-12);
+  EXPECT_NEAR(trainer.LearningRate(600), 0.55e-3, 1e-9);  // half-way cosine
+  EXPECT_NEAR(trainer.LearningRate(1100), 1e-4, 1e-12);
+  EXPECT_NEAR(trainer.LearningRate(5000), 1e-4, 1e-12);
+  EXPECT_GT(trainer.LearningRate(300), trainer.LearningRate(400));
+}
+
+TEST(Training, EmaTrailsTheWeightsAndValidationIsDeterministic) {
+  StereoModel model = StereoModel::Create(TinyConfig(), 4);
+  const PairData pair = PlanePair(0.02, 0.1, 128, 96);
+  TrainOptions options = QuickTrainOptions();
+  options.ema_decay = 0.9;
+  StereoTrainer trainer(&model, options);
+  const std::vector<double> v0 = trainer.ValidationLoss({&pair}, 9, 4);
+  ASSERT_EQ(v0.size(), static_cast<size_t>(kTimeBands));
+  EXPECT_EQ(v0, trainer.ValidationLoss({&pair}, 9, 4));  // same patches
+  for (int i = 0; i < 30; ++i) trainer.Step({&pair}, i, i);
+  // Some weight moved; the average moved less than the weights themselves.
+  const StereoModel start = StereoModel::Create(TinyConfig(), 4);
+  const double moved_w = WeightDistance(model, start);
+  const double moved_ema = WeightDistance(trainer.ema(), start);
+  EXPECT_GT(moved_ema, 0);
+  EXPECT_LT(moved_ema, moved_w);
+  EXPECT_GT(WeightDistance(trainer.ema(), model), 0);
+  EXPECT_NE(v0, trainer.ValidationLoss({&pair}, 9, 4));  // EMA changed
+}
+
+TEST(Training, AugmentationIsDeterministicPerSeedAndKeepsTheImage) {
+  cv::Mat image(64, 80, CV_8UC3);
+  cv::randu(image, 40, 200);
+  const cv::Mat a = AugmentImage(image, 7), b = AugmentImage(image, 7);
+  const cv::Mat c = AugmentImage(image, 8);
+  ASSERT_EQ(a.type(), CV_8UC3);
+  ASSERT_EQ(a.size(), image.size());
+  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0);
+  EXPECT_GT(cv::norm(a, c, cv::NORM_L1), 0);
+  // A photometric change, not a new picture: still strongly correlated.
+  cv::Mat fa, fi;
+  cv::cvtColor(a, fa, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(image, fi, cv::COLOR_BGR2GRAY);
+  fa.convertTo(fa, CV_64F);
+  fi.convertTo(fi, CV_64F);
+  cv::Scalar ma, sa, mi, si;
+  cv::meanStdDev(fa, ma, sa);
+  cv::meanStdDev(fi, mi, si);
+  const double corr =
+      cv::mean((fa - ma[0]).mul(fi - mi[0]))[0] / (sa[0] * si[0]);
+  EXPECT_GT(corr, 0.5);
 }
 
 TEST(StereoStage, FusionAveragesAgreementAndFlagsConflict) {

@@ -1,10 +1,13 @@
 #include "diffustereo/stereo/training.h"
 
 #include <chrono>
+#include <cmath>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/coarse/visual_hull.h"
+#include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/render/ray_caster.h"
@@ -27,7 +30,40 @@ void TrainingOptions::Check() const {
     Fail("train: pool, refresh and checkpoint intervals must be positive");
   if (!(min_angle_deg > 0 && max_angle_deg >= min_angle_deg))
     Fail("train: bad pair angle range");
+  if (coarse != "mvs" && coarse != "hull")
+    Fail("train: --coarse must be mvs or hull, got '{}'", coarse);
+  if (validate_every < 1 || validation_pairs < 0 || validation_patches < 1)
+    Fail("train: validation intervals and counts must be positive");
   config.Check();
+}
+
+cv::Mat AugmentImage(const cv::Mat& bgr, uint64_t seed) {
+  DS_CHECK(bgr.type() == CV_8UC3);
+  Random rng(seed);
+  const double gain = rng.Uniform(0.75, 1.25), offset = rng.Uniform(-12, 12);
+  const double gamma = rng.Uniform(0.8, 1.25);
+  cv::Vec3d balance;
+  for (int c = 0; c < 3; ++c) balance[c] = gain * rng.Uniform(0.93, 1.07);
+  cv::Mat lut(1, 256, CV_8UC3);
+  for (int v = 0; v < 256; ++v)
+    for (int c = 0; c < 3; ++c)
+      lut.at<cv::Vec3b>(0, v)[c] = cv::saturate_cast<uint8_t>(
+          255.0 * std::pow(v / 255.0, gamma) * balance[c] + offset);
+  cv::Mat out;
+  cv::LUT(bgr, lut, out);
+  if (rng.Bernoulli(0.5))
+    cv::GaussianBlur(out, out, cv::Size(0, 0), rng.Uniform(0.3, 1.0));
+  const double sigma = rng.Uniform(0, 3);
+  if (sigma > 0.2) {
+    cv::Mat noise(out.size(), CV_32FC3);
+    cv::RNG cv_rng(rng.Next());
+    cv_rng.fill(noise, cv::RNG::NORMAL, 0, sigma);
+    cv::Mat f;
+    out.convertTo(f, CV_32FC3);
+    f += noise;
+    f.convertTo(out, CV_8UC3);
+  }
+  return out;
 }
 
 std::vector<fs::path> FindTrainingCaptures(const std::vector<fs::path>& data) {
@@ -61,29 +97,31 @@ std::vector<fs::path> FindTrainingCaptures(const std::vector<fs::path>& data) {
 
 namespace {
 
-// Coarse depth of every view from the visual hull, cached per capture.
+// Coarse depth of every view (all cameras, extras included) from the coarse
+// mesh of the ring cameras, cached per capture.
 std::vector<cv::Mat> CoarseDepths(const Capture& capture, const Rig& rig,
-                                  const fs::path& cache, double voxel) {
+                                  const fs::path& cache,
+                                  const TrainingOptions& options) {
   const int n = static_cast<int>(rig.cameras.size());
   std::vector<cv::Mat> depth(n);
+  const fs::path dir = cache / options.coarse;
   bool cached = true;
   for (int i = 0; i < n && cached; ++i)
-    cached = fs::exists(cache / (rig.cameras[i].name + ".tiff"));
+    cached = fs::exists(dir / (rig.cameras[i].name + ".tiff"));
   if (cached) {
     for (int i = 0; i < n; ++i)
-      depth[i] = ReadFloatMap(cache / (rig.cameras[i].name + ".tiff"));
+      depth[i] = ReadFloatMap(dir / (rig.cameras[i].name + ".tiff"));
     return depth;
   }
-  std::vector<cv::Mat> masks;
-  for (int i = 0; i < n; ++i) masks.push_back(capture.LoadMask(i));
-  VisualHullOptions hull;
-  hull.voxel_m = voxel;
-  const RayCaster caster(VisualHull(rig, masks, hull));
+  CoarseOptions coarse;
+  coarse.method = ParseCoarseMethod(options.coarse);
+  coarse.hull.voxel_m = options.hull_voxel_m;
+  const RayCaster caster(RingCoarseMesh(capture, coarse));
   RenderOptions render;
   render.normals = render.ids = false;
   for (int i = 0; i < n; ++i) {
     depth[i] = caster.Render(rig.cameras[i], render).depth_m;
-    WriteImageAtomic(cache / (rig.cameras[i].name + ".tiff"), depth[i]);
+    WriteImageAtomic(dir / (rig.cameras[i].name + ".tiff"), depth[i]);
   }
   return depth;
 }
@@ -124,20 +162,25 @@ struct PairSource {
       if (candidates.empty()) continue;
       const auto [m, n] =
           candidates[rng.Index(static_cast<int>(candidates.size()))];
-      const std::vector<cv::Mat> coarse = CoarseDepths(
-          capture, rig, cache / dir.filename(), options->hull_voxel_m);
+      const std::vector<cv::Mat> coarse =
+          CoarseDepths(capture, rig, cache / dir.filename(), *options);
       cv::Mat perturbed = coarse[m].clone();
-      if (options->coarse_perturbation_m > 0) {
+      // Half the pairs keep the coarse stage's own errors.
+      if (options->coarse_perturbation_m > 0 && rng.Bernoulli(0.5)) {
         const cv::Mat noise =
             SmoothNoise(perturbed.size(), options->coarse_perturbation_m, rng);
         perturbed += noise;
         perturbed.setTo(0, coarse[m] <= 0);
         perturbed = cv::max(perturbed, 0);
       }
-      PairData pair =
-          MakePairData(rig.cameras[m], rig.cameras[n], capture.LoadImage(m),
-                       capture.LoadImage(n), capture.LoadMask(m), perturbed,
-                       capture.LoadGtDepth(m), capture.LoadGtDepth(n));
+      cv::Mat image_m = capture.LoadImage(m), image_n = capture.LoadImage(n);
+      if (options->augment) {
+        image_m = AugmentImage(image_m, rng.Next());
+        image_n = AugmentImage(image_n, rng.Next());
+      }
+      PairData pair = MakePairData(
+          rig.cameras[m], rig.cameras[n], image_m, image_n, capture.LoadMask(m),
+          perturbed, capture.LoadGtDepth(m), capture.LoadGtDepth(n));
       if (cv::countNonZero(pair.gt_weight) > 1000) return pair;
     }
     Fail(
@@ -146,6 +189,89 @@ struct PairSource {
         options->min_angle_deg, options->max_angle_deg);
   }
 };
+
+// A whole validation pair and its ground-truth flow.
+struct ValidationPair {
+  std::string name;
+  PairData pair;
+  cv::Mat gt_flow;
+};
+
+// Pair i of the validation captures: cam00 against extra<angle> (20, 30,
+// 45 in turn) where the capture has them, else cam00's ring neighbour.
+std::vector<ValidationPair> MakeValidationPairs(const TrainingOptions& options,
+                                                const fs::path& cache) {
+  std::vector<ValidationPair> out;
+  if (options.validation.empty() || options.validation_pairs == 0) return out;
+  const std::vector<fs::path> captures =
+      FindTrainingCaptures(options.validation);
+  const char* angles[] = {"extra20", "extra30", "extra45"};
+  for (int i = 0; i < options.validation_pairs; ++i) {
+    const fs::path& dir = captures[i % captures.size()];
+    const Capture capture = ReadCapture(dir);
+    const Rig rig = capture.UndistortedRig();
+    const int m = rig.Find("cam00") >= 0 ? rig.Find("cam00") : 0;
+    int n = rig.Find(angles[i % 3]);
+    if (n < 0) n = (m + 1) % static_cast<int>(rig.cameras.size());
+    const std::vector<cv::Mat> coarse = CoarseDepths(
+        capture, rig, cache / ("val_" + dir.filename().string()), options);
+    ValidationPair v;
+    v.name = dir.filename().string() + ":" + rig.cameras[n].name;
+    const cv::Mat gt_m = capture.LoadGtDepth(m);
+    v.pair = MakePairData(rig.cameras[m], rig.cameras[n], capture.LoadImage(m),
+                          capture.LoadImage(n), capture.LoadMask(m), coarse[m],
+                          gt_m, capture.LoadGtDepth(n));
+    v.gt_flow = ComputePairMaps(rig.cameras[m], rig.cameras[n], gt_m).flow;
+    out.push_back(std::move(v));
+  }
+  return out;
+}
+
+struct ValidationScore {
+  double avg_err_px = 0, below_1px = 0;
+};
+
+// AvgErr and < 1 px share of the flow at 10 steps over all supervised pixels.
+// `model` null: the coarse flow itself (the baseline to beat).
+ValidationScore ScoreValidation(const StereoModel* model,
+                                const std::vector<ValidationPair>& pairs,
+                                int num_threads) {
+  double sum = 0, below = 0, count = 0;
+  for (const ValidationPair& v : pairs) {
+    ThrowIfInterrupted();
+    PairRefinement r;
+    if (model) {
+      InferenceOptions inference;
+      inference.steps = std::min(10, model->config().T);
+      inference.num_threads = num_threads;
+      inference.seed = 1;
+      r = RefineWithModel(*model, v.pair, inference);
+    } else {
+      r = FinishRefinement(v.pair, cv::Mat::zeros(v.pair.valid.size(), CV_32F));
+    }
+    for (int y = 0; y < v.pair.valid.rows; ++y)
+      for (int x = 0; x < v.pair.valid.cols; ++x) {
+        if (!v.pair.gt_weight.at<uint8_t>(y, x)) continue;
+        const cv::Vec2f d =
+            r.flow.at<cv::Vec2f>(y, x) - v.gt_flow.at<cv::Vec2f>(y, x);
+        const double e = std::hypot(d[0], d[1]);
+        sum += e;
+        below += e < 1.0;
+        ++count;
+      }
+  }
+  ValidationScore s;
+  if (count > 0) {
+    s.avg_err_px = sum / count;
+    s.below_1px = below / count;
+  }
+  return s;
+}
+
+fs::path BestModelPath(const fs::path& model_path) {
+  return model_path.parent_path() / (model_path.stem().string() + ".best" +
+                                     model_path.extension().string());
+}
 
 }  // namespace
 
@@ -157,19 +283,30 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
   PairSource source{FindTrainingCaptures(options.data),
                     fs::path(options.model_path.string() + ".cache"), &options};
   const fs::path state_path = options.model_path.string() + ".adam";
+  const fs::path raw_path = options.model_path.string() + ".raw";
   const fs::path log_path = options.model_path.string() + ".train.json";
+  const fs::path best_path = BestModelPath(options.model_path);
+  const bool resuming = options.resume && fs::exists(options.model_path);
+  // The raw weights continue training; MODEL.dsm holds their average.
   StereoModel model = [&] {
-    if (options.resume && fs::exists(options.model_path))
-      return StereoModel::Load(options.model_path);
+    if (resuming)
+      return StereoModel::Load(fs::exists(raw_path) ? raw_path
+                                                    : options.model_path);
     StereoModelConfig config = options.config;
     config.method = options.method;
     return StereoModel::Create(config, options.seed);
   }();
-  StereoTrainer trainer(&model, options.train);
+  TrainOptions train = options.train;
+  train.total_steps = options.steps;
+  StereoTrainer trainer(&model, train);
   int64_t step = 0;
-  nlohmann::json log = {{"losses", nlohmann::json::array()}};
-  if (options.resume && fs::exists(options.model_path)) {
+  nlohmann::json log = {{"losses", nlohmann::json::array()},
+                        {"validation", nlohmann::json::array()}};
+  double best = std::numeric_limits<double>::infinity();
+  if (resuming) {
     step = model.config().train_steps;
+    if (fs::exists(raw_path))
+      trainer.SetEma(StereoModel::Load(options.model_path));
     if (fs::exists(state_path)) trainer.LoadState(state_path);
     if (fs::exists(log_path)) {
       log = nlohmann::json::parse(ReadFile(log_path), nullptr, false);
@@ -180,6 +317,10 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
             log_path.string());
       if (!log.contains("losses") || !log["losses"].is_array())
         log["losses"] = nlohmann::json::array();
+      if (!log.contains("validation") || !log["validation"].is_array())
+        log["validation"] = nlohmann::json::array();
+      if (log.contains("best_avg_err_px") && log["best_avg_err_px"].is_number())
+        best = log["best_avg_err_px"].get<double>();
     }
     say(fmt::format("resuming {} at step {}", options.model_path.string(),
                     step));
@@ -192,41 +333,116 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
          for (const auto& p : options.data) d.push_back(p.string());
          return d;
        }()},
+      {"validation",
+       [&] {
+         std::vector<std::string> d;
+         for (const auto& p : options.validation) d.push_back(p.string());
+         return d;
+       }()},
       {"pair_angles_deg", {options.min_angle_deg, options.max_angle_deg}},
       {"coarse",
-       fmt::format("visual hull at {} m, perturbed by {} m",
+       fmt::format("{} on the ring cameras (hull {} m), perturbed on half "
+                   "the pairs by {} m",
+                   options.coarse == "mvs" ? "coarse stage (hull + matching)"
+                                           : "visual hull",
                    options.hull_voxel_m, options.coarse_perturbation_m)},
+      {"augment", options.augment},
       {"patch", options.train.patch},
       {"batch", options.train.batch},
-      {"learning_rate", options.train.learning_rate}};
+      {"learning_rate", options.train.learning_rate},
+      {"warmup_steps", options.train.warmup_steps},
+      {"final_lr_fraction", options.train.final_lr_fraction},
+      {"ema_decay", options.train.ema_decay}};
   say(fmt::format("{} captures; {} parameters; filling a pool of {} pairs",
                   source.captures.size(), model.NumParameters(), options.pool));
+  const std::vector<ValidationPair> validation =
+      MakeValidationPairs(options, source.cache);
+  std::vector<const PairData*> validation_pointers;
+  for (const ValidationPair& v : validation)
+    validation_pointers.push_back(&v.pair);
+  if (!validation.empty()) {
+    const ValidationScore coarse =
+        ScoreValidation(nullptr, validation, options.train.num_threads);
+    say(fmt::format(
+        "validation: {} pairs; the coarse flow: AvgErr {:.3f} px, "
+        "{:.1f} % < 1 px",
+        validation.size(), coarse.avg_err_px, 100 * coarse.below_1px));
+    log["validation_coarse"] = {{"avg_err_px", coarse.avg_err_px},
+                                {"below_1px", coarse.below_1px}};
+  }
+  if (options.prepare_only) {
+    for (size_t i = 0; i < source.captures.size(); ++i) {
+      ThrowIfInterrupted();
+      const Capture capture = ReadCapture(source.captures[i]);
+      CoarseDepths(capture, capture.UndistortedRig(),
+                   source.cache / source.captures[i].filename(), options);
+      say(fmt::format("coarse cache {}/{}", i + 1, source.captures.size()));
+    }
+    return step;
+  }
   Random rng(options.seed * 7777 + step);
   std::vector<PairData> pool;
   for (int i = 0; i < options.pool; ++i) {
     ThrowIfInterrupted();
     pool.push_back(source.Make(rng));
+    say(fmt::format("pool {}/{}", i + 1, options.pool));
   }
+  StereoModel ema_out = StereoModel::Create(model.config(), 0);
+  auto save_ema = [&](const fs::path& path) {
+    CopyWeights(trainer.ema(), &ema_out);
+    ema_out.mutable_config() = model.config();
+    ema_out.Save(path);
+  };
   auto checkpoint = [&] {
     model.mutable_config().train_steps = step;
-    model.Save(options.model_path);
+    model.Save(raw_path);
+    save_ema(options.model_path);
     trainer.SaveState(state_path);
     log["steps"] = step;
+    if (std::isfinite(best)) log["best_avg_err_px"] = best;
     WriteFileAtomic(log_path, log.dump() + "\n");
+  };
+  auto validate = [&] {
+    if (validation.empty()) return;
+    const std::vector<double> bands = trainer.ValidationLoss(
+        validation_pointers, 424242, options.validation_patches);
+    const ValidationScore score =
+        ScoreValidation(&trainer.ema(), validation, options.train.num_threads);
+    const bool improved = score.avg_err_px < best;
+    say(fmt::format(
+        "validation at step {}: loss per t band {:.4f} {:.4f} {:.4f}, "
+        "AvgErr {:.3f} px, {:.1f} % < 1 px{}",
+        step, bands[0], bands[1], bands[2], score.avg_err_px,
+        100 * score.below_1px, improved ? " (best)" : ""));
+    log["validation"].push_back({{"step", step},
+                                 {"loss_bands", bands},
+                                 {"avg_err_px", score.avg_err_px},
+                                 {"below_1px", score.below_1px}});
+    if (improved) {
+      best = score.avg_err_px;
+      model.mutable_config().train_steps = step;
+      save_ema(best_path);
+      log["best_step"] = step;
+    }
   };
   const auto start = std::chrono::steady_clock::now();
   const int64_t first = step;
-  double ema = -1, window = 0;
-  int window_n = 0;
+  double window = 0, band_sum[kTimeBands] = {};
+  int window_n = 0, band_n[kTimeBands] = {};
   while (step < options.steps) {
     if (InterruptRequested()) break;
     std::vector<const PairData*> pointers;
     for (const PairData& p : pool) pointers.push_back(&p);
-    const double loss = trainer.Step(pointers, options.seed * 1000003 + step);
+    const TrainStepResult r =
+        trainer.Step(pointers, options.seed * 1000003 + step, step);
     ++step;
-    ema = ema < 0 ? loss : 0.98 * ema + 0.02 * loss;
-    window += loss;
+    window += r.loss;
     ++window_n;
+    for (int k = 0; k < kTimeBands; ++k)
+      if (r.band_count[k]) {
+        band_sum[k] += r.band_loss[k] * r.band_count[k];
+        band_n[k] += r.band_count[k];
+      }
     if (step % options.refresh_every == 0)
       pool[rng.Index(static_cast<int>(pool.size()))] = source.Make(rng);
     if (step % 20 == 0) {
@@ -234,15 +450,21 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
                                  std::chrono::steady_clock::now() - start)
                                  .count();
       const double rate = (step - first) / elapsed;
-      say(
-          fmt::format("step {}/{}  loss {:.4f} (ema {:.4f})  {:.2f} steps/s  "
-                      "ETA {:.0f} min",
-                      step, options.steps, window / window_n, ema, rate,
-                      (options.steps - step) / rate / 60));
-      log["losses"].push_back({step, window / window_n});
+      std::vector<double> bands;
+      for (int k = 0; k < kTimeBands; ++k)
+        bands.push_back(band_n[k] ? band_sum[k] / band_n[k] : -1.0);
+      say(fmt::format(
+          "step {}/{}  loss {:.4f}  t bands {:.3f} {:.3f} {:.3f}  lr {:.2e}  "
+          "{:.2f} steps/s  ETA {:.0f} min",
+          step, options.steps, window / window_n, bands[0], bands[1], bands[2],
+          trainer.LearningRate(step), rate,
+          (options.steps - step) / rate / 60));
+      log["losses"].push_back({step, window / window_n, bands});
       window = 0;
       window_n = 0;
+      for (int k = 0; k < kTimeBands; ++k) band_sum[k] = band_n[k] = 0;
     }
+    if (step % options.validate_every == 0) validate();
     if (step % options.checkpoint_every == 0) checkpoint();
   }
   checkpoint();
