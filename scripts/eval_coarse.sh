@@ -3,25 +3,32 @@
 # 1000-1009, 8 views, 1024^2), with exact cameras and with cameras.json off by
 # 2 mm / 0.1 deg (--calib-noise 2,0.1): the visual hull and the coarse mesh
 # (multi-view matching inside it), per person and the mean, and the coarse
-# stage's time. Usage: scripts/eval_coarse.sh [OUT] [COUNT]
+# stage's time. Usage: scripts/eval_coarse.sh [OUT] [COUNT] [SEED]
+# (SEED 2000: validation people, for choosing settings; EXTRA_ARGS are passed
+# to `coarse`; ERROR_MESH=1 also writes coarse_error.ply.)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-out/eval_coarse}
 COUNT=${2:-10}
-BIN=build/bin/diffustereo
-$BIN synth-set -q -o "$OUT/clean" --count "$COUNT" --seed 1000
-$BIN synth-set -q -o "$OUT/noisy" --count "$COUNT" --seed 1000 --calib-noise 2,0.1
+SEED=${3:-1000}
+BIN=${BIN:-build/bin/diffustereo}
+$BIN synth-set -q -o "$OUT/clean" --count "$COUNT" --seed "$SEED"
+$BIN synth-set -q -o "$OUT/noisy" --count "$COUNT" --seed "$SEED" --calib-noise 2,0.1
 for set in clean noisy; do
   for cap in "$OUT/$set"/person_*; do
     name=$(basename "$cap")
     work="$OUT/work/$set/$name"
     [ -f "$work/coarse.json" ] ||
-      $BIN coarse -q "$cap" -o "$work" --no-maps >/dev/null
+      $BIN coarse -q "$cap" -o "$work" --no-maps ${EXTRA_ARGS:-} >/dev/null
     for mesh in hull coarse; do
       [ -f "$work/eval_$mesh.json" ] ||
         $BIN eval-mesh "$work/$mesh.ply" "$cap/gt/mesh.ply" \
           --json "$work/eval_$mesh.json" >/dev/null
     done
+    if [ -n "${ERROR_MESH:-}" ] && [ ! -f "$work/coarse_error.ply" ]; then
+      $BIN eval-mesh "$work/coarse.ply" "$cap/gt/mesh.ply" --samples 20000 \
+        --error-mesh "$work/coarse_error.ply" >/dev/null
+    fi
   done
 done
 python3 - "$OUT" <<'PY'

@@ -1,7 +1,10 @@
-add_library(ds_coarse visual_hull.cc sgm.cc mvs.cc coarse_stage.cc)
+add_library(ds_coarse visual_hull.cc sgm.cc mvs.cc rig_refinement.cc
+  coarse_stage.cc)
 target_link_libraries(ds_coarse
   PUBLIC ds_geometry ds_io ds_fusion
-  PRIVATE ds_render opencv_imgproc opencv_calib3d nlohmann_json::nlohmann_json)
+  PRIVATE ds_render opencv_imgproc opencv_calib3d opencv_features2d Ceres::ceres
+    nlohmann_json::nlohmann_json)
 
-ds_add_test(coarse_test SOURCES visual_hull_test.cc sgm_test.cc mvs_test.cc coarse_stage_test.cc
+ds_add_test(coarse_test SOURCES visual_hull_test.cc sgm_test.cc mvs_test.cc
+            rig_refinement_test.cc coarse_stage_test.cc
             LIBS ds_coarse ds_render ds_synth ds_io ds_mesh_eval)

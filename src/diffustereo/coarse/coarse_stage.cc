@@ -268,6 +268,21 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
   return mesh;
 }
 
+namespace {
+
+nlohmann::json RefinementJson(const RigRefinementReport& r) {
+  return {{"refined", r.refined},
+          {"pairs", r.pairs},
+          {"observations", r.observations},
+          {"inliers", r.inliers},
+          {"rms_before_px", r.rms_before_px},
+          {"rms_after_px", r.rms_after_px},
+          {"max_rotation_deg", r.max_rotation_deg},
+          {"max_center_m", r.max_center_m}};
+}
+
+}  // namespace
+
 TriangleMesh RingCoarseMesh(const Capture& capture,
                             const CoarseOptions& options) {
   const Rig rig = capture.UndistortedRig();
@@ -280,6 +295,8 @@ TriangleMesh RingCoarseMesh(const Capture& capture,
       if (options.method == CoarseMethod::kMvs)
         images.push_back(capture.LoadImage(static_cast<int>(i)));
     }
+  if (options.method == CoarseMethod::kMvs && options.refine_rig)
+    ring = RefineRig(ring, images, masks, options.refinement);
   const TriangleMesh hull = VisualHull(ring, masks, options.hull);
   if (options.method != CoarseMethod::kMvs) return hull;
   const MvsResult match = MatchViews(
@@ -302,10 +319,35 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
   rig.Check();
   const int n = static_cast<int>(rig.cameras.size());
   CoarseResult result;
+  nlohmann::json info;
+
+  // The rig the hull and the matching use.
+  auto start = std::chrono::steady_clock::now();
+  Rig refined = rig;
+  if (options.coarse_mesh.empty() && options.method == CoarseMethod::kMvs &&
+      options.refine_rig) {
+    say("refining the rig from SIFT matches");
+    std::vector<cv::Mat> images, masks;
+    for (int i = 0; i < n; ++i) {
+      images.push_back(capture.LoadImage(i));
+      masks.push_back(capture.LoadMask(i));
+    }
+    refined = RefineRig(rig, images, masks, options.refinement,
+                        &result.rig_refinement);
+    info["rig_refinement"] = RefinementJson(result.rig_refinement);
+    if (result.rig_refinement.refined)
+      say(fmt::format(
+          "rig: reprojection RMS {:.2f} -> {:.2f} px over {} pairs; cameras "
+          "moved up to {:.3f} deg / {:.1f} mm",
+          result.rig_refinement.rms_before_px,
+          result.rig_refinement.rms_after_px, result.rig_refinement.pairs,
+          result.rig_refinement.max_rotation_deg,
+          1e3 * result.rig_refinement.max_center_m));
+  }
+  result.rig_seconds = Seconds(start);
 
   // Coarse mesh.
-  auto start = std::chrono::steady_clock::now();
-  nlohmann::json info;
+  start = std::chrono::steady_clock::now();
   info["method"] =
       options.coarse_mesh.empty() ? CoarseMethodName(options.method) : "given";
   if (!options.coarse_mesh.empty()) {
@@ -314,13 +356,14 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
       Fail("{}: coarse mesh has no faces", options.coarse_mesh);
     info["source"] = options.coarse_mesh;
   } else {
-    result.mesh = BuildHull(capture, rig, options, &info);
+    result.mesh = BuildHull(capture, refined, options, &info);
     info["source"] = "visual hull";
   }
   result.hull_seconds = Seconds(start);
   if (options.coarse_mesh.empty() && options.method == CoarseMethod::kMvs) {
     WriteMesh(workdir / "hull.ply", result.mesh);
-    result.mesh = MatchAndFuse(capture, rig, workdir, options, &result, &info);
+    result.mesh =
+        MatchAndFuse(capture, refined, workdir, options, &result, &info);
     info["source"] = "multi-view matching in the visual hull";
   }
 
@@ -399,7 +442,8 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
   result.maps_seconds = Seconds(start);
   info["beta_m"] = options.beta_m;
   info["visibility_tolerance_m"] = options.visibility_tolerance_m;
-  info["seconds"] = {{"hull", result.hull_seconds},
+  info["seconds"] = {{"rig", result.rig_seconds},
+                     {"hull", result.hull_seconds},
                      {"matching", result.match_seconds},
                      {"meshing", result.mesh_seconds},
                      {"maps", result.maps_seconds}};

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "diffustereo/coarse/mvs.h"
+#include "diffustereo/coarse/rig_refinement.h"
 #include "diffustereo/coarse/visual_hull.h"
 #include "diffustereo/fusion/fusion.h"
 #include "diffustereo/geometry/rig.h"
@@ -45,6 +46,14 @@ struct CoarseOptions {
   CoarseMethod method = CoarseMethod::kMvs;
   VisualHullOptions hull;
   MvsOptions mvs;
+  // kMvs: refine the rig's poses from SIFT matches first (the hull and the
+  // matching use the refined rig; depth and pair maps the given one, as the
+  // later stages do). Written to coarse.json. Off by default: on validation
+  // people it helps calibration 0.1 deg off (Chamfer 6.61 -> 5.44 mm) but
+  // hurts exact calibration (2.89 -> 4.88 mm): the SIFT bundle adjustment
+  // is only good to ~0.1 deg / 3 mm itself.
+  bool refine_rig = false;
+  RigRefinementOptions refinement;
   FuseOptions fuse = DefaultCoarseFuseOptions();
   // Confident matches that no neighbour confirmed still carve the hull
   // (the free-space test of the fusion), they do not become points.
@@ -72,9 +81,10 @@ struct CoarseOptions {
 struct CoarseResult {
   TriangleMesh mesh;
   std::vector<CameraPair> pairs;
-  double hull_seconds = 0, match_seconds = 0, mesh_seconds = 0,
-         maps_seconds = 0;
+  double rig_seconds = 0, hull_seconds = 0, match_seconds = 0,
+         mesh_seconds = 0, maps_seconds = 0;
   MvsStats mvs;
+  RigRefinementReport rig_refinement;
 };
 
 // The coarse mesh from consistent matches (MatchViews in the hull's bands)

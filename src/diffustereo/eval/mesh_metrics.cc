@@ -99,6 +99,29 @@ MeshMetrics EvaluateMesh(const TriangleMesh& predicted,
   return m;
 }
 
+TriangleMesh ColorByError(const TriangleMesh& predicted,
+                          const TriangleMesh& ground_truth) {
+  const std::vector<double> d =
+      RayCaster(ground_truth).Distances(predicted.vertices);
+  TriangleMesh out = predicted;
+  out.vertex_colors.resize(predicted.NumVertices(), 3);
+  // (distance m, RGB) stops of the ramp, linear in between.
+  const double stops[4][4] = {{0.0, 0.1, 0.8, 0.2},
+                              {0.005, 1.0, 0.9, 0.1},
+                              {0.02, 0.9, 0.1, 0.1},
+                              {0.04, 0.9, 0.1, 0.9}};
+  for (int v = 0; v < predicted.NumVertices(); ++v) {
+    int k = 0;
+    while (k < 2 && d[v] > stops[k + 1][0]) ++k;
+    const double a = std::clamp(
+        (d[v] - stops[k][0]) / (stops[k + 1][0] - stops[k][0]), 0.0, 1.0);
+    for (int c = 0; c < 3; ++c)
+      out.vertex_colors(v, c) =
+          (1 - a) * stops[k][c + 1] + a * stops[k + 1][c + 1];
+  }
+  return out;
+}
+
 EdgeCounts CountEdges(const TriangleMesh& mesh) {
   std::vector<std::pair<int, int>> edges;
   edges.reserve(3 * static_cast<size_t>(mesh.NumFaces()));

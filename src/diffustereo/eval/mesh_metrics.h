@@ -46,4 +46,9 @@ MeshMetrics EvaluateMesh(const TriangleMesh& predicted,
                          const TriangleMesh& ground_truth,
                          const MeshEvalOptions& options = {});
 
+// `predicted` with every vertex coloured by its distance to the ground
+// truth: green at 0, yellow at 5 mm, red at 20 mm, magenta from 40 mm.
+TriangleMesh ColorByError(const TriangleMesh& predicted,
+                          const TriangleMesh& ground_truth);
+
 }  // namespace diffustereo

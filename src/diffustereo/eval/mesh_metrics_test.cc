@@ -57,6 +57,23 @@ TEST(MeshMetrics, ConcentricSpheresHaveKnownDistances) {
   EXPECT_NEAR(same.within_1mm, 100.0, 1e-9);
 }
 
+TEST(MeshMetrics, ErrorColoursFollowTheRamp) {
+  const TriangleMesh gt = MakeIcosphere(4, 1.0, {0, 0, 0});
+  auto colour_at = [&](double radius) {
+    const TriangleMesh c =
+        ColorByError(MakeIcosphere(4, radius, {0, 0, 0}), gt);
+    EXPECT_EQ(c.vertex_colors.rows(), c.vertices.rows());
+    return Eigen::Vector3d(c.vertex_colors.row(0).transpose());
+  };
+  // Vertices of the same tessellation lie exactly on each other's sphere.
+  EXPECT_LT((colour_at(1.0) - Eigen::Vector3d(0.1, 0.8, 0.2)).norm(), 1e-6);
+  EXPECT_LT((colour_at(1.005) - Eigen::Vector3d(1.0, 0.9, 0.1)).norm(), 1e-3);
+  EXPECT_LT((colour_at(1.02) - Eigen::Vector3d(0.9, 0.1, 0.1)).norm(), 1e-3);
+  EXPECT_LT((colour_at(1.1) - Eigen::Vector3d(0.9, 0.1, 0.9)).norm(), 1e-6);
+  // Half-way between yellow and red at 12.5 mm.
+  EXPECT_LT((colour_at(1.0125) - Eigen::Vector3d(0.95, 0.5, 0.1)).norm(), 1e-3);
+}
+
 TEST(MeshMetrics, ChamferSeesMissingParts) {
   // A hemisphere-only prediction: P2S small, the GT->pred side large.
   const TriangleMesh gt = MakeIcosphere(5, 1.0, {0, 0, 0});

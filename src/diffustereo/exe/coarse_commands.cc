@@ -28,7 +28,7 @@ struct CoarseCommandOptions {
 struct EvalMeshCommandOptions {
   std::string predicted;
   std::string ground_truth;
-  std::string json;
+  std::string json, error_mesh;
   MeshEvalOptions eval;
 };
 
@@ -76,6 +76,9 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_option("--completion-radius", o->coarse.fuse.completion_radius_m,
                   "mvs: hull points fill only holes wider than this (m)")
       ->capture_default_str();
+  cmd->add_flag("--refine-rig", o->coarse.refine_rig,
+                "mvs: refine the camera poses from SIFT matches first (for "
+                "a calibration off by ~0.1 deg; worse with an exact one)");
   cmd->add_option("--carve-with-raw", o->coarse.carve_with_raw,
                   "mvs: unconfirmed matches carve the hull")
       ->capture_default_str();
@@ -146,6 +149,10 @@ void RegisterCoarseCommands(CLI::App& app) {
   eval->add_option("ground_truth", e->ground_truth, "Ground-truth mesh")
       ->required();
   eval->add_option("--json", e->json, "Also write the metrics as JSON");
+  eval->add_option("--error-mesh", e->error_mesh,
+                   "Also write the predicted mesh coloured by its distance to "
+                   "the ground truth (PLY; green 0, yellow 5 mm, red 20 mm, "
+                   "magenta 40 mm)");
   eval->add_option("--samples", e->eval.samples, "Samples per surface")
       ->capture_default_str();
   eval->add_option("--seed", e->eval.seed, "Sampling seed")
@@ -161,6 +168,8 @@ void RegisterCoarseCommands(CLI::App& app) {
         "chamfer_mm", "p2s_mm", "s2p_mm", "<1mm", "<2mm", "<5mm", m.chamfer_mm,
         m.p2s_mm, m.s2p_mm, m.within_1mm, m.within_2mm, m.within_5mm);
     if (!e->json.empty()) WriteFileAtomic(e->json, m.ToJson().dump(2) + "\n");
+    if (!e->error_mesh.empty())
+      WriteMesh(e->error_mesh, ColorByError(predicted, gt));
   });
 }
 

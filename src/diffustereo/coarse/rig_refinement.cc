@@ -1,0 +1,318 @@
+#include "diffustereo/coarse/rig_refinement.h"
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+#include <cmath>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/threads.h"
+
+namespace diffustereo {
+
+void RigRefinementOptions::Check() const {
+  if (max_features < 100) Fail("rig refinement: max_features must be >= 100");
+  if (!(ratio > 0 && ratio <= 1)) Fail("rig refinement: ratio must be in (0, 1]");
+  if (!(max_epipolar_px > 0) || !(huber_px > 0))
+    Fail("rig refinement: pixel thresholds must be positive");
+  if (neighbours < 1) Fail("rig refinement: neighbours must be >= 1");
+  if (!(prior_rotation_deg > 0) || !(prior_center_m > 0))
+    Fail("rig refinement: prior scales must be positive");
+}
+
+namespace {
+
+struct Features {
+  std::vector<Eigen::Vector2d> points;
+  cv::Mat descriptors;  // #points x 128, CV_32F
+};
+
+Features Detect(const cv::Mat& image, const cv::Mat& mask, int max_features) {
+  cv::Mat gray, inner;
+  cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+  // Away from the silhouette: keypoints on the outline mix in background.
+  cv::erode(mask, inner, cv::Mat(), cv::Point(-1, -1), 4);
+  std::vector<cv::KeyPoint> keypoints;
+  Features f;
+  // A low contrast threshold: fabric and skin texture is faint.
+  cv::SIFT::create(max_features, 3, 0.01)
+      ->detectAndCompute(gray, inner, keypoints, f.descriptors);
+  for (const cv::KeyPoint& k : keypoints) f.points.push_back({k.pt.x, k.pt.y});
+  return f;
+}
+
+// Fundamental matrix of pixels: x_b^T F x_a = 0.
+Eigen::Matrix3d Fundamental(const Camera& a, const Camera& b) {
+  const Eigen::Matrix3d R = b.R * a.R.transpose();
+  const Eigen::Vector3d t = b.t - R * a.t;
+  Eigen::Matrix3d tx;
+  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  return b.K.inverse().transpose() * tx * R * a.K.inverse();
+}
+
+struct Match {
+  Eigen::Vector2d pa, pb;
+};
+
+// Descriptor matches of a -> b among the keypoints near a's epipolar line
+// in b (the calibration is nearly right), Lowe's ratio test, one a per b.
+std::vector<Match> GuidedMatches(const Features& fa, const Features& fb,
+                                 const Eigen::Matrix3d& F,
+                                 const RigRefinementOptions& o) {
+  const int nb = static_cast<int>(fb.points.size());
+  std::vector<int> best_a(nb, -1);
+  std::vector<float> best_a_dist(nb, 1e30f);
+  std::vector<int> chosen(fa.points.size(), -1);
+  for (size_t i = 0; i < fa.points.size(); ++i) {
+    Eigen::Vector3d l = F * fa.points[i].homogeneous();
+    const double norm = l.head<2>().norm();
+    if (!(norm > 0)) continue;
+    l /= norm;
+    float d1 = 1e30f, d2 = 1e30f;
+    int j1 = -1;
+    const float* da = fa.descriptors.ptr<float>(static_cast<int>(i));
+    for (int j = 0; j < nb; ++j) {
+      if (std::abs(l.dot(fb.points[j].homogeneous())) > o.max_epipolar_px)
+        continue;
+      const float* db = fb.descriptors.ptr<float>(j);
+      float d = 0;
+      for (int k = 0; k < 128; ++k) d += (da[k] - db[k]) * (da[k] - db[k]);
+      if (d < d1) {
+        d2 = d1;
+        d1 = d;
+        j1 = j;
+      } else if (d < d2) {
+        d2 = d;
+      }
+    }
+    if (j1 < 0 || d1 > o.ratio * o.ratio * d2) continue;
+    chosen[i] = j1;
+    if (d1 < best_a_dist[j1]) {
+      best_a_dist[j1] = d1;
+      best_a[j1] = static_cast<int>(i);
+    }
+  }
+  std::vector<Match> out;
+  for (size_t i = 0; i < chosen.size(); ++i)
+    if (chosen[i] >= 0 && best_a[chosen[i]] == static_cast<int>(i))
+      out.push_back({fa.points[i], fb.points[chosen[i]]});
+  return out;
+}
+
+// Linear triangulation (DLT) of one match.
+Eigen::Vector3d Triangulate(const Camera& a, const Camera& b, const Match& m) {
+  Eigen::Matrix<double, 3, 4> Pa, Pb;
+  Pa << a.R, a.t;
+  Pb << b.R, b.t;
+  Pa = a.K * Pa;
+  Pb = b.K * Pb;
+  Eigen::Matrix4d A;
+  A.row(0) = m.pa.x() * Pa.row(2) - Pa.row(0);
+  A.row(1) = m.pa.y() * Pa.row(2) - Pa.row(1);
+  A.row(2) = m.pb.x() * Pb.row(2) - Pb.row(0);
+  A.row(3) = m.pb.y() * Pb.row(2) - Pb.row(1);
+  const Eigen::Vector4d X = Eigen::JacobiSVD<Eigen::Matrix4d>(
+                                A, Eigen::ComputeFullV)
+                                .matrixV()
+                                .col(3);
+  return X.head<3>() / X.w();
+}
+
+// Camera i's pose as (omega, dc): x_cam = exp(omega) R0 (X - C0 - dc).
+struct ReprojectionError {
+  Eigen::Vector2d pixel;
+  Eigen::Matrix3d K, R0;
+  Eigen::Vector3d C0;
+  template <typename T>
+  bool operator()(const T* pose, const T* X, T* residual) const {
+    T d[3], y[3], z[3];
+    for (int k = 0; k < 3; ++k) d[k] = X[k] - T(C0[k]) - pose[3 + k];
+    for (int r = 0; r < 3; ++r)
+      y[r] = T(R0(r, 0)) * d[0] + T(R0(r, 1)) * d[1] + T(R0(r, 2)) * d[2];
+    ceres::AngleAxisRotatePoint(pose, y, z);
+    residual[0] = T(K(0, 0)) * z[0] / z[2] + T(K(0, 1)) * z[1] / z[2] +
+                  T(K(0, 2)) - T(pixel.x());
+    residual[1] = T(K(1, 1)) * z[1] / z[2] + T(K(1, 2)) - T(pixel.y());
+    return true;
+  }
+};
+
+struct PosePrior {
+  double rotation_rad, center_m;
+  template <typename T>
+  bool operator()(const T* pose, T* residual) const {
+    for (int k = 0; k < 3; ++k) residual[k] = pose[k] / T(rotation_rad);
+    for (int k = 0; k < 3; ++k) residual[3 + k] = pose[3 + k] / T(center_m);
+    return true;
+  }
+};
+
+struct Observation {
+  int camera, point;
+  Eigen::Vector2d pixel;
+};
+
+double ReprojectionRms(const Rig& rig, const std::vector<Eigen::Vector3d>& X,
+                       const std::vector<Observation>& obs) {
+  double sum = 0;
+  for (const Observation& o : obs)
+    sum += (rig.cameras[o.camera].Project(X[o.point]) - o.pixel).squaredNorm();
+  return obs.empty() ? 0 : std::sqrt(sum / obs.size());
+}
+
+}  // namespace
+
+Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
+              const std::vector<cv::Mat>& masks,
+              const RigRefinementOptions& options,
+              RigRefinementReport* report) {
+  options.Check();
+  const int n = static_cast<int>(rig.cameras.size());
+  DS_CHECK(static_cast<int>(images.size()) == n &&
+           static_cast<int>(masks.size()) == n);
+  RigRefinementReport rep;
+  if (report) *report = rep;
+  if (n < 3) return rig;
+  std::vector<Features> features(n);
+  ParallelFor(
+      n,
+      [&](int64_t i) {
+        features[i] = Detect(images[i], masks[i], options.max_features);
+      },
+      options.num_threads);
+  std::vector<std::pair<int, int>> pairs;
+  for (int i = 0; i < n; ++i)
+    for (int k = 1; k <= options.neighbours && k < n; ++k)
+      if (!(2 * k == n && i >= n / 2)) pairs.push_back({i, (i + k) % n});
+  std::vector<std::vector<Match>> matches(pairs.size());
+  ParallelFor(
+      static_cast<int64_t>(pairs.size()),
+      [&](int64_t p) {
+        const auto [a, b] = pairs[p];
+        if (features[a].points.empty() || features[b].points.empty()) return;
+        matches[p] = GuidedMatches(
+            features[a], features[b],
+            Fundamental(rig.cameras[a], rig.cameras[b]), options);
+      },
+      options.num_threads);
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Observation> obs;
+  for (size_t p = 0; p < pairs.size(); ++p) {
+    if (static_cast<int>(matches[p].size()) < options.min_matches) continue;
+    const auto [a, b] = pairs[p];
+    ++rep.pairs;
+    for (const Match& m : matches[p]) {
+      const Eigen::Vector3d X = Triangulate(rig.cameras[a], rig.cameras[b], m);
+      if (!(rig.cameras[a].CamFromWorld(X).z() > 0.1 &&
+            rig.cameras[b].CamFromWorld(X).z() > 0.1))
+        continue;
+      const int id = static_cast<int>(points.size());
+      points.push_back(X);
+      obs.push_back({a, id, m.pa});
+      obs.push_back({b, id, m.pb});
+    }
+  }
+  rep.observations = static_cast<int>(obs.size());
+  rep.rms_before_px = ReprojectionRms(rig, points, obs);
+  rep.rms_after_px = rep.rms_before_px;
+  if (report) *report = rep;
+  if (rep.pairs < n || rep.rms_before_px < options.keep_below_px) return rig;
+
+  // Two rounds: the second without the observations the first left more
+  // than 3 Huber widths off (false matches on repeated texture).
+  std::vector<std::array<double, 6>> pose(n, std::array<double, 6>{});
+  std::vector<bool> keep(points.size(), true);
+  const std::vector<Eigen::Vector3d> triangulated = points;
+  for (int round = 0; round < 2; ++round) {
+    pose.assign(n, std::array<double, 6>{});
+    points = triangulated;
+    ceres::Problem problem;
+    for (const Observation& o : obs) {
+      if (!keep[o.point]) continue;
+      const Camera& c = rig.cameras[o.camera];
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<ReprojectionError, 2, 6, 3>(
+              new ReprojectionError{o.pixel, c.K, c.R, c.Center()}),
+          new ceres::HuberLoss(options.huber_px), pose[o.camera].data(),
+          points[o.point].data());
+    }
+    const PosePrior prior{options.prior_rotation_deg * M_PI / 180,
+                          options.prior_center_m};
+    for (int i = 0; i < n; ++i)
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<PosePrior, 6, 6>(
+              new PosePrior(prior)),
+          nullptr, pose[i].data());
+    ceres::Solver::Options solver;
+    solver.linear_solver_type = ceres::DENSE_SCHUR;
+    solver.max_num_iterations = 100;
+    solver.num_threads = NumThreads(options.num_threads);
+    solver.logging_type = ceres::SILENT;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver, &problem, &summary);
+    if (round == 1) break;
+    for (const Observation& o : obs) {
+      const Camera& c = rig.cameras[o.camera];
+      double r[2];
+      ReprojectionError{o.pixel, c.K, c.R, c.Center()}(
+          pose[o.camera].data(), points[o.point].data(), r);
+      if (std::hypot(r[0], r[1]) > 3 * options.huber_px) keep[o.point] = false;
+    }
+  }
+  // New poses, then the rigid motion that brings their centres back onto the
+  // given ones (Kabsch): the images cannot tell where the whole rig is, so it
+  // stays where the calibration put it.
+  Rig out = rig;
+  std::vector<Eigen::Vector3d> old_centers, new_centers;
+  for (int i = 0; i < n; ++i) {
+    Camera& c = out.cameras[i];
+    const Eigen::Vector3d omega(pose[i][0], pose[i][1], pose[i][2]);
+    const double angle = omega.norm();
+    const Eigen::Matrix3d dR =
+        angle > 0 ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
+                  : Eigen::Matrix3d::Identity();
+    old_centers.push_back(rig.cameras[i].Center());
+    new_centers.push_back(old_centers.back() +
+                          Eigen::Vector3d(pose[i][3], pose[i][4], pose[i][5]));
+    c.R = dR * rig.cameras[i].R;
+  }
+  Eigen::Vector3d mean_old = Eigen::Vector3d::Zero(),
+                  mean_new = Eigen::Vector3d::Zero();
+  for (int i = 0; i < n; ++i) {
+    mean_old += old_centers[i] / n;
+    mean_new += new_centers[i] / n;
+  }
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  for (int i = 0; i < n; ++i)
+    H += (new_centers[i] - mean_new) * (old_centers[i] - mean_old).transpose();
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(
+      H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
+  const Eigen::Matrix3d A = svd.matrixV() * D * svd.matrixU().transpose();
+  for (int i = 0; i < n; ++i) {
+    Camera& c = out.cameras[i];
+    const Eigen::Vector3d center = A * (new_centers[i] - mean_new) + mean_old;
+    c.R = c.R * A.transpose();
+    c.t = -c.R * center;
+    const Eigen::AngleAxisd change(c.R * rig.cameras[i].R.transpose());
+    rep.max_rotation_deg =
+        std::max(rep.max_rotation_deg, change.angle() * 180 / M_PI);
+    rep.max_center_m = std::max(rep.max_center_m, (center - old_centers[i]).norm());
+  }
+  for (Eigen::Vector3d& X : points) X = A * (X - mean_new) + mean_old;
+  std::vector<Observation> inliers;
+  for (const Observation& o : obs)
+    if (keep[o.point]) inliers.push_back(o);
+  rep.rms_after_px = ReprojectionRms(out, points, inliers);
+  rep.inliers = static_cast<int>(inliers.size());
+  rep.refined = true;
+  if (report) *report = rep;
+  return out;
+}
+
+}  // namespace diffustereo

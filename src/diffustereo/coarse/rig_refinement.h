@@ -1,0 +1,51 @@
+// Refines a ring rig's poses from the images: SIFT matches between ring
+// neighbours (and second neighbours) inside the masks, kept where they lie
+// near the given epipolar geometry, then a bundle adjustment of every
+// camera's pose (rotation and centre, intrinsics fixed) with a prior that
+// holds each camera near its calibration. Calibration a few tenths of a
+// degree off moves images by pixels across the epipolar lines, which the
+// matcher's ZNCC and consistency checks do not survive.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "diffustereo/geometry/rig.h"
+
+namespace diffustereo {
+
+struct RigRefinementOptions {
+  int max_features = 3000;      // SIFT keypoints per image
+  double ratio = 0.8;           // Lowe's ratio test
+  double max_epipolar_px = 8;   // distance to the given epipolar line
+  int neighbours = 2;           // ring neighbours matched on each side
+  double huber_px = 1.5;        // robust loss on reprojection errors
+  // Prior: one pixel of reprojection error weighs as much as this rotation
+  // (degrees) or centre shift (metres) of a camera.
+  double prior_rotation_deg = 0.05;
+  double prior_center_m = 0.002;
+  int min_matches = 30;  // per pair; fewer: the pair is skipped
+  // Below this reprojection RMS (px) with the given rig, it is kept as is.
+  double keep_below_px = 0.4;
+  int num_threads = 0;
+  void Check() const;
+};
+
+struct RigRefinementReport {
+  int pairs = 0, observations = 0, inliers = 0;
+  // Reprojection RMS of all observations with the given rig, and of the
+  // inliers (within 3 Huber widths after a first solve) with the result.
+  double rms_before_px = 0, rms_after_px = 0;
+  double max_rotation_deg = 0, max_center_m = 0;  // largest change
+  bool refined = false;  // false: the given rig was kept
+};
+
+// `rig` in ring order with its undistorted images (BGR8) and masks (CV_8U,
+// 255 = person). Returns the refined rig (the given one if there was too
+// little to match, or it was already consistent).
+Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
+              const std::vector<cv::Mat>& masks,
+              const RigRefinementOptions& options,
+              RigRefinementReport* report = nullptr);
+
+}  // namespace diffustereo

@@ -1,0 +1,148 @@
+#include "diffustereo/coarse/rig_refinement.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <random>
+
+#include "diffustereo/geometry/primitives.h"
+#include "diffustereo/render/capture_writer.h"
+#include "diffustereo/render/ray_caster.h"
+#include "diffustereo/synth/noise.h"
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+namespace {
+
+// A textured sphere seen by an 8-camera ring.
+struct RingScene {
+  Rig rig;
+  std::vector<cv::Mat> images, masks;
+};
+
+RingScene MakeRingScene(int size) {
+  RingRigOptions ring;
+  ring.num_cameras = 8;
+  ring.width = ring.height = size;
+  ring.radius_m = 2.0;
+  ring.height_m = ring.target.y();
+  ring.fov_deg = 22;
+  RingScene s{MakeRingRig(ring), {}, {}};
+  const TriangleMesh mesh = MakeIcosphere(6, 0.3, {0, 0.95, 0});
+  const RayCaster caster(mesh);
+  ColorRenderOptions color;
+  color.lighting.lights = {{Eigen::Vector3d(0.3, 1, 0.6).normalized(), 0.6}};
+  color.lighting.ambient = 0.4;
+  const AlbedoFunction albedo = [&](int, int f, double a, double b) {
+    const Eigen::Vector3d p =
+        (1 - a - b) * mesh.vertices.row(mesh.faces(f, 0)).transpose() +
+        a * mesh.vertices.row(mesh.faces(f, 1)).transpose() +
+        b * mesh.vertices.row(mesh.faces(f, 2)).transpose();
+    const double t = 0.5 + 0.45 * Fbm(p / 0.04, 7, 4);
+    return Eigen::Vector3d(t, 0.8 * t + 0.1, 1 - t);
+  };
+  RenderOptions render;
+  render.normals = render.ids = false;
+  for (const Camera& c : s.rig.cameras) {
+    s.images.push_back(RenderColor(caster, c, albedo, color));
+    s.masks.push_back(caster.Render(c, render).mask);
+  }
+  return s;
+}
+
+// Each camera turned by `deg` about a random axis and moved by `m`.
+Rig Perturb(const Rig& rig, double deg, double m, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal;
+  Rig out = rig;
+  for (Camera& c : out.cameras) {
+    const Eigen::Vector3d axis =
+        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d dir =
+        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d center = c.Center() + m * dir;
+    c.R = Eigen::AngleAxisd(deg * M_PI / 180, axis).toRotationMatrix() * c.R;
+    c.t = -c.R * center;
+  }
+  return out;
+}
+
+// What matching depends on: the mean distance (pixels) of true
+// correspondences between ring neighbours (points of the sphere projected
+// by the true rig) to their epipolar lines under `rig`. Blind to a motion
+// of the whole rig, which the images cannot tell.
+double EpipolarError(const Rig& rig, const Rig& truth) {
+  const TriangleMesh sphere = MakeIcosphere(3, 0.3, {0, 0.95, 0});
+  double sum = 0;
+  int count = 0;
+  const int n = static_cast<int>(rig.cameras.size());
+  for (int i = 0; i < n; ++i) {
+    const int j = (i + 1) % n;
+    const Camera &a = rig.cameras[i], &b = rig.cameras[j];
+    const Eigen::Matrix3d R = b.R * a.R.transpose();
+    const Eigen::Vector3d t = b.t - R * a.t;
+    Eigen::Matrix3d tx;
+    tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+    const Eigen::Matrix3d F =
+        b.K.inverse().transpose() * tx * R * a.K.inverse();
+    for (int v = 0; v < sphere.NumVertices(); ++v) {
+      const Eigen::Vector3d X = sphere.vertices.row(v).transpose();
+      const Eigen::Vector3d ca = truth.cameras[i].Center() - X;
+      const Eigen::Vector3d cb = truth.cameras[j].Center() - X;
+      const Eigen::Vector3d normal = (X - Eigen::Vector3d(0, 0.95, 0));
+      if (normal.dot(ca) <= 0 || normal.dot(cb) <= 0) continue;  // unseen
+      const Eigen::Vector2d pa = truth.cameras[i].Project(X);
+      const Eigen::Vector2d pb = truth.cameras[j].Project(X);
+      const Eigen::Vector3d l = F * pa.homogeneous();
+      sum += std::abs(l.dot(pb.homogeneous())) / l.head<2>().norm();
+      ++count;
+    }
+  }
+  return sum / count;
+}
+
+TEST(RigRefinement, MiscalibratedRingIsPulledBackTowardsTheTruth) {
+  const RingScene scene = MakeRingScene(384);
+  const Rig noisy = Perturb(scene.rig, 0.15, 0.002, 3);
+  RigRefinementOptions options;
+  RigRefinementReport report;
+  const Rig refined =
+      RefineRig(noisy, scene.images, scene.masks, options, &report);
+  ASSERT_TRUE(report.refined) << report.pairs << " pairs, " << report.observations << " obs, rms " << report.rms_before_px;
+  EXPECT_GE(report.pairs, 8);
+  EXPECT_GT(report.observations, 1000);
+  EXPECT_GT(report.inliers, 0.6 * report.observations);
+  EXPECT_LT(report.rms_after_px, 1.6);  // SIFT on a smooth noise texture
+  const double before = EpipolarError(noisy, scene.rig);
+  const double after = EpipolarError(refined, scene.rig);
+  EXPECT_GT(before, 1.0);
+  EXPECT_LT(after, 0.35 * before) << before << " -> " << after;
+}
+
+TEST(RigRefinement, AnExactRigIsKeptOrBarelyMoved) {
+  const RingScene scene = MakeRingScene(384);
+  RigRefinementOptions options;
+  RigRefinementReport report;
+  const Rig refined =
+      RefineRig(scene.rig, scene.images, scene.masks, options, &report);
+  EXPECT_LT(EpipolarError(refined, scene.rig), 0.3);
+  EXPECT_LT(report.max_rotation_deg, 0.2);
+  EXPECT_LT(report.max_center_m, 0.006);
+}
+
+TEST(RigRefinement, NothingToMatchKeepsTheRig) {
+  RingScene scene = MakeRingScene(128);
+  for (cv::Mat& image : scene.images) image.setTo(cv::Scalar(90, 90, 90));
+  RigRefinementReport report;
+  const Rig out =
+      RefineRig(scene.rig, scene.images, scene.masks, {}, &report);
+  EXPECT_FALSE(report.refined);
+  for (size_t i = 0; i < out.cameras.size(); ++i)
+    EXPECT_EQ((out.cameras[i].R - scene.rig.cameras[i].R).norm(), 0);
+  RigRefinementOptions bad;
+  bad.ratio = 0;
+  EXPECT_THROW(RefineRig(scene.rig, scene.images, scene.masks, bad), Error);
+}
+
+}  // namespace
+}  // namespace diffustereo
