@@ -42,6 +42,10 @@ void CoarseOptions::Check() const {
   hull.Check();
   mvs.Check();
   fuse.Check();
+  refinement.Check();
+  if (!(refine_below_share >= 0 && refine_below_share <= 1))
+    Fail("coarse: --refine-below must be within 0..1, got {}",
+         refine_below_share);
   if (!(beta_m > 0 && beta_m < 0.5))
     Fail("coarse: beta {} m must be within (0, 0.5)", beta_m);
   if (!(visibility_tolerance_m > 0))
@@ -186,31 +190,89 @@ TriangleMesh CompletionPart(const TriangleMesh& hull, const Rig& rig,
 
 // Depth search inside the hull in every view, then the consistent depths
 // fused with the hull (which fills what no view matched).
-TriangleMesh MatchAndFuse(const Capture& capture, const Rig& rig,
-                          const fs::path& workdir, const CoarseOptions& options,
-                          CoarseResult* result, nlohmann::json* info) {
-  const TriangleMesh& hull = result->mesh;
+double ConsistentShare(const MvsStats& s) {
+  return s.pixels > 0 ? static_cast<double>(s.consistent) / s.pixels : 0.0;
+}
+
+// The visual hull and the matches inside it, with the given rig or, where
+// few pixels match consistently (a calibration off by a fraction of a
+// degree), with the rig refined from SIFT matches if that matches more.
+struct HullMatches {
+  Rig rig;
+  TriangleMesh hull;
+  MvsResult match;
+  VisualHullStats hull_stats;
+  RigRefinementReport refinement;
+  bool refined_rig_used = false;
+  double rig_s = 0, hull_s = 0, match_s = 0;
+};
+
+HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
+                        const std::vector<cv::Mat>& masks,
+                        const CoarseOptions& options) {
+  auto say = [&](const std::string& s) {
+    if (options.progress) options.progress(s);
+  };
+  HullMatches out;
+  auto run = [&](const Rig& r, HullMatches* h) {
+    h->rig = r;
+    auto start = std::chrono::steady_clock::now();
+    say(fmt::format("visual hull of {} views at {} mm", r.cameras.size(),
+                    1000 * options.hull.voxel_m));
+    h->hull = VisualHull(r, masks, options.hull, &h->hull_stats);
+    out.hull_s += Seconds(start);
+    start = std::chrono::steady_clock::now();
+    const TriangleMesh& hull = h->hull;
+    h->match = MatchViews(
+        r, images,
+        [&](const std::vector<Camera>& cameras, std::vector<cv::Mat>* near,
+            std::vector<cv::Mat>* far) {
+          HullBands(cameras, hull, options.mvs, near, far);
+        },
+        options.mvs, options.progress);
+    out.match_s += Seconds(start);
+  };
+  run(rig, &out);
+  const double share = ConsistentShare(out.match.stats);
+  if (!options.refine_rig || share >= options.refine_below_share) return out;
+  say(fmt::format("only {:.0f} % of the pixels consistent: refining the rig",
+                  100 * share));
   auto start = std::chrono::steady_clock::now();
-  std::vector<cv::Mat> images;
-  for (int i = 0; i < static_cast<int>(rig.cameras.size()); ++i)
-    images.push_back(capture.LoadImage(i));
-  const MvsOptions& mvs = options.mvs;
-  const MvsResult match = MatchViews(
-      rig, images,
-      [&](const std::vector<Camera>& cameras, std::vector<cv::Mat>* near,
-          std::vector<cv::Mat>* far) {
-        HullBands(cameras, hull, mvs, near, far);
-      },
-      mvs, options.progress);
-  for (size_t i = 0; i < rig.cameras.size(); ++i) {
-    const std::string& name = rig.cameras[i].name;
+  const Rig refined =
+      RefineRig(rig, images, masks, options.refinement, &out.refinement);
+  out.rig_s = Seconds(start);
+  if (!out.refinement.refined) return out;
+  HullMatches again;
+  run(refined, &again);
+  const double share_again = ConsistentShare(again.match.stats);
+  say(fmt::format(
+      "refined rig (reprojection RMS {:.2f} -> {:.2f} px, cameras moved up "
+      "to {:.3f} deg / {:.1f} mm): {:.0f} % consistent, {}",
+      out.refinement.rms_before_px, out.refinement.rms_after_px,
+      out.refinement.max_rotation_deg, 1e3 * out.refinement.max_center_m,
+      100 * share_again, share_again > share ? "kept" : "not kept"));
+  if (share_again <= share) return out;
+  again.refinement = out.refinement;
+  again.refined_rig_used = true;
+  again.rig_s = out.rig_s;
+  again.hull_s = out.hull_s;
+  again.match_s = out.match_s;
+  return again;
+}
+
+// Writes the matched depths and status maps, fuses the coarse mesh.
+TriangleMesh FuseMatches(const HullMatches& hm, const fs::path& workdir,
+                         const CoarseOptions& options, CoarseResult* result,
+                         nlohmann::json* info) {
+  const MvsResult& match = hm.match;
+  for (size_t i = 0; i < hm.rig.cameras.size(); ++i) {
+    const std::string& name = hm.rig.cameras[i].name;
     WriteImageAtomic(workdir / "mvs" / "depth" / (name + ".tiff"),
                      match.depth_m[i]);
     WriteImageAtomic(workdir / "mvs" / "status" / (name + ".png"),
                      match.status[i]);
   }
   result->mvs = match.stats;
-  result->match_seconds = Seconds(start);
   const MvsStats& st = match.stats;
   (*info)["mvs"] = {
       {"matching_size", {match.cameras[0].width, match.cameras[0].height}},
@@ -224,9 +286,10 @@ TriangleMesh MatchAndFuse(const Capture& capture, const Rig& rig,
         "matched {:.0f} % of {} pixels, {:.0f} % consistent; meshing",
         100.0 * st.matched / std::max<int64_t>(1, st.pixels), st.pixels,
         100.0 * st.consistent / std::max<int64_t>(1, st.pixels)));
-  start = std::chrono::steady_clock::now();
+  const auto start = std::chrono::steady_clock::now();
   TriangleMesh completion;
-  TriangleMesh mesh = CoarseFromMatches(rig, match, hull, options, &completion);
+  TriangleMesh mesh =
+      CoarseFromMatches(hm.rig, match, hm.hull, options, &completion);
   (*info)["mvs"]["completion_faces"] = completion.NumFaces();
   if (completion.NumFaces() > 0)
     WriteMesh(workdir / "mvs" / "completion.ply", completion);
@@ -295,18 +358,10 @@ TriangleMesh RingCoarseMesh(const Capture& capture,
       if (options.method == CoarseMethod::kMvs)
         images.push_back(capture.LoadImage(static_cast<int>(i)));
     }
-  if (options.method == CoarseMethod::kMvs && options.refine_rig)
-    ring = RefineRig(ring, images, masks, options.refinement);
-  const TriangleMesh hull = VisualHull(ring, masks, options.hull);
-  if (options.method != CoarseMethod::kMvs) return hull;
-  const MvsResult match = MatchViews(
-      ring, images,
-      [&](const std::vector<Camera>& cameras, std::vector<cv::Mat>* near,
-          std::vector<cv::Mat>* far) {
-        HullBands(cameras, hull, options.mvs, near, far);
-      },
-      options.mvs);
-  return CoarseFromMatches(ring, match, hull, options);
+  if (options.method != CoarseMethod::kMvs)
+    return VisualHull(ring, masks, options.hull);
+  const HullMatches hm = MatchInHull(ring, images, masks, options);
+  return CoarseFromMatches(hm.rig, hm.match, hm.hull, options);
 }
 
 CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
@@ -321,33 +376,8 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
   CoarseResult result;
   nlohmann::json info;
 
-  // The rig the hull and the matching use.
-  auto start = std::chrono::steady_clock::now();
-  Rig refined = rig;
-  if (options.coarse_mesh.empty() && options.method == CoarseMethod::kMvs &&
-      options.refine_rig) {
-    say("refining the rig from SIFT matches");
-    std::vector<cv::Mat> images, masks;
-    for (int i = 0; i < n; ++i) {
-      images.push_back(capture.LoadImage(i));
-      masks.push_back(capture.LoadMask(i));
-    }
-    refined = RefineRig(rig, images, masks, options.refinement,
-                        &result.rig_refinement);
-    info["rig_refinement"] = RefinementJson(result.rig_refinement);
-    if (result.rig_refinement.refined)
-      say(fmt::format(
-          "rig: reprojection RMS {:.2f} -> {:.2f} px over {} pairs; cameras "
-          "moved up to {:.3f} deg / {:.1f} mm",
-          result.rig_refinement.rms_before_px,
-          result.rig_refinement.rms_after_px, result.rig_refinement.pairs,
-          result.rig_refinement.max_rotation_deg,
-          1e3 * result.rig_refinement.max_center_m));
-  }
-  result.rig_seconds = Seconds(start);
-
   // Coarse mesh.
-  start = std::chrono::steady_clock::now();
+  auto start = std::chrono::steady_clock::now();
   info["method"] =
       options.coarse_mesh.empty() ? CoarseMethodName(options.method) : "given";
   if (!options.coarse_mesh.empty()) {
@@ -355,15 +385,32 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
     if (result.mesh.NumFaces() == 0)
       Fail("{}: coarse mesh has no faces", options.coarse_mesh);
     info["source"] = options.coarse_mesh;
-  } else {
-    result.mesh = BuildHull(capture, refined, options, &info);
+    result.hull_seconds = Seconds(start);
+  } else if (options.method == CoarseMethod::kHull) {
+    result.mesh = BuildHull(capture, rig, options, &info);
     info["source"] = "visual hull";
-  }
-  result.hull_seconds = Seconds(start);
-  if (options.coarse_mesh.empty() && options.method == CoarseMethod::kMvs) {
-    WriteMesh(workdir / "hull.ply", result.mesh);
-    result.mesh =
-        MatchAndFuse(capture, refined, workdir, options, &result, &info);
+    result.hull_seconds = Seconds(start);
+  } else {
+    std::vector<cv::Mat> images, masks;
+    for (int i = 0; i < n; ++i) {
+      images.push_back(capture.LoadImage(i));
+      masks.push_back(capture.LoadMask(i));
+    }
+    const HullMatches hm = MatchInHull(rig, images, masks, options);
+    info["voxel_m"] = options.hull.voxel_m;
+    info["grid"] = {hm.hull_stats.nx, hm.hull_stats.ny, hm.hull_stats.nz};
+    info["tolerance_px"] = options.hull.tolerance_px;
+    info["allowed_disagreeing_views"] = options.hull.allowed_disagreeing_views;
+    if (hm.refinement.pairs > 0 || hm.refinement.refined) {
+      info["rig_refinement"] = RefinementJson(hm.refinement);
+      info["rig_refinement"]["used"] = hm.refined_rig_used;
+    }
+    result.rig_refinement = hm.refinement;
+    result.rig_seconds = hm.rig_s;
+    result.hull_seconds = hm.hull_s;
+    result.match_seconds = hm.match_s;
+    WriteMesh(workdir / "hull.ply", hm.hull);
+    result.mesh = FuseMatches(hm, workdir, options, &result, &info);
     info["source"] = "multi-view matching in the visual hull";
   }
 

@@ -46,13 +46,13 @@ struct CoarseOptions {
   CoarseMethod method = CoarseMethod::kMvs;
   VisualHullOptions hull;
   MvsOptions mvs;
-  // kMvs: refine the rig's poses from SIFT matches first (the hull and the
-  // matching use the refined rig; depth and pair maps the given one, as the
-  // later stages do). Written to coarse.json. Off by default: on validation
-  // people it helps calibration 0.1 deg off (Chamfer 6.61 -> 5.44 mm) but
-  // hurts exact calibration (2.89 -> 4.88 mm): the SIFT bundle adjustment
-  // is only good to ~0.1 deg / 3 mm itself.
-  bool refine_rig = false;
+  // kMvs: where fewer than refine_below_share of the pixels match
+  // consistently (exact cameras: 55-70 % on people; 0.1 deg off: 20-30 %),
+  // refine the rig's poses from SIFT matches, rebuild the hull and match
+  // again, and keep the rig that matches more pixels consistently. Depth
+  // and pair maps use the given rig, as the later stages do.
+  bool refine_rig = true;
+  double refine_below_share = 0.4;
   RigRefinementOptions refinement;
   FuseOptions fuse = DefaultCoarseFuseOptions();
   // Confident matches that no neighbour confirmed still carve the hull
@@ -81,8 +81,8 @@ struct CoarseOptions {
 struct CoarseResult {
   TriangleMesh mesh;
   std::vector<CameraPair> pairs;
-  double rig_seconds = 0, hull_seconds = 0, match_seconds = 0,
-         mesh_seconds = 0, maps_seconds = 0;
+  double rig_seconds = 0, hull_seconds = 0, match_seconds = 0, mesh_seconds = 0,
+         maps_seconds = 0;
   MvsStats mvs;
   RigRefinementReport rig_refinement;
 };

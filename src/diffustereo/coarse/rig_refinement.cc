@@ -16,7 +16,8 @@ namespace diffustereo {
 
 void RigRefinementOptions::Check() const {
   if (max_features < 100) Fail("rig refinement: max_features must be >= 100");
-  if (!(ratio > 0 && ratio <= 1)) Fail("rig refinement: ratio must be in (0, 1]");
+  if (!(ratio > 0 && ratio <= 1))
+    Fail("rig refinement: ratio must be in (0, 1]");
   if (!(max_epipolar_px > 0) || !(huber_px > 0))
     Fail("rig refinement: pixel thresholds must be positive");
   if (neighbours < 1) Fail("rig refinement: neighbours must be >= 1");
@@ -115,10 +116,10 @@ Eigen::Vector3d Triangulate(const Camera& a, const Camera& b, const Match& m) {
   A.row(1) = m.pa.y() * Pa.row(2) - Pa.row(1);
   A.row(2) = m.pb.x() * Pb.row(2) - Pb.row(0);
   A.row(3) = m.pb.y() * Pb.row(2) - Pb.row(1);
-  const Eigen::Vector4d X = Eigen::JacobiSVD<Eigen::Matrix4d>(
-                                A, Eigen::ComputeFullV)
-                                .matrixV()
-                                .col(3);
+  const Eigen::Vector4d X =
+      Eigen::JacobiSVD<Eigen::Matrix4d>(A, Eigen::ComputeFullV)
+          .matrixV()
+          .col(3);
   return X.head<3>() / X.w();
 }
 
@@ -194,9 +195,9 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
       [&](int64_t p) {
         const auto [a, b] = pairs[p];
         if (features[a].points.empty() || features[b].points.empty()) return;
-        matches[p] = GuidedMatches(
-            features[a], features[b],
-            Fundamental(rig.cameras[a], rig.cameras[b]), options);
+        matches[p] =
+            GuidedMatches(features[a], features[b],
+                          Fundamental(rig.cameras[a], rig.cameras[b]), options);
       },
       options.num_threads);
   std::vector<Eigen::Vector3d> points;
@@ -243,10 +244,9 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
     const PosePrior prior{options.prior_rotation_deg * M_PI / 180,
                           options.prior_center_m};
     for (int i = 0; i < n; ++i)
-      problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<PosePrior, 6, 6>(
-              new PosePrior(prior)),
-          nullptr, pose[i].data());
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PosePrior, 6, 6>(
+                                   new PosePrior(prior)),
+                               nullptr, pose[i].data());
     ceres::Solver::Options solver;
     solver.linear_solver_type = ceres::DENSE_SCHUR;
     solver.max_num_iterations = 100;
@@ -292,7 +292,8 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(
       H, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-  D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
+  D(2, 2) =
+      (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
   const Eigen::Matrix3d A = svd.matrixV() * D * svd.matrixU().transpose();
   for (int i = 0; i < n; ++i) {
     Camera& c = out.cameras[i];
@@ -302,7 +303,8 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
     const Eigen::AngleAxisd change(c.R * rig.cameras[i].R.transpose());
     rep.max_rotation_deg =
         std::max(rep.max_rotation_deg, change.angle() * 180 / M_PI);
-    rep.max_center_m = std::max(rep.max_center_m, (center - old_centers[i]).norm());
+    rep.max_center_m =
+        std::max(rep.max_center_m, (center - old_centers[i]).norm());
   }
   for (Eigen::Vector3d& X : points) X = A * (X - mean_new) + mean_old;
   std::vector<Observation> inliers;

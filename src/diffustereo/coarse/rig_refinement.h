@@ -15,11 +15,11 @@
 namespace diffustereo {
 
 struct RigRefinementOptions {
-  int max_features = 3000;      // SIFT keypoints per image
-  double ratio = 0.8;           // Lowe's ratio test
-  double max_epipolar_px = 8;   // distance to the given epipolar line
-  int neighbours = 2;           // ring neighbours matched on each side
-  double huber_px = 1.5;        // robust loss on reprojection errors
+  int max_features = 3000;     // SIFT keypoints per image
+  double ratio = 0.8;          // Lowe's ratio test
+  double max_epipolar_px = 8;  // distance to the given epipolar line
+  int neighbours = 2;          // ring neighbours matched on each side
+  double huber_px = 1.5;       // robust loss on reprojection errors
   // Prior: one pixel of reprojection error weighs as much as this rotation
   // (degrees) or centre shift (metres) of a camera.
   double prior_rotation_deg = 0.05;

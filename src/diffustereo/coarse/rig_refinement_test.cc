@@ -108,7 +108,9 @@ TEST(RigRefinement, MiscalibratedRingIsPulledBackTowardsTheTruth) {
   RigRefinementReport report;
   const Rig refined =
       RefineRig(noisy, scene.images, scene.masks, options, &report);
-  ASSERT_TRUE(report.refined) << report.pairs << " pairs, " << report.observations << " obs, rms " << report.rms_before_px;
+  ASSERT_TRUE(report.refined)
+      << report.pairs << " pairs, " << report.observations << " obs, rms "
+      << report.rms_before_px;
   EXPECT_GE(report.pairs, 8);
   EXPECT_GT(report.observations, 1000);
   EXPECT_GT(report.inliers, 0.6 * report.observations);
@@ -134,8 +136,7 @@ TEST(RigRefinement, NothingToMatchKeepsTheRig) {
   RingScene scene = MakeRingScene(128);
   for (cv::Mat& image : scene.images) image.setTo(cv::Scalar(90, 90, 90));
   RigRefinementReport report;
-  const Rig out =
-      RefineRig(scene.rig, scene.images, scene.masks, {}, &report);
+  const Rig out = RefineRig(scene.rig, scene.images, scene.masks, {}, &report);
   EXPECT_FALSE(report.refined);
   for (size_t i = 0; i < out.cameras.size(); ++i)
     EXPECT_EQ((out.cameras[i].R - scene.rig.cameras[i].R).norm(), 0);

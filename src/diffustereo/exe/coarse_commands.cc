@@ -76,9 +76,12 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_option("--completion-radius", o->coarse.fuse.completion_radius_m,
                   "mvs: hull points fill only holes wider than this (m)")
       ->capture_default_str();
-  cmd->add_flag("--refine-rig", o->coarse.refine_rig,
-                "mvs: refine the camera poses from SIFT matches first (for "
-                "a calibration off by ~0.1 deg; worse with an exact one)");
+  cmd->add_flag("!--no-refine-rig", o->coarse.refine_rig,
+                "mvs: never refine the camera poses from SIFT matches");
+  cmd->add_option("--refine-below", o->coarse.refine_below_share,
+                  "mvs: refine the rig when fewer than this share of the "
+                  "pixels match consistently (1: always)")
+      ->capture_default_str();
   cmd->add_option("--carve-with-raw", o->coarse.carve_with_raw,
                   "mvs: unconfirmed matches carve the hull")
       ->capture_default_str();

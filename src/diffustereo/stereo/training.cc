@@ -464,7 +464,14 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
       window_n = 0;
       for (int k = 0; k < kTimeBands; ++k) band_sum[k] = band_n[k] = 0;
     }
-    if (step % options.validate_every == 0) validate();
+    if (step % options.validate_every == 0) {
+      // A stop during the validation still saves the checkpoint below.
+      try {
+        validate();
+      } catch (const Interrupted&) {
+        break;
+      }
+    }
     if (step % options.checkpoint_every == 0) checkpoint();
   }
   checkpoint();
