@@ -9,6 +9,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/threads.h"
 
@@ -44,15 +45,6 @@ Features Detect(const cv::Mat& image, const cv::Mat& mask, int max_features) {
       ->detectAndCompute(gray, inner, keypoints, f.descriptors);
   for (const cv::KeyPoint& k : keypoints) f.points.push_back({k.pt.x, k.pt.y});
   return f;
-}
-
-// Fundamental matrix of pixels: x_b^T F x_a = 0.
-Eigen::Matrix3d Fundamental(const Camera& a, const Camera& b) {
-  const Eigen::Matrix3d R = b.R * a.R.transpose();
-  const Eigen::Vector3d t = b.t - R * a.t;
-  Eigen::Matrix3d tx;
-  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
-  return b.K.inverse().transpose() * tx * R * a.K.inverse();
 }
 
 struct Match {
@@ -102,25 +94,6 @@ std::vector<Match> GuidedMatches(const Features& fa, const Features& fb,
     if (chosen[i] >= 0 && best_a[chosen[i]] == static_cast<int>(i))
       out.push_back({fa.points[i], fb.points[chosen[i]]});
   return out;
-}
-
-// Linear triangulation (DLT) of one match.
-Eigen::Vector3d Triangulate(const Camera& a, const Camera& b, const Match& m) {
-  Eigen::Matrix<double, 3, 4> Pa, Pb;
-  Pa << a.R, a.t;
-  Pb << b.R, b.t;
-  Pa = a.K * Pa;
-  Pb = b.K * Pb;
-  Eigen::Matrix4d A;
-  A.row(0) = m.pa.x() * Pa.row(2) - Pa.row(0);
-  A.row(1) = m.pa.y() * Pa.row(2) - Pa.row(1);
-  A.row(2) = m.pb.x() * Pb.row(2) - Pb.row(0);
-  A.row(3) = m.pb.y() * Pb.row(2) - Pb.row(1);
-  const Eigen::Vector4d X =
-      Eigen::JacobiSVD<Eigen::Matrix4d>(A, Eigen::ComputeFullV)
-          .matrixV()
-          .col(3);
-  return X.head<3>() / X.w();
 }
 
 // Camera i's pose as (omega, dc): x_cam = exp(omega) R0 (X - C0 - dc).
@@ -195,9 +168,9 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
       [&](int64_t p) {
         const auto [a, b] = pairs[p];
         if (features[a].points.empty() || features[b].points.empty()) return;
-        matches[p] =
-            GuidedMatches(features[a], features[b],
-                          Fundamental(rig.cameras[a], rig.cameras[b]), options);
+        matches[p] = GuidedMatches(
+            features[a], features[b],
+            FundamentalMatrix(rig.cameras[a], rig.cameras[b]), options);
       },
       options.num_threads);
   std::vector<Eigen::Vector3d> points;
@@ -207,7 +180,10 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
     const auto [a, b] = pairs[p];
     ++rep.pairs;
     for (const Match& m : matches[p]) {
-      const Eigen::Vector3d X = Triangulate(rig.cameras[a], rig.cameras[b], m);
+      const double depth =
+          DepthFromCorrespondence(rig.cameras[a], rig.cameras[b], m.pa, m.pb);
+      if (!(depth > 0)) continue;
+      const Eigen::Vector3d X = rig.cameras[a].Unproject(m.pa, depth);
       if (!(rig.cameras[a].CamFromWorld(X).z() > 0.1 &&
             rig.cameras[b].CamFromWorld(X).z() > 0.1))
         continue;

@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 #include <random>
 
+#include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/render/ray_caster.h"
@@ -79,12 +80,7 @@ double EpipolarError(const Rig& rig, const Rig& truth) {
   for (int i = 0; i < n; ++i) {
     const int j = (i + 1) % n;
     const Camera &a = rig.cameras[i], &b = rig.cameras[j];
-    const Eigen::Matrix3d R = b.R * a.R.transpose();
-    const Eigen::Vector3d t = b.t - R * a.t;
-    Eigen::Matrix3d tx;
-    tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
-    const Eigen::Matrix3d F =
-        b.K.inverse().transpose() * tx * R * a.K.inverse();
+    const Eigen::Matrix3d F = FundamentalMatrix(a, b);
     for (int v = 0; v < sphere.NumVertices(); ++v) {
       const Eigen::Vector3d X = sphere.vertices.row(v).transpose();
       const Eigen::Vector3d ca = truth.cameras[i].Center() - X;
