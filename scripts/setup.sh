@@ -15,6 +15,7 @@ PACKAGES=(
   libtorch-dev libopenblas0-pthread
   libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev chromium
+  python3-numpy python3-tifffile
 )
 
 missing=()

@@ -24,13 +24,14 @@ void WriteFloatTiff(const std::filesystem::path& path, const cv::Mat& map) {
   TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_MINISBLACK);
   TIFFSetField(tif, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
   TIFFSetField(tif, TIFFTAG_COMPRESSION, COMPRESSION_ADOBE_DEFLATE);
-  TIFFSetField(tif, TIFFTAG_PREDICTOR, PREDICTOR_FLOATINGPOINT);
-  TIFFSetField(tif, TIFFTAG_ZIPQUALITY, 1);  // fast; zeros still vanish
+  // No predictor: tifffile without the (unpackaged) imagecodecs decodes
+  // plain deflate only; the maps are mostly zeros, which deflate removes.
+  TIFFSetField(tif, TIFFTAG_ZIPQUALITY, 6);
   TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, rows_per_strip);
   bool ok = true;
   std::vector<float> row(map.cols);
   for (int y = 0; y < map.rows && ok; ++y) {
-    // libtiff may modify the buffer (predictor), so pass a copy.
+    // libtiff may modify the buffer it is given, so pass a copy.
     const float* src = map.ptr<float>(y);
     row.assign(src, src + map.cols);
     ok = TIFFWriteScanline(tif, row.data(), static_cast<uint32_t>(y), 0) == 1;

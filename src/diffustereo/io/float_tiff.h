@@ -1,6 +1,7 @@
-// Float32 single-channel TIFF with lossless deflate compression (libtiff):
-// depth and flow maps are mostly zeros around the person, so this cuts them
-// several-fold. OpenCV (IMREAD_UNCHANGED), tifffile and GDAL read it.
+// Float32 single-channel TIFF with lossless deflate compression and no
+// predictor (libtiff): depth and flow maps are mostly zeros around the
+// person, so this cuts them several-fold. OpenCV (IMREAD_UNCHANGED), GDAL and
+// a plain tifffile (without imagecodecs) read it.
 #pragma once
 
 #include <filesystem>

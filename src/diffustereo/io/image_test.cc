@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <opencv2/imgcodecs.hpp>
 
 #include "diffustereo/util/error.h"
@@ -31,6 +32,30 @@ TEST(Image, FloatTiffIsLosslessCompressedAndOpenCvReadable) {
   EXPECT_EQ(cv::norm(ReadFloatMap(dir / "d.tiff"), depth, cv::NORM_INF), 0.0);
   // Mostly zeros: much smaller than the raw 4 bytes per pixel.
   EXPECT_LT(fs::file_size(dir / "d.tiff"), 512u * 400u * 4u / 3u);
+}
+
+// Users open the maps with Debian's python3-tifffile, which has no
+// imagecodecs (installed by scripts/setup.sh): it must decode them exactly.
+TEST(Image, FloatTiffReadsWithPlainTifffile) {
+  const fs::path dir = TempDir("tifffile");
+  cv::Mat depth = cv::Mat::zeros(300, 200, CV_32F);
+  cv::randu(depth(cv::Rect(50, 40, 90, 200)), -2.0, 3.5);
+  WriteImageAtomic(dir / "d.tiff", depth);
+  WriteImageAtomic(dir / "d.npy", depth);
+  const std::string command =
+      "/usr/bin/python3 -c \"import sys, numpy, tifffile; a = "
+      "tifffile.imread(sys.argv[1]);"
+      " b = numpy.load(sys.argv[2]); print(a.dtype, a.shape, (a != "
+      "b).sum())\" " +
+      (dir / "d.tiff").string() + " " + (dir / "d.npy").string() + " 2>&1";
+  FILE* pipe = ::popen(command.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string out;
+  char buffer[256];
+  while (std::fgets(buffer, sizeof buffer, pipe)) out += buffer;
+  ASSERT_EQ(::pclose(pipe), 0)
+      << out << "(scripts/setup.sh installs python3-tifffile)";
+  EXPECT_EQ(out, "float32 (300, 200) 0\n");
 }
 
 TEST(Image, FloatNpyRoundTrip) {
