@@ -57,6 +57,9 @@ void RegisterTrainCommand(CLI::App& app) {
   cmd->add_option("--corr-radius", o->training.config.corr_radius,
                   "Correlation samples on each side of the estimate")
       ->capture_default_str();
+  cmd->add_option("--zncc-window", o->training.config.zncc_window,
+                  "ZNCC window at the correlation offsets (0: none)")
+      ->capture_default_str();
   cmd->add_option("--residual-scale", o->training.config.residual_scale_px,
                   "Residual scale S in pixels (y = residual / S)")
       ->capture_default_str();

@@ -325,7 +325,7 @@ std::vector<cv::Mat> CorrelationMaps(const StereoModel& model,
                                      const PairData& pair,
                                      const cv::Mat& residual_px) {
   const StereoModel::Impl& m = *model.impl();
-  if (!m.features) return {};
+  if (!m.features && m.config.zncc_window == 0) return {};
   DS_CHECK(residual_px.type() == CV_32F &&
            residual_px.size() == pair.valid.size());
   torch::NoGradGuard no_grad;
@@ -335,11 +335,16 @@ std::vector<cv::Mat> CorrelationMaps(const StereoModel& model,
   r.height = pair.valid.rows;
   r.flow = full.flow;
   r.epipolar = full.epipolar;
+  r.image_m = full.image_m;
+  r.image_n = full.image_n;
   r.feat_m = full.feat_m;
   r.feat_n = full.feat_n;
   const torch::Tensor y = MatTensor(residual_px) / m.config.residual_scale_px;
   const auto [qx, qy] = SamplePoints(m, r, y);
-  const torch::Tensor c = (Correlation(m, r, qx, qy) * full.valid).contiguous();
+  std::vector<torch::Tensor> parts;
+  if (m.features) parts.push_back(Correlation(m, r, qx, qy));
+  if (m.config.zncc_window > 0) parts.push_back(Zncc(m, r, qx, qy));
+  const torch::Tensor c = (torch::cat(parts, 0) * full.valid).contiguous();
   std::vector<cv::Mat> out;
   for (int64_t k = 0; k < c.size(0); ++k) {
     cv::Mat map(r.height, r.width, CV_32F);

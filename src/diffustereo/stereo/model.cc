@@ -164,7 +164,7 @@ int StereoModel::ReceptiveRadius() const {
   int r = 1;
   for (int l = 0; l < L; ++l) r += 2 << l;
   for (int l = 0; l + 1 < L; ++l) r += 2 << l;
-  return r + (1 << (L - 1));
+  return r + (1 << (L - 1)) + impl_->config.zncc_window / 2;
 }
 
 void StereoModel::Save(const std::filesystem::path& path) const {
@@ -379,6 +379,57 @@ torch::Tensor Correlation(const StereoModel::Impl& model,
   return torch::cat(out, 0);
 }
 
+namespace {
+
+torch::Tensor Grey(const torch::Tensor& image) {  // ... x 3 x H x W
+  return image.mean(-3, true);
+}
+
+torch::Tensor BoxMean(const torch::Tensor& x, int window) {  // 1 x H x W
+  return F::avg_pool2d(x.unsqueeze(0), F::AvgPool2dFuncOptions(window)
+                                           .stride(1)
+                                           .padding(window / 2)
+                                           .count_include_pad(false))
+      .squeeze(0);
+}
+
+}  // namespace
+
+torch::Tensor Zncc(const StereoModel::Impl& model, const RegionTensors& r,
+                   const torch::Tensor& qx, const torch::Tensor& qy) {
+  const int w = model.config.zncc_window;
+  DS_CHECK(w > 0);
+  // Flat windows (variance below this; images in [-1, 1]) give ~0.
+  constexpr double kFlat = 1e-4;
+  const torch::Tensor gm = Grey(r.image_m);
+  const torch::Tensor mean_m = BoxMean(gm, w);
+  const torch::Tensor var_m =
+      (BoxMean(gm * gm, w) - mean_m * mean_m).clamp_min(0);
+  const torch::Tensor gn = Grey(r.image_n);  // 1 x 1 x Hn x Wn
+  const int64_t wn = gn.size(3), hn = gn.size(2);
+  const torch::Tensor gx = qx * (2.0 / (wn - 1)) - 1.0;
+  const torch::Tensor gy = qy * (2.0 / (hn - 1)) - 1.0;
+  const torch::Tensor ex = r.epipolar[0] * (2.0 / (wn - 1));
+  const torch::Tensor ey = r.epipolar[1] * (2.0 / (hn - 1));
+  std::vector<torch::Tensor> out;
+  for (double o : CorrelationOffsets(model.config)) {
+    const torch::Tensor grid =
+        torch::stack({gx + ex * o, gy + ey * o}, 2).unsqueeze(0);
+    const torch::Tensor s = F::grid_sample(gn, grid,
+                                           F::GridSampleFuncOptions()
+                                               .mode(torch::kBilinear)
+                                               .padding_mode(torch::kBorder)
+                                               .align_corners(true))
+                                .squeeze(0);
+    const torch::Tensor mean_n = BoxMean(s, w);
+    const torch::Tensor var_n =
+        (BoxMean(s * s, w) - mean_n * mean_n).clamp_min(0);
+    const torch::Tensor cov = BoxMean(gm * s, w) - mean_m * mean_n;
+    out.push_back(cov / (var_m * var_n + kFlat * kFlat).sqrt());
+  }
+  return torch::cat(out, 0);
+}
+
 std::pair<torch::Tensor, torch::Tensor> SamplePoints(
     const StereoModel::Impl& model, const RegionTensors& r,
     const torch::Tensor& y) {
@@ -412,6 +463,7 @@ torch::Tensor DiffusionInput(const StereoModel::Impl& model,
       r.global};
   if (model.config.feature_channels > 0)
     parts.push_back(Correlation(model, r, qx, qy) * v);
+  if (model.config.zncc_window > 0) parts.push_back(Zncc(model, r, qx, qy) * v);
   return torch::cat(parts, 0);
 }
 

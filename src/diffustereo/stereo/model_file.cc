@@ -28,7 +28,10 @@ void StereoModelConfig::Check() const {
     Fail("model: residual scale and range must be positive");
   if (feature_channels < 0 || feature_channels > 128)
     Fail("model: feature_channels {} out of range", feature_channels);
-  if (feature_channels > 0) {
+  if (zncc_window != 0 &&
+      (zncc_window < 3 || zncc_window > 15 || zncc_window % 2 == 0))
+    Fail("model: zncc_window {} must be 0 or odd in 3..15", zncc_window);
+  if (feature_channels > 0 || zncc_window > 0) {
     if (corr_radius < 0 || corr_radius > 16)
       Fail("model: corr_radius {} out of range", corr_radius);
     if (corr_spacings_px.empty() || corr_spacings_px.size() > 8)
@@ -53,6 +56,7 @@ nlohmann::json StereoModelConfig::ToJson() const {
           {"feature_channels", feature_channels},
           {"corr_radius", corr_radius},
           {"corr_spacings_px", corr_spacings_px},
+          {"zncc_window", zncc_window},
           {"trained_on", trained_on},
           {"train_steps", train_steps}};
 }
@@ -77,6 +81,7 @@ StereoModelConfig StereoModelConfig::FromJson(const nlohmann::json& j,
     c.corr_radius = j.value("corr_radius", 3);
     if (j.contains("corr_spacings_px"))
       c.corr_spacings_px = j.at("corr_spacings_px").get<std::vector<double>>();
+    c.zncc_window = j.value("zncc_window", 0);
     c.trained_on = j.value("trained_on", nlohmann::json::object());
     c.train_steps = j.value("train_steps", int64_t{0});
   } catch (const nlohmann::json::exception& e) {

@@ -38,10 +38,15 @@ struct StereoModelConfig {
   int feature_channels = 8;
   int corr_radius = 2;
   std::vector<double> corr_spacings_px = {0.5, 1.5, 4.5};
+  // Classical evidence at the same offsets (0 = none): ZNCC of grey
+  // zncc_window^2 windows of m and of n warped there. Needs no training, so
+  // it is informative from the first step, where learned features are not.
+  int zncc_window = 0;
+  int NumOffsets() const {
+    return static_cast<int>(corr_spacings_px.size()) * 2 * corr_radius + 1;
+  }
   int CorrelationChannels() const {
-    return feature_channels > 0
-               ? static_cast<int>(corr_spacings_px.size()) * 2 * corr_radius + 1
-               : 0;
+    return ((feature_channels > 0) + (zncc_window > 0)) * NumOffsets();
   }
   // What the model was trained on (free text / numbers for the card).
   nlohmann::json trained_on = nlohmann::json::object();

@@ -99,6 +99,11 @@ torch::Tensor Correlation(const StereoModel::Impl& model,
                           const RegionTensors& r, const torch::Tensor& qx,
                           const torch::Tensor& qy);
 
+// ZNCC of grey windows of m with n warped to (qx, qy) + o e, for every offset
+// o of the config: #O x H x W (needs image_m, image_n, epipolar).
+torch::Tensor Zncc(const StereoModel::Impl& model, const RegionTensors& r,
+                   const torch::Tensor& qx, const torch::Tensor& qy);
+
 // Offsets (pixels along e) at which Correlation samples, in channel order.
 std::vector<double> CorrelationOffsets(const StereoModelConfig& config);
 

@@ -189,8 +189,9 @@ double WeightDistance(const StereoModel& a, const StereoModel& b);
 
 // The matching evidence the denoiser sees with n sampled at residual
 // `residual_px` (CV_32F): one CV_32F map per correlation offset (config
-// order, see CorrelationOffsetsPx), 0 where invalid. Empty for a model
-// without a feature net.
+// order, see CorrelationOffsetsPx) for the learned features, then one per
+// offset for ZNCC (if zncc_window), 0 where invalid. Empty for a model
+// with neither.
 std::vector<cv::Mat> CorrelationMaps(const StereoModel& model,
                                      const PairData& pair,
                                      const cv::Mat& residual_px);

@@ -283,6 +283,37 @@ TEST(StereoModel, CorrelationPeaksAtTheTrueMatch) {
   EXPECT_LT(cv::norm(c[2], d[0], cv::NORM_INF, inner), 1e-4);
 }
 
+TEST(StereoModel, ZnccPeaksAtTheTrueMatchAndIsZeroOnFlatImages) {
+  // Classical evidence: ~1 at the ground-truth residual on texture, lower
+  // 3 px away, and no signal where the image is flat.
+  StereoModelConfig config = TinyConfig();
+  config.feature_channels = 0;
+  config.zncc_window = 5;
+  config.corr_radius = 1;
+  config.corr_spacings_px = {3.0};
+  const StereoModel model = StereoModel::Create(config, 11);
+  PairData pair = PlanePair(0.02, 0.1, 160, 128);
+  const std::vector<cv::Mat> c = CorrelationMaps(model, pair, pair.gt_residual);
+  ASSERT_EQ(c.size(), 3u);
+  cv::Mat inner;
+  cv::erode(pair.gt_weight, inner, cv::Mat(), cv::Point(-1, -1), 8);
+  ASSERT_GT(cv::countNonZero(inner), 2000);
+  EXPECT_GT(cv::mean(c[0], inner)[0], 0.9);
+  EXPECT_LT(cv::mean(c[1], inner)[0], 0.6);
+  EXPECT_LT(cv::mean(c[2], inner)[0], 0.6);
+  pair.image_m.setTo(cv::Scalar(90, 90, 90));
+  pair.image_n.setTo(cv::Scalar(90, 90, 90));
+  for (const cv::Mat& map : CorrelationMaps(model, pair, pair.gt_residual))
+    EXPECT_LT(cv::norm(map, cv::NORM_INF), 2e-3);
+  // More inputs, same network otherwise; the file keeps the setting.
+  const StereoModelConfig parsed =
+      StereoModelConfig::FromJson(config.ToJson(), "zncc");
+  EXPECT_EQ(parsed.zncc_window, 5);
+  EXPECT_EQ(parsed.CorrelationChannels(), 3);
+  config.zncc_window = 4;
+  EXPECT_THROW(config.Check(), Error);
+}
+
 TEST(Training, LearningRateWarmsUpThenDecaysToTheFloor) {
   StereoModel model = StereoModel::Create(TinyConfig(), 1);
   TrainOptions options;
