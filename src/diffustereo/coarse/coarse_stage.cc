@@ -6,6 +6,7 @@
 #include <opencv2/core.hpp>
 #include <unordered_set>
 
+#include "diffustereo/geometry/manifold.h"
 #include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
@@ -328,6 +329,7 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
       match.cameras, match.depth_m, confidence, match.images, completion, fuse,
       {}, nullptr, options.carve_with_raw ? &match.raw_depth_m : nullptr);
   ClampIntoHull(hull, &mesh);
+  RepairManifold(&mesh);  // clamping can make faces degenerate
   return mesh;
 }
 

@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "diffustereo/geometry/isosurface.h"
+#include "diffustereo/geometry/manifold.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/threads.h"
 
@@ -197,6 +198,8 @@ TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
       },
       options.num_threads);
 
+  // Surface nets would join sheets that touch diagonally.
+  MakeWellComposed(&grid, 0.0f);
   TriangleMesh mesh = ExtractIsosurface(grid, 0.0f);
   if (mesh.NumFaces() == 0)
     Fail(
@@ -204,6 +207,7 @@ TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
         "overlapping)",
         grid.voxel_m);
   TaubinSmooth(&mesh, options.smoothing_iterations);
+  RepairManifold(&mesh);  // smoothing can leave degenerate faces
   if (stats) {
     stats->nx = grid.nx;
     stats->ny = grid.ny;

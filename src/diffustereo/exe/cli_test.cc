@@ -9,6 +9,7 @@
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/colmap.h"
+#include "diffustereo/io/mesh_io.h"
 #include "diffustereo/io/npy.h"
 #include "diffustereo/util/file.h"
 
@@ -66,6 +67,26 @@ TEST(Cli, InfoReportsPairsAndWritesJson) {
   const std::string json = ReadFile(dir / "info.json");
   EXPECT_NE(json.find("\"pairs\""), std::string::npos);
   EXPECT_NE(json.find("\"angle_deg\""), std::string::npos);
+}
+
+TEST(Cli, RepairMeshClosesAHoleAndReportsTopology) {
+  const fs::path dir = TempDir("repair");
+  TriangleMesh mesh = MakeIcosphere(2, 0.5, Eigen::Vector3d::Zero());
+  mesh.faces.conservativeResize(mesh.NumFaces() - 1, 3);
+  WriteMesh(dir / "open.ply", mesh);
+  const Result r = RunCli("repair-mesh " + (dir / "open.ply").string() +
+                          " -o " + (dir / "closed.ply").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("before: NOT a closed 2-manifold (3 boundary edges"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("after:  closed 2-manifold"), std::string::npos)
+      << r.output;
+  EXPECT_EQ(ReadMesh(dir / "closed.ply").NumFaces(), mesh.NumFaces() + 3);
+  ExpectCleanFailure(RunCli("repair-mesh " + (dir / "missing.ply").string() +
+                            " -o " + (dir / "x.ply").string()),
+                     (dir / "missing.ply").string());
+  EXPECT_FALSE(fs::exists(dir / "x.ply"));
 }
 
 TEST(Cli, ImportColmapWithWrongImageSizeNamesTheImage) {

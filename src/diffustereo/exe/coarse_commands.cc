@@ -8,6 +8,7 @@
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/exe/commands.h"
+#include "diffustereo/geometry/manifold.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
@@ -24,6 +25,19 @@ struct CoarseCommandOptions {
   bool no_maps = false;
   std::string method = "mvs";
 };
+
+struct RepairMeshCommandOptions {
+  std::string input, output;
+};
+
+std::string TopologyLine(const MeshTopology& t) {
+  return fmt::format(
+      "{} ({} boundary edges, {} non-manifold edges, {} non-manifold "
+      "vertices, {} degenerate faces)",
+      t.IsClosedManifold() ? "closed 2-manifold" : "NOT a closed 2-manifold",
+      t.boundary_edges, t.nonmanifold_edges, t.nonmanifold_vertices,
+      t.degenerate_faces);
+}
 
 struct EvalMeshCommandOptions {
   std::string predicted;
@@ -170,9 +184,41 @@ void RegisterCoarseCommands(CLI::App& app) {
         "{:>7.1f}% {:>7.1f}% {:>7.1f}%\n",
         "chamfer_mm", "p2s_mm", "s2p_mm", "<1mm", "<2mm", "<5mm", m.chamfer_mm,
         m.p2s_mm, m.s2p_mm, m.within_1mm, m.within_2mm, m.within_5mm);
-    if (!e->json.empty()) WriteFileAtomic(e->json, m.ToJson().dump(2) + "\n");
+    const MeshTopology t = AnalyzeTopology(predicted);
+    std::cout << "topology: " << TopologyLine(t) << "\n";
+    nlohmann::json j = m.ToJson();
+    j["topology"] = {{"closed_manifold", t.IsClosedManifold()},
+                     {"boundary_edges", t.boundary_edges},
+                     {"nonmanifold_edges", t.nonmanifold_edges},
+                     {"nonmanifold_vertices", t.nonmanifold_vertices},
+                     {"degenerate_faces", t.degenerate_faces}};
+    if (!e->json.empty()) WriteFileAtomic(e->json, j.dump(2) + "\n");
     if (!e->error_mesh.empty())
       WriteMesh(e->error_mesh, ColorByError(predicted, gt));
+  });
+
+  auto r = std::make_shared<RepairMeshCommandOptions>();
+  CLI::App* repair = app.add_subcommand(
+      "repair-mesh",
+      "Make a closed mesh 2-manifold without opening holes (what every mesh "
+      "we write goes through), and print its topology before and after");
+  repair->add_option("input", r->input, "Mesh to repair")->required();
+  repair->add_option("-o,--output", r->output, "Repaired mesh")->required();
+  repair->callback([r] {
+    TriangleMesh mesh = ReadMesh(r->input);
+    if (mesh.HasUvs())
+      Fail(
+          "{}: has texture coordinates; repair-mesh works on untextured "
+          "meshes",
+          r->input);
+    std::cout << "before: " << TopologyLine(AnalyzeTopology(mesh)) << "\n";
+    const ManifoldRepairStats s = RepairManifold(&mesh);
+    std::cout << fmt::format(
+        "repair: {} holes filled, {} edges collapsed, {} flipped, {} faces "
+        "dropped, {} vertices split, {} edges split\nafter:  {}\n",
+        s.filled_holes, s.collapsed_edges, s.flipped_edges, s.dropped_faces,
+        s.split_vertices, s.split_edges, TopologyLine(AnalyzeTopology(mesh)));
+    WriteMesh(r->output, mesh);
   });
 }
 

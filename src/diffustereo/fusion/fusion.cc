@@ -9,6 +9,7 @@
 #include <unordered_set>
 
 #include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/geometry/manifold.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/util/error.h"
@@ -400,6 +401,13 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
       say(fmt::format("removed {} faces of invented components",
                       before - mesh.NumFaces()));
   }
+  // Marching cubes leaves edges of four faces and zero-area faces.
+  const ManifoldRepairStats repair = RepairManifold(&mesh);
+  if (repair.split_vertices + repair.collapsed_edges + repair.flipped_edges > 0)
+    say(fmt::format(
+        "made 2-manifold: {} vertices split, {} edges collapsed, "
+        "{} flipped",
+        repair.split_vertices, repair.collapsed_edges, repair.flipped_edges));
   if (report) *report = rep;
   return mesh;
 }

@@ -165,3 +165,89 @@ double SignedVolume(const TriangleMesh& mesh) {
 }
 
 }  // namespace diffustereo
+
+namespace diffustereo {
+
+namespace {
+
+// Corner c of a cell (bit 0: +x, bit 1: +y, bit 2: +z).
+size_t CornerIndex(const ScalarGrid& g, int i, int j, int k, int c) {
+  return g.Index(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+}
+
+// The cell's faces as corner cycles.
+constexpr int kFaces[6][4] = {{0, 2, 6, 4}, {1, 3, 7, 5}, {0, 1, 5, 4},
+                              {2, 3, 7, 6}, {0, 1, 3, 2}, {4, 5, 7, 6}};
+
+}  // namespace
+
+int64_t MakeWellComposed(ScalarGrid* grid, float iso) {
+  ScalarGrid& g = *grid;
+  DS_CHECK(g.nx >= 2 && g.ny >= 2 && g.nz >= 2);
+  const int di[6] = {1, -1, 0, 0, 0, 0}, dj[6] = {0, 0, 1, -1, 0, 0},
+            dk[6] = {0, 0, 0, 0, 1, -1};
+  // Raised half-way to its highest inside neighbour: the surface passes
+  // between the two, not through the node (no zero-area faces).
+  auto fill = [&](int i, int j, int k) {
+    float best = iso;
+    for (int n = 0; n < 6; ++n) {
+      const int a = i + di[n], b = j + dj[n], c = k + dk[n];
+      if (a < 0 || b < 0 || c < 0 || a >= g.nx || b >= g.ny || c >= g.nz)
+        continue;
+      best = std::max(best, g.values[g.Index(a, b, c)]);
+    }
+    const float v = best > iso ? iso + 0.5f * (best - iso)
+                               : std::nextafter(iso, iso + 1.0f);
+    g.values[g.Index(i, j, k)] = std::max(v, std::nextafter(iso, iso + 1.0f));
+  };
+  int64_t filled = 0;
+  for (bool changed = true; changed;) {
+    changed = false;
+    for (int k = 0; k + 1 < g.nz; ++k)
+      for (int j = 0; j + 1 < g.ny; ++j)
+        for (int i = 0; i + 1 < g.nx; ++i) {
+          int bits = 0;
+          for (int c = 0; c < 8; ++c)
+            bits |= (g.values[CornerIndex(g, i, j, k, c)] > iso) << c;
+          if (bits == 0 || bits == 255) continue;
+          auto at = [&](int c) { return g.values[CornerIndex(g, i, j, k, c)]; };
+          auto fill_corner = [&](int c) {
+            fill(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+            ++filled;
+            changed = true;
+          };
+          int target = -1;
+          for (const auto& face : kFaces) {
+            const bool a = bits >> face[0] & 1, b = bits >> face[1] & 1,
+                       c = bits >> face[2] & 1, d = bits >> face[3] & 1;
+            if (a == c && b == d && a != b) {  // checkerboard face
+              const int o1 = a ? face[1] : face[0], o2 = a ? face[3] : face[2];
+              target = at(o1) > at(o2) ? o1 : o2;
+              break;
+            }
+          }
+          const int count = __builtin_popcount(bits);
+          if (target < 0 && (count == 2 || count == 6)) {
+            for (int c = 0; c < 4 && target < 0; ++c) {
+              const int o = 7 - c;
+              const bool in_c = bits >> c & 1, in_o = bits >> o & 1;
+              if (in_c != in_o) continue;
+              if (count == 6 && !in_c) {  // two opposite outside nodes
+                target = at(c) > at(o) ? c : o;
+              } else if (count == 2 && in_c) {  // two opposite inside nodes
+                int best = -1;
+                for (int axis = 0; axis < 3; ++axis) {
+                  const int n = c ^ (1 << axis);
+                  if (best < 0 || at(n) > at(best)) best = n;
+                }
+                target = best;
+              }
+            }
+          }
+          if (target >= 0) fill_corner(target);
+        }
+  }
+  return filled;
+}
+
+}  // namespace diffustereo

@@ -33,6 +33,13 @@ struct ScalarGrid {
 // not touch the grid's border (keep a margin of outside nodes).
 TriangleMesh ExtractIsosurface(const ScalarGrid& grid, float iso = 0.0f);
 
+// Fills outside nodes (raises them just above iso) until no grid face has
+// inside and outside nodes alternating around it and no cell has only two
+// diagonally opposite nodes of one kind: the inside is then "well-composed"
+// and its surface-nets surface a 2-manifold (sheets that touched
+// diagonally are joined by a voxel instead). Returns the nodes filled.
+int64_t MakeWellComposed(ScalarGrid* grid, float iso = 0.0f);
+
 // Taubin lambda|mu smoothing (no shrinkage): `iterations` pairs of passes of
 // umbrella-operator steps with weights lambda > 0 and mu < -lambda.
 void TaubinSmooth(TriangleMesh* mesh, int iterations, double lambda = 0.5,

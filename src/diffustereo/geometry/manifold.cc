@@ -1,0 +1,533 @@
+#include "diffustereo/geometry/manifold.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <utility>
+#include <vector>
+
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+
+namespace {
+
+using Face = std::array<int, 3>;
+
+uint64_t EdgeKey(int a, int b) {
+  if (a > b) std::swap(a, b);
+  return (static_cast<uint64_t>(a) << 32) | static_cast<uint32_t>(b);
+}
+
+bool RepeatsVertex(const Face& f) {
+  return f[0] == f[1] || f[1] == f[2] || f[2] == f[0];
+}
+
+// Undirected edges and the faces on them, grouped: edges[k] is
+// (key, face), sorted by key.
+std::vector<std::pair<uint64_t, int>> SortedEdges(
+    const std::vector<Face>& faces, const std::vector<char>& alive) {
+  std::vector<std::pair<uint64_t, int>> edges;
+  edges.reserve(faces.size() * 3);
+  for (size_t f = 0; f < faces.size(); ++f) {
+    if (!alive[f] || RepeatsVertex(faces[f])) continue;
+    for (int k = 0; k < 3; ++k)
+      edges.push_back(
+          {EdgeKey(faces[f][k], faces[f][(k + 1) % 3]), static_cast<int>(f)});
+  }
+  std::sort(edges.begin(), edges.end());
+  return edges;
+}
+
+// Calls body(key, first, last) for every run of equal keys.
+template <typename Body>
+void ForEachEdge(const std::vector<std::pair<uint64_t, int>>& edges,
+                 Body body) {
+  for (size_t i = 0; i < edges.size();) {
+    size_t j = i;
+    while (j < edges.size() && edges[j].first == edges[i].first) ++j;
+    body(edges[i].first, i, j);
+    i = j;
+  }
+}
+
+struct UnionFind {
+  std::vector<int> parent;
+  explicit UnionFind(size_t n) : parent(n) {
+    std::iota(parent.begin(), parent.end(), 0);
+  }
+  int Find(int x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  }
+  void Union(int a, int b) { parent[Find(a)] = Find(b); }
+};
+
+int Corner(const Face& f, int v) { return f[0] == v ? 0 : f[1] == v ? 1 : 2; }
+
+// Joins the corners of faces f and g at the ends a, b of their shared edge.
+void JoinAcross(const std::vector<Face>& faces, int f, int g, int a, int b,
+                UnionFind* corners) {
+  corners->Union(3 * f + Corner(faces[f], a), 3 * g + Corner(faces[g], a));
+  corners->Union(3 * f + Corner(faces[f], b), 3 * g + Corner(faces[g], b));
+}
+
+class Repair {
+ public:
+  Repair(TriangleMesh* mesh, double separation_m)
+      : mesh_(mesh), separation_m_(separation_m) {
+    faces_.resize(mesh->NumFaces());
+    for (int f = 0; f < mesh->NumFaces(); ++f)
+      faces_[f] = {mesh->faces(f, 0), mesh->faces(f, 1), mesh->faces(f, 2)};
+    alive_.assign(faces_.size(), 1);
+    positions_.resize(mesh->NumVertices());
+    for (int v = 0; v < mesh->NumVertices(); ++v)
+      positions_[v] = mesh->vertices.row(v).transpose();
+  }
+
+  ManifoldRepairStats Run() {
+    FillHoles();
+    RemoveDegenerateFaces();
+    SplitFans();
+    SplitEdgesBetweenSheets();
+    const ManifoldRepairStats& s = stats_;
+    if (s.collapsed_edges + s.flipped_edges + s.dropped_faces +
+            s.split_vertices + s.filled_holes + s.split_edges >
+        0)
+      Write();
+    return stats_;
+  }
+
+ private:
+  Eigen::Vector3d AreaNormal(const Face& f) const {
+    return 0.5 * (positions_[f[1]] - positions_[f[0]])
+                     .cross(positions_[f[2]] - positions_[f[0]]);
+  }
+
+  // Boundary loops (Poisson leaves a few small ones where the surface is
+  // clamped onto the hull's soles): a fan from the loop's centroid.
+  void FillHoles() {
+    const auto edges = SortedEdges(faces_, alive_);
+    std::vector<int> next(positions_.size(), -1);
+    std::vector<int> starts;
+    bool clean = true;
+    ForEachEdge(edges, [&](uint64_t, size_t first, size_t last) {
+      if (last - first != 1) return;
+      const Face& f = faces_[edges[first].second];
+      const int a = static_cast<int>(edges[first].first >> 32);
+      const int b = static_cast<int>(edges[first].first & 0xffffffffu);
+      const int k = Corner(f, a);
+      // The hole runs against the face: b -> a if the face has a -> b.
+      const int from = f[(k + 1) % 3] == b ? b : a, to = from == b ? a : b;
+      if (next[from] >= 0) clean = false;  // two holes meet at a vertex
+      next[from] = to;
+      starts.push_back(from);
+    });
+    if (!clean) return;  // leave it to be reported
+    std::vector<char> done(positions_.size(), 0);
+    for (int start : starts) {
+      if (done[start]) continue;
+      std::vector<int> loop;
+      for (int v = start; v >= 0 && !done[v]; v = next[v]) {
+        done[v] = 1;
+        loop.push_back(v);
+      }
+      if (loop.size() < 3 || next[loop.back()] != start) continue;
+      Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+      for (int v : loop) centre += positions_[v];
+      const int c = static_cast<int>(positions_.size());
+      positions_.push_back(centre / loop.size());
+      copied_from_.push_back(loop.front());
+      for (size_t i = 0; i < loop.size(); ++i) {
+        faces_.push_back({loop[i], loop[(i + 1) % loop.size()], c});
+        alive_.push_back(1);
+      }
+      ++stats_.filled_holes;
+    }
+  }
+
+  void RemoveDegenerateFaces() {
+    double total = 0;
+    for (const Face& f : faces_) total += AreaNormal(f).norm();
+    const double bound =
+        kDegenerateRelativeArea * total / std::max<size_t>(1, faces_.size());
+    double edge_sum = 0;
+    for (const Face& f : faces_)
+      for (int k = 0; k < 3; ++k)
+        edge_sum += (positions_[f[(k + 1) % 3]] - positions_[f[k]]).norm();
+    short_edge_ = 0.01 * edge_sum / std::max<size_t>(1, 3 * faces_.size());
+    for (int round = 0; round < 64; ++round) {
+      std::vector<std::vector<int>> vertex_faces(positions_.size());
+      for (size_t f = 0; f < faces_.size(); ++f)
+        if (alive_[f])
+          for (int v : faces_[f]) vertex_faces[v].push_back(f);
+      const auto edges = SortedEdges(faces_, alive_);
+      std::vector<char> touched(positions_.size(), 0);
+      bool pending = false, changed = false;
+      for (size_t f = 0; f < faces_.size(); ++f) {
+        if (!alive_[f]) continue;
+        if (RepeatsVertex(faces_[f])) {
+          alive_[f] = 0;
+          ++stats_.dropped_faces;
+          changed = true;
+          continue;
+        }
+        const Face face = faces_[f];
+        const bool flat = AreaNormal(face).norm() < bound;
+        if (!flat && ShortestEdge(face) >= short_edge_) continue;
+        if (touched[face[0]] || touched[face[1]] || touched[face[2]]) {
+          pending = true;  // next round, with fresh adjacency
+          continue;
+        }
+        if (TryCollapse(face, vertex_faces, &touched) ||
+            (flat && TryFlip(static_cast<int>(f), edges, &touched)))
+          changed = true;
+      }
+      if (!changed && !pending) break;
+      if (!changed) break;  // what is left cannot be fixed locally
+    }
+  }
+
+  double ShortestEdge(const Face& f) const {
+    double shortest = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < 3; ++k)
+      shortest = std::min(
+          shortest, (positions_[f[(k + 1) % 3]] - positions_[f[k]]).norm());
+    return shortest;
+  }
+
+  // Coincident corners, or an edge far shorter than the others (Poisson's
+  // marching cubes leaves near-duplicate vertices whose slivers other tools
+  // count as self-intersections): merge the shortest edge's ends if that
+  // keeps the neighbourhood a disk (the link condition).
+  bool TryCollapse(const Face& face,
+                   const std::vector<std::vector<int>>& vertex_faces,
+                   std::vector<char>* touched) {
+    double len[3];
+    for (int k = 0; k < 3; ++k)
+      len[k] = (positions_[face[(k + 1) % 3]] - positions_[face[k]]).norm();
+    const int s = static_cast<int>(std::min_element(len, len + 3) - len);
+    const double longest = *std::max_element(len, len + 3);
+    if (len[s] > std::max(1e-3 * longest, short_edge_)) return false;
+    const int u = face[s], v = face[(s + 1) % 3];
+    auto neighbours = [&](int x) {
+      std::vector<int> out;
+      for (int g : vertex_faces[x])
+        for (int w : faces_[g])
+          if (w != x) out.push_back(w);
+      std::sort(out.begin(), out.end());
+      out.erase(std::unique(out.begin(), out.end()), out.end());
+      return out;
+    };
+    const std::vector<int> nu = neighbours(u), nv = neighbours(v);
+    std::vector<int> common;
+    std::set_intersection(nu.begin(), nu.end(), nv.begin(), nv.end(),
+                          std::back_inserter(common));
+    int shared_faces = 0;
+    for (int g : vertex_faces[u])
+      shared_faces += std::count(faces_[g].begin(), faces_[g].end(), v) > 0;
+    if (shared_faces != 2 || common.size() != 2) return false;
+    positions_[u] = 0.5 * (positions_[u] + positions_[v]);
+    for (int g : vertex_faces[v]) {
+      for (int& w : faces_[g])
+        if (w == v) w = u;
+      if (RepeatsVertex(faces_[g])) {
+        alive_[g] = 0;
+        ++stats_.dropped_faces;
+      }
+    }
+    for (int x : {u, v}) {
+      for (int g : vertex_faces[x])
+        for (int w : faces_[g]) (*touched)[w] = 1;
+      (*touched)[x] = 1;
+    }
+    ++stats_.collapsed_edges;
+    return true;
+  }
+
+  // Collinear corners: flip the longest edge with the face across it.
+  bool TryFlip(int f, const std::vector<std::pair<uint64_t, int>>& edges,
+               std::vector<char>* touched) {
+    const Face face = faces_[f];
+    double len[3];
+    for (int k = 0; k < 3; ++k)
+      len[k] = (positions_[face[(k + 1) % 3]] - positions_[face[k]]).norm();
+    const int k = static_cast<int>(std::max_element(len, len + 3) - len);
+    const int a = face[k], b = face[(k + 1) % 3], c = face[(k + 2) % 3];
+    auto faces_on = [&](int x, int y) {
+      std::vector<int> out;
+      auto it = std::lower_bound(edges.begin(), edges.end(),
+                                 std::make_pair(EdgeKey(x, y), -1));
+      for (; it != edges.end() && it->first == EdgeKey(x, y); ++it)
+        if (alive_[it->second]) out.push_back(it->second);
+      return out;
+    };
+    const std::vector<int> on = faces_on(a, b);
+    if (on.size() != 2) return false;
+    const int g = on[0] == f ? on[1] : on[0];
+    const Face other = faces_[g];
+    const int ka = Corner(other, a);
+    if (other[(ka + 2) % 3] != b) return false;  // not b -> a: misoriented
+    const int d = other[(ka + 1) % 3];
+    if (d == c || !faces_on(c, d).empty()) return false;
+    faces_[f] = {c, a, d};
+    faces_[g] = {c, d, b};
+    for (int x : {a, b, c, d}) (*touched)[x] = 1;
+    ++stats_.flipped_edges;
+    return true;
+  }
+
+  // Pairs the faces around a non-manifold edge (a, b) that bound the same
+  // inside wedge: neighbours in angle around the edge that run along it in
+  // opposite directions, choosing, of the two ways to pair them, the one
+  // whose wedges lie inside by the faces' normals. Empty if neither works.
+  std::vector<std::pair<int, int>> PairAroundEdge(
+      int a, int b, const std::vector<int>& around) const {
+    const Eigen::Vector3d e = (positions_[b] - positions_[a]).normalized();
+    const Eigen::Vector3d u = e.unitOrthogonal(), w = e.cross(u);
+    struct Wing {
+      double angle;
+      int face;
+      bool forward;         // the face runs a -> b
+      bool normal_forward;  // outward normal towards increasing angle
+    };
+    std::vector<Wing> wings;
+    for (int f : around) {
+      const Face& face = faces_[f];
+      const int ka = Corner(face, a);
+      const int c = face[0] != a && face[0] != b   ? face[0]
+                    : face[1] != a && face[1] != b ? face[1]
+                                                   : face[2];
+      Eigen::Vector3d r = positions_[c] - positions_[a];
+      r -= r.dot(e) * e;
+      const double angle = std::atan2(r.dot(w), r.dot(u));
+      const Eigen::Vector3d tangent = e.cross(r.normalized());
+      wings.push_back({angle, f, face[(ka + 1) % 3] == b,
+                       AreaNormal(face).dot(tangent) > 0});
+    }
+    std::sort(wings.begin(), wings.end(),
+              [](const Wing& x, const Wing& y) { return x.angle < y.angle; });
+    const size_t n = wings.size();
+    if (n % 2) return {};
+    std::vector<std::pair<int, int>> best;
+    int best_inside = -1;
+    for (size_t offset = 0; offset < 2; ++offset) {
+      std::vector<std::pair<int, int>> pairs;
+      int inside = 0;
+      for (size_t i = offset; i < n + offset; i += 2) {
+        const Wing& x = wings[i % n];
+        const Wing& y = wings[(i + 1) % n];
+        if (x.forward == y.forward) break;
+        inside += !x.normal_forward && y.normal_forward;
+        pairs.push_back({x.face, y.face});
+      }
+      if (pairs.size() == n / 2 && inside > best_inside) {
+        best = pairs;
+        best_inside = inside;
+      }
+    }
+    return best;
+  }
+
+  void SplitFans() {
+    const auto edges = SortedEdges(faces_, alive_);
+    UnionFind corners(faces_.size() * 3);
+    ForEachEdge(edges, [&](uint64_t key, size_t first, size_t last) {
+      const int a = static_cast<int>(key >> 32);
+      const int b = static_cast<int>(key & 0xffffffffu);
+      if (last - first == 2) {
+        JoinAcross(faces_, edges[first].second, edges[first + 1].second, a, b,
+                   &corners);
+      } else if (last - first > 2) {
+        std::vector<int> around;
+        for (size_t i = first; i < last; ++i) around.push_back(edges[i].second);
+        for (const auto& [f, g] : PairAroundEdge(a, b, around))
+          JoinAcross(faces_, f, g, a, b, &corners);
+      }
+    });
+    // Per vertex, one copy per fan of corners.
+    std::vector<std::vector<int>> vertex_corners(positions_.size());
+    for (size_t f = 0; f < faces_.size(); ++f)
+      if (alive_[f])
+        for (int k = 0; k < 3; ++k)
+          vertex_corners[faces_[f][k]].push_back(static_cast<int>(3 * f + k));
+    const size_t original = positions_.size();
+    for (size_t v = 0; v < original; ++v) {
+      std::vector<std::pair<int, int>> fans;  // (root, corner)
+      for (int c : vertex_corners[v]) fans.push_back({corners.Find(c), c});
+      std::sort(fans.begin(), fans.end());
+      if (fans.empty() || fans.front().first == fans.back().first) continue;
+      const Eigen::Vector3d p = positions_[v];
+      for (size_t i = 0; i < fans.size();) {
+        size_t j = i;
+        Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+        while (j < fans.size() && fans[j].first == fans[i].first)
+          normal += AreaNormal(faces_[fans[j++].second / 3]);
+        int index = static_cast<int>(v);
+        if (i > 0) {
+          index = static_cast<int>(positions_.size());
+          positions_.push_back(p);
+          copied_from_.push_back(static_cast<int>(v));
+          ++stats_.split_vertices;
+        }
+        if (normal.norm() > 0)
+          positions_[index] = p - separation_m_ * normal.normalized();
+        for (size_t k = i; k < j; ++k)
+          faces_[fans[k].second / 3][fans[k].second % 3] = index;
+        i = j;
+      }
+    }
+  }
+
+  // Where two sheets still share an edge after the vertex split (their fans
+  // are joined around both ends), every sheet but one gets a vertex of its
+  // own in the middle of the edge, moved into its inside.
+  void SplitEdgesBetweenSheets() {
+    const auto edges = SortedEdges(faces_, alive_);
+    std::vector<std::pair<int, int>> splits;  // (face, face) per sheet
+    std::vector<std::pair<int, int>> ends;
+    ForEachEdge(edges, [&](uint64_t key, size_t first, size_t last) {
+      if (last - first <= 2) return;
+      const int a = static_cast<int>(key >> 32);
+      const int b = static_cast<int>(key & 0xffffffffu);
+      std::vector<int> around;
+      for (size_t i = first; i < last; ++i) around.push_back(edges[i].second);
+      const auto pairs = PairAroundEdge(a, b, around);
+      for (size_t p = 1; p < pairs.size(); ++p) {
+        splits.push_back(pairs[p]);
+        ends.push_back({a, b});
+      }
+    });
+    std::vector<char> changed(faces_.size(), 0);
+    for (size_t i = 0; i < splits.size(); ++i) {
+      const auto [f, g] = splits[i];
+      if (changed[f] || changed[g]) continue;  // one split per face per pass
+      const auto [a, b] = ends[i];
+      const Eigen::Vector3d normal =
+          AreaNormal(faces_[f]) + AreaNormal(faces_[g]);
+      const int m = static_cast<int>(positions_.size());
+      positions_.push_back(0.5 * (positions_[a] + positions_[b]) -
+                           separation_m_ * normal.normalized());
+      copied_from_.push_back(a);
+      for (int h : {f, g}) {
+        const Face face = faces_[h];
+        const int ka = Corner(face, a);
+        // Rotate so the shared edge is (x, y) = (face[j], face[j + 1]).
+        const int j = face[(ka + 1) % 3] == b ? ka : (ka + 2) % 3;
+        const int x = face[j], y = face[(j + 1) % 3], z = face[(j + 2) % 3];
+        faces_[h] = {x, m, z};
+        faces_.push_back({m, y, z});
+        alive_.push_back(1);
+        changed[h] = 1;
+      }
+      ++stats_.split_edges;
+    }
+  }
+
+  void Write() {
+    TriangleMesh out;
+    const int nv = static_cast<int>(positions_.size());
+    out.vertices.resize(nv, 3);
+    for (int v = 0; v < nv; ++v) out.vertices.row(v) = positions_[v];
+    auto extend = [&](const MatrixX3dR& in, MatrixX3dR* to) {
+      if (in.rows() == 0) return;
+      to->resize(nv, 3);
+      to->topRows(in.rows()) = in;
+      for (size_t i = 0; i < copied_from_.size(); ++i)
+        to->row(in.rows() + i) = in.row(copied_from_[i]);
+    };
+    extend(mesh_->vertex_colors, &out.vertex_colors);
+    extend(mesh_->vertex_normals, &out.vertex_normals);
+    int alive = 0;
+    for (char a : alive_) alive += a;
+    out.faces.resize(alive, 3);
+    int row = 0;
+    for (size_t f = 0; f < faces_.size(); ++f)
+      if (alive_[f])
+        out.faces.row(row++) << faces_[f][0], faces_[f][1], faces_[f][2];
+    *mesh_ = RemoveUnreferencedVertices(out);
+  }
+
+  TriangleMesh* mesh_;
+  double separation_m_;
+  double short_edge_ = 0;  // edges below this are collapsed
+  std::vector<Face> faces_;
+  std::vector<char> alive_;
+  std::vector<Eigen::Vector3d> positions_;
+  std::vector<int> copied_from_;  // source of each vertex past the original
+  ManifoldRepairStats stats_;
+};
+
+}  // namespace
+
+MeshTopology AnalyzeTopology(const TriangleMesh& mesh, double relative_area) {
+  MeshTopology t;
+  std::vector<Face> faces(mesh.NumFaces());
+  double total = 0;
+  std::vector<double> area(mesh.NumFaces());
+  for (int f = 0; f < mesh.NumFaces(); ++f) {
+    faces[f] = {mesh.faces(f, 0), mesh.faces(f, 1), mesh.faces(f, 2)};
+    const Eigen::Vector3d p0 = mesh.vertices.row(faces[f][0]).transpose();
+    area[f] = 0.5 * (mesh.vertices.row(faces[f][1]).transpose() - p0)
+                        .cross(mesh.vertices.row(faces[f][2]).transpose() - p0)
+                        .norm();
+    total += area[f];
+  }
+  const double bound = relative_area * total / std::max(1, mesh.NumFaces());
+  for (int f = 0; f < mesh.NumFaces(); ++f)
+    t.degenerate_faces += RepeatsVertex(faces[f]) || area[f] < bound;
+  const std::vector<char> alive(faces.size(), 1);
+  const auto edges = SortedEdges(faces, alive);
+  UnionFind corners(faces.size() * 3);
+  ForEachEdge(edges, [&](uint64_t key, size_t first, size_t last) {
+    const size_t n = last - first;
+    t.boundary_edges += n == 1;
+    t.nonmanifold_edges += n > 2;
+    if (n == 2)
+      JoinAcross(faces, edges[first].second, edges[first + 1].second,
+                 static_cast<int>(key >> 32),
+                 static_cast<int>(key & 0xffffffffu), &corners);
+  });
+  std::vector<int> root(mesh.NumVertices(), -1);
+  std::vector<char> counted(mesh.NumVertices(), 0);
+  for (size_t f = 0; f < faces.size(); ++f) {
+    if (RepeatsVertex(faces[f])) continue;
+    for (int k = 0; k < 3; ++k) {
+      const int v = faces[f][k], r = corners.Find(static_cast<int>(3 * f + k));
+      if (root[v] < 0) {
+        root[v] = r;
+      } else if (root[v] != r && !counted[v]) {
+        counted[v] = 1;
+        ++t.nonmanifold_vertices;
+      }
+    }
+  }
+  return t;
+}
+
+ManifoldRepairStats RepairManifold(TriangleMesh* mesh, double separation_m) {
+  DS_CHECK(!mesh->HasUvs());
+  ManifoldRepairStats total;
+  // A pass can leave work for the next (a collapse next to a split), so
+  // repeat while it changes something and the mesh is not yet clean.
+  for (int pass = 0; pass < 4 && mesh->NumFaces() > 0; ++pass) {
+    if (pass > 0 && AnalyzeTopology(*mesh).IsClosedManifold()) break;
+    const ManifoldRepairStats s = Repair(mesh, separation_m).Run();
+    total.collapsed_edges += s.collapsed_edges;
+    total.flipped_edges += s.flipped_edges;
+    total.dropped_faces += s.dropped_faces;
+    total.split_vertices += s.split_vertices;
+    total.split_edges += s.split_edges;
+    total.filled_holes += s.filled_holes;
+    if (s.collapsed_edges + s.flipped_edges + s.dropped_faces +
+            s.split_vertices + s.split_edges + s.filled_holes ==
+        0)
+      break;
+  }
+  return total;
+}
+
+}  // namespace diffustereo
