@@ -32,11 +32,12 @@ struct RepairMeshCommandOptions {
 
 std::string TopologyLine(const MeshTopology& t) {
   return fmt::format(
-      "{} ({} boundary edges, {} non-manifold edges, {} non-manifold "
-      "vertices, {} degenerate faces)",
+      "{}{} ({} boundary edges, {} non-manifold edges, {} non-manifold "
+      "vertices, {} degenerate faces, {} crossing face pairs)",
       t.IsClosedManifold() ? "closed 2-manifold" : "NOT a closed 2-manifold",
+      t.IsClosedManifold() && !t.IsWatertight() ? " but self-intersecting" : "",
       t.boundary_edges, t.nonmanifold_edges, t.nonmanifold_vertices,
-      t.degenerate_faces);
+      t.degenerate_faces, t.self_intersections);
 }
 
 struct EvalMeshCommandOptions {
@@ -191,7 +192,8 @@ void RegisterCoarseCommands(CLI::App& app) {
                      {"boundary_edges", t.boundary_edges},
                      {"nonmanifold_edges", t.nonmanifold_edges},
                      {"nonmanifold_vertices", t.nonmanifold_vertices},
-                     {"degenerate_faces", t.degenerate_faces}};
+                     {"degenerate_faces", t.degenerate_faces},
+                     {"self_intersections", t.self_intersections}};
     if (!e->json.empty()) WriteFileAtomic(e->json, j.dump(2) + "\n");
     if (!e->error_mesh.empty())
       WriteMesh(e->error_mesh, ColorByError(predicted, gt));
@@ -215,9 +217,11 @@ void RegisterCoarseCommands(CLI::App& app) {
     const ManifoldRepairStats s = RepairManifold(&mesh);
     std::cout << fmt::format(
         "repair: {} holes filled, {} edges collapsed, {} flipped, {} faces "
-        "dropped, {} vertices split, {} edges split\nafter:  {}\n",
+        "dropped, {} vertices split, {} edges split, {} vertex moves "
+        "against crossings\nafter:  {}\n",
         s.filled_holes, s.collapsed_edges, s.flipped_edges, s.dropped_faces,
-        s.split_vertices, s.split_edges, TopologyLine(AnalyzeTopology(mesh)));
+        s.split_vertices, s.split_edges, s.smoothed_vertices,
+        TopologyLine(AnalyzeTopology(mesh)));
     WriteMesh(r->output, mesh);
   });
 }

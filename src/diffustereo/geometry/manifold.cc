@@ -75,6 +75,95 @@ void JoinAcross(const std::vector<Face>& faces, int f, int g, int a, int b,
   corners->Union(3 * f + Corner(faces[f], b), 3 * g + Corner(faces[g], b));
 }
 
+// Does segment [p, q] cross triangle (a, b, c)? (Moller-Trumbore.)
+bool SegmentHitsTriangle(const Eigen::Vector3d& p, const Eigen::Vector3d& q,
+                         const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                         const Eigen::Vector3d& c) {
+  const Eigen::Vector3d d = q - p, e1 = b - a, e2 = c - a;
+  const Eigen::Vector3d h = d.cross(e2);
+  const double det = e1.dot(h);
+  if (std::abs(det) < 1e-30) return false;  // parallel: not counted
+  const double inv = 1.0 / det;
+  const Eigen::Vector3d s = p - a;
+  const double u = s.dot(h) * inv;
+  if (u < 0 || u > 1) return false;
+  const Eigen::Vector3d qv = s.cross(e1);
+  const double v = d.dot(qv) * inv;
+  if (v < 0 || u + v > 1) return false;
+  const double t = e2.dot(qv) * inv;
+  return t >= 0 && t <= 1;
+}
+
+bool TrianglesIntersect(const std::array<Eigen::Vector3d, 3>& x,
+                        const std::array<Eigen::Vector3d, 3>& y) {
+  for (int k = 0; k < 3; ++k) {
+    if (SegmentHitsTriangle(x[k], x[(k + 1) % 3], y[0], y[1], y[2]))
+      return true;
+    if (SegmentHitsTriangle(y[k], y[(k + 1) % 3], x[0], x[1], x[2]))
+      return true;
+  }
+  return false;
+}
+
+// Pairs of faces that share no vertex and intersect (what Open3D's
+// IsSelfIntersecting counts), found through a hash of face bounds.
+std::vector<std::pair<int, int>> SelfIntersections(
+    const std::vector<Face>& faces, const std::vector<char>& alive,
+    const std::vector<Eigen::Vector3d>& positions) {
+  double edge_sum = 0;
+  int64_t count = 0;
+  for (size_t f = 0; f < faces.size(); ++f)
+    if (alive[f])
+      for (int k = 0; k < 3; ++k, ++count)
+        edge_sum +=
+            (positions[faces[f][(k + 1) % 3]] - positions[faces[f][k]]).norm();
+  if (count == 0) return {};
+  const double cell = 2.0 * edge_sum / count;
+  std::vector<std::pair<uint64_t, int>> entries;
+  auto coord = [&](double v) {
+    return static_cast<int64_t>(std::floor(v / cell)) + (1 << 20);
+  };
+  for (size_t f = 0; f < faces.size(); ++f) {
+    if (!alive[f] || RepeatsVertex(faces[f])) continue;
+    Eigen::Vector3d lo = positions[faces[f][0]], hi = lo;
+    for (int k = 1; k < 3; ++k) {
+      lo = lo.cwiseMin(positions[faces[f][k]]);
+      hi = hi.cwiseMax(positions[faces[f][k]]);
+    }
+    for (int64_t i = coord(lo.x()); i <= coord(hi.x()); ++i)
+      for (int64_t j = coord(lo.y()); j <= coord(hi.y()); ++j)
+        for (int64_t k = coord(lo.z()); k <= coord(hi.z()); ++k)
+          entries.push_back({static_cast<uint64_t>(i) << 42 |
+                                 static_cast<uint64_t>(j) << 21 |
+                                 static_cast<uint64_t>(k),
+                             static_cast<int>(f)});
+  }
+  std::sort(entries.begin(), entries.end());
+  std::vector<std::pair<int, int>> hits;
+  for (size_t i = 0; i < entries.size();) {
+    size_t j = i;
+    while (j < entries.size() && entries[j].first == entries[i].first) ++j;
+    for (size_t a = i; a < j; ++a)
+      for (size_t b = a + 1; b < j; ++b) {
+        const Face& x = faces[entries[a].second];
+        const Face& y = faces[entries[b].second];
+        bool shared = false;
+        for (int u : x)
+          for (int v : y) shared |= u == v;
+        if (shared) continue;
+        if (TrianglesIntersect(
+                {positions[x[0]], positions[x[1]], positions[x[2]]},
+                {positions[y[0]], positions[y[1]], positions[y[2]]}))
+          hits.push_back({std::min(entries[a].second, entries[b].second),
+                          std::max(entries[a].second, entries[b].second)});
+      }
+    i = j;
+  }
+  std::sort(hits.begin(), hits.end());
+  hits.erase(std::unique(hits.begin(), hits.end()), hits.end());
+  return hits;
+}
+
 class Repair {
  public:
   Repair(TriangleMesh* mesh, double separation_m)
@@ -93,9 +182,11 @@ class Repair {
     RemoveDegenerateFaces();
     SplitFans();
     SplitEdgesBetweenSheets();
+    Untangle();
     const ManifoldRepairStats& s = stats_;
     if (s.collapsed_edges + s.flipped_edges + s.dropped_faces +
-            s.split_vertices + s.filled_holes + s.split_edges >
+            s.split_vertices + s.filled_holes + s.split_edges +
+            s.smoothed_vertices >
         0)
       Write();
     return stats_;
@@ -427,6 +518,40 @@ class Repair {
     }
   }
 
+  // Where faces cross (folds left by clamping onto the hull, a hole's fan
+  // over a concave loop), the vertices of the crossing faces move half-way
+  // to their neighbours' mean until nothing crosses.
+  void Untangle() {
+    std::vector<std::vector<int>> neighbours;
+    for (int round = 0; round < 20; ++round) {
+      const auto hits = SelfIntersections(faces_, alive_, positions_);
+      if (hits.empty()) return;
+      if (neighbours.empty()) {
+        neighbours.resize(positions_.size());
+        for (size_t f = 0; f < faces_.size(); ++f)
+          if (alive_[f])
+            for (int k = 0; k < 3; ++k) {
+              neighbours[faces_[f][k]].push_back(faces_[f][(k + 1) % 3]);
+              neighbours[faces_[f][(k + 1) % 3]].push_back(faces_[f][k]);
+            }
+      }
+      std::vector<char> mark(positions_.size(), 0);
+      for (const auto& [f, g] : hits)
+        for (int h : {f, g})
+          for (int v : faces_[h]) mark[v] = 1;
+      std::vector<Eigen::Vector3d> moved = positions_;
+      for (size_t v = 0; v < positions_.size(); ++v) {
+        if (!mark[v] || neighbours[v].empty()) continue;
+        Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+        for (int w : neighbours[v]) mean += positions_[w];
+        mean /= neighbours[v].size();
+        moved[v] = positions_[v] + 0.5 * (mean - positions_[v]);
+        ++stats_.smoothed_vertices;
+      }
+      positions_ = moved;
+    }
+  }
+
   void Write() {
     TriangleMesh out;
     const int nv = static_cast<int>(positions_.size());
@@ -491,6 +616,11 @@ MeshTopology AnalyzeTopology(const TriangleMesh& mesh, double relative_area) {
                  static_cast<int>(key >> 32),
                  static_cast<int>(key & 0xffffffffu), &corners);
   });
+  std::vector<Eigen::Vector3d> positions(mesh.NumVertices());
+  for (int v = 0; v < mesh.NumVertices(); ++v)
+    positions[v] = mesh.vertices.row(v).transpose();
+  t.self_intersections =
+      static_cast<int64_t>(SelfIntersections(faces, alive, positions).size());
   std::vector<int> root(mesh.NumVertices(), -1);
   std::vector<char> counted(mesh.NumVertices(), 0);
   for (size_t f = 0; f < faces.size(); ++f) {
@@ -522,8 +652,10 @@ ManifoldRepairStats RepairManifold(TriangleMesh* mesh, double separation_m) {
     total.split_vertices += s.split_vertices;
     total.split_edges += s.split_edges;
     total.filled_holes += s.filled_holes;
+    total.smoothed_vertices += s.smoothed_vertices;
     if (s.collapsed_edges + s.flipped_edges + s.dropped_faces +
-            s.split_vertices + s.split_edges + s.filled_holes ==
+            s.split_vertices + s.split_edges + s.filled_holes +
+            s.smoothed_vertices ==
         0)
       break;
   }

@@ -16,9 +16,14 @@ struct MeshTopology {
   int64_t nonmanifold_edges = 0;     // edges of more than two faces
   int64_t nonmanifold_vertices = 0;  // faces around it form several fans
   int64_t degenerate_faces = 0;      // repeated index or area below the bound
+  int64_t self_intersections = 0;    // crossing face pairs sharing no vertex
   bool IsClosedManifold() const {
     return boundary_edges == 0 && nonmanifold_edges == 0 &&
            nonmanifold_vertices == 0 && degenerate_faces == 0;
+  }
+  // Open3D's is_watertight(): also no face crosses another.
+  bool IsWatertight() const {
+    return IsClosedManifold() && self_intersections == 0;
   }
 };
 
@@ -30,12 +35,13 @@ MeshTopology AnalyzeTopology(const TriangleMesh& mesh,
                              double relative_area = kDegenerateRelativeArea);
 
 struct ManifoldRepairStats {
-  int64_t collapsed_edges = 0;  // coincident corners or very short edges
-  int64_t flipped_edges = 0;    // degenerate faces with collinear corners
-  int64_t dropped_faces = 0;    // faces that repeat a vertex
-  int64_t split_vertices = 0;   // extra copies made where sheets touched
-  int64_t split_edges = 0;      // edges still between sheets after that
-  int64_t filled_holes = 0;     // boundary loops closed by a fan
+  int64_t collapsed_edges = 0;    // coincident corners or very short edges
+  int64_t flipped_edges = 0;      // degenerate faces with collinear corners
+  int64_t dropped_faces = 0;      // faces that repeat a vertex
+  int64_t split_vertices = 0;     // extra copies made where sheets touched
+  int64_t split_edges = 0;        // edges still between sheets after that
+  int64_t filled_holes = 0;       // boundary loops closed by a fan
+  int64_t smoothed_vertices = 0;  // moves that undid crossing faces
 };
 
 // Makes a consistently oriented mesh a closed 2-manifold without opening

@@ -53,7 +53,12 @@ TEST(Manifold, TouchingSheetsAreSplitWithoutHoles) {
       << " non-manifold vertices, " << after.degenerate_faces << " degenerate";
   // Two separate closed surfaces of genus 0: chi = 2 + 2.
   EXPECT_EQ(EulerCharacteristic(mesh), 4);
-  EXPECT_NEAR(SignedVolume(mesh), volume, 0.01 * volume);
+  // Surface nets' faces cross where the blocks meet; they are smoothed
+  // apart (blocks 3 voxels wide: that costs them a few % of volume).
+  EXPECT_GT(before.self_intersections, 0);
+  EXPECT_EQ(after.self_intersections, 0);
+  EXPECT_GT(stats.smoothed_vertices, 0);
+  EXPECT_NEAR(SignedVolume(mesh), volume, 0.15 * volume);
 }
 
 TEST(Manifold, CoincidentCornersAreCollapsed) {
