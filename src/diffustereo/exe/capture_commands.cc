@@ -10,6 +10,7 @@
 #include "diffustereo/io/colmap.h"
 #include "diffustereo/io/diffustereo_layout.h"
 #include "diffustereo/io/image.h"
+#include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
 #include "diffustereo/util/log.h"
@@ -43,6 +44,7 @@ struct ExportCommandOptions {
 };
 
 struct InfoCommandOptions {
+  std::string model;
   std::string capture;
   std::string json;  // optional output file
 };
@@ -108,9 +110,16 @@ void RegisterInfoCommand(CLI::App& app) {
       "info", "Cameras, ring order, neighbour pairs and files of a capture");
   cmd->add_option("capture", options->capture, "Capture directory")->required();
   cmd->add_option("--json", options->json, "Also write the report as JSON");
+  cmd->add_option("--model", options->model,
+                  "Mark the stereo pairs for this model's trained angle range "
+                  "(default 20-50 degrees)");
   cmd->callback([options] {
     const Capture capture = ReadCapture(options->capture);
-    const nlohmann::json info = DescribeCapture(capture);
+    std::optional<StereoModel> model;
+    if (!options->model.empty())
+      model.emplace(StereoModel::Load(options->model));
+    const auto [min_deg, max_deg] = PairAngleRange(model);
+    const nlohmann::json info = DescribeCapture(capture, min_deg, max_deg);
     std::cout << FormatCaptureInfo(info);
     if (!options->json.empty())
       WriteFileAtomic(options->json, info.dump(2) + "\n");

@@ -133,4 +133,48 @@ std::vector<CameraPair> NeighbourPairs(const Rig& rig,
   return pairs;
 }
 
+StereoPartners ChooseStereoPartners(const Rig& rig, const RingLayout& layout,
+                                    double min_deg, double max_deg) {
+  DS_CHECK(min_deg >= 0 && max_deg >= min_deg);
+  const int n = static_cast<int>(layout.order.size());
+  StereoPartners out;
+  auto make = [&](int m, int k) {
+    CameraPair p;
+    p.m = m;
+    p.n = k;
+    p.angle_deg =
+        AngleBetweenDeg(rig.cameras[m], rig.cameras[k], layout.subject_center);
+    p.baseline_m = BaselineM(rig.cameras[m], rig.cameras[k]);
+    return p;
+  };
+  for (int i = 0; i < n; ++i) {
+    const int m = layout.order[i];
+    std::vector<int> chosen;
+    // Walk around the ring in each direction; take the first in range.
+    for (int step : {-1, +1}) {
+      for (int d = 1; d < n; ++d) {
+        const int k = layout.order[((i + step * d) % n + n) % n];
+        if (k == m) break;
+        // 1 degree of slack: the subject centre (and so the angle) is an
+        // estimate.
+        const double angle = make(m, k).angle_deg;
+        if (angle > max_deg + 1) break;  // further round is further away
+        if (angle >= min_deg - 1) {
+          if (std::find(chosen.begin(), chosen.end(), k) == chosen.end())
+            chosen.push_back(k);
+          break;
+        }
+      }
+    }
+    for (int k : chosen) out.used.push_back(make(m, k));
+    if (chosen.empty()) out.without_partner.push_back(m);
+  }
+  for (const CameraPair& p : NeighbourPairs(rig, layout)) {
+    bool used = false;
+    for (const CameraPair& u : out.used) used |= u.m == p.m && u.n == p.n;
+    if (!used) out.rejected.push_back(p);
+  }
+  return out;
+}
+
 }  // namespace diffustereo

@@ -48,6 +48,22 @@ struct CameraPair {
 std::vector<CameraPair> NeighbourPairs(const Rig& rig,
                                        const RingLayout& layout);
 
+// Stereo partners within the angles a stereo model was trained for.
+struct StereoPartners {
+  std::vector<CameraPair> used;      // per camera in ring order, <= 2 each
+  std::vector<CameraPair> rejected;  // ring neighbours outside the range
+  std::vector<int> without_partner;  // cameras with no partner at all
+};
+
+// For every camera, on each side of it around the ring (by azimuth), the
+// nearest camera whose angle from it (seen from the subject) lies in
+// [min_deg, max_deg] (within 1 degree): on a regular ring these are its ring neighbours; on a
+// ring with extra cameras close together, the next ones far enough apart;
+// on a rig too sparse for the range, none (the view keeps its coarse
+// depth). The ring neighbours not used are listed as rejected.
+StereoPartners ChooseStereoPartners(const Rig& rig, const RingLayout& layout,
+                                    double min_deg, double max_deg);
+
 // Angle in degrees between the directions from `subject` to the two centres.
 double AngleBetweenDeg(const Camera& a, const Camera& b,
                        const Eigen::Vector3d& subject);

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <random>
+#include <set>
 
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/util/error.h"
@@ -63,6 +64,69 @@ TEST(Rig, ExtraCamerasAtGivenAngles) {
     EXPECT_NEAR(AngleBetweenDeg(rig.cameras[0], extra, layout.subject_center),
                 options.extra_azimuths_deg[i], 1e-9);
   }
+}
+
+TEST(StereoPartners, ARegularRingUsesItsRingNeighbours) {
+  RingRigOptions options;
+  options.height_m = options.target.y();
+  const Rig rig = MakeRingRig(options);
+  const RingLayout layout = ComputeRingLayout(rig);
+  const StereoPartners p = ChooseStereoPartners(rig, layout, 20, 50);
+  const std::vector<CameraPair> ring = NeighbourPairs(rig, layout);
+  ASSERT_EQ(p.used.size(), ring.size());
+  for (size_t i = 0; i < ring.size(); ++i) {
+    EXPECT_EQ(p.used[i].m, ring[i].m);
+    EXPECT_EQ(p.used[i].n, ring[i].n);
+  }
+  EXPECT_TRUE(p.rejected.empty());
+  EXPECT_TRUE(p.without_partner.empty());
+}
+
+TEST(StereoPartners, AWideRigHasNone) {
+  RingRigOptions options;
+  options.num_cameras = 4;  // 90 degrees apart
+  options.height_m = options.target.y();
+  const Rig rig = MakeRingRig(options);
+  const StereoPartners p =
+      ChooseStereoPartners(rig, ComputeRingLayout(rig), 20, 50);
+  EXPECT_TRUE(p.used.empty());
+  EXPECT_EQ(p.rejected.size(), 8u);
+  EXPECT_NEAR(p.rejected[0].angle_deg, 90, 1e-6);
+  EXPECT_EQ(p.without_partner.size(), 4u);
+}
+
+TEST(StereoPartners, CamerasTooCloseAreSkippedForTheNextInRange) {
+  // 8 ring cameras 45 degrees apart and three more at 20, 30, 40 degrees
+  // from cam00: neighbours only 10 degrees apart.
+  RingRigOptions options;
+  options.height_m = options.target.y();
+  options.extra_azimuths_deg = {20, 30, 40};
+  const Rig rig = MakeRingRig(options);
+  const RingLayout layout = ComputeRingLayout(rig);
+  const StereoPartners p = ChooseStereoPartners(rig, layout, 20, 50);
+  EXPECT_TRUE(p.without_partner.empty());
+  auto partners = [&](const std::string& name) {
+    std::set<std::string> out;
+    for (const CameraPair& pair : p.used)
+      if (rig.cameras[pair.m].name == name)
+        out.insert(rig.cameras[pair.n].name);
+    return out;
+  };
+  for (const CameraPair& pair : p.used) {
+    EXPECT_GE(pair.angle_deg, 19);
+    EXPECT_LE(pair.angle_deg, 51);
+  }
+  EXPECT_EQ(partners("cam00"), (std::set<std::string>{"cam07", "extra20"}));
+  EXPECT_EQ(partners("extra20"), (std::set<std::string>{"cam00", "extra40"}));
+  // 30 degrees: cam00 one way; the other way extra40 (10), cam01 (15) are
+  // too close and cam02 (60) too far.
+  EXPECT_EQ(partners("extra30"), (std::set<std::string>{"cam00"}));
+  EXPECT_EQ(partners("cam01"), (std::set<std::string>{"extra20", "cam02"}));
+  // The 10-degree ring neighbours are listed as rejected.
+  bool rejected_10 = false;
+  for (const CameraPair& pair : p.rejected)
+    rejected_10 |= std::abs(pair.angle_deg - 10) < 0.5;
+  EXPECT_TRUE(rejected_10);
 }
 
 TEST(Rig, TwoCamerasGiveOnePairEach) {

@@ -4,7 +4,8 @@
 
 namespace diffustereo {
 
-nlohmann::json DescribeCapture(const Capture& capture) {
+nlohmann::json DescribeCapture(const Capture& capture, double min_pair_deg,
+                               double max_pair_deg) {
   const Rig& rig = capture.rig;
   const RingLayout layout = ComputeRingLayout(rig);
   nlohmann::json info;
@@ -33,12 +34,21 @@ nlohmann::json DescribeCapture(const Capture& capture) {
   const Eigen::Vector3d& s = layout.subject_center;
   info["subject_center_m"] = {s.x(), s.y(), s.z()};
   info["up"] = {layout.up.x(), layout.up.y(), layout.up.z()};
+  // Ring neighbours and stereo partners, each marked used or not.
+  const StereoPartners partners =
+      ChooseStereoPartners(rig, layout, min_pair_deg, max_pair_deg);
+  info["pair_angles_deg"] = {min_pair_deg, max_pair_deg};
   info["pairs"] = nlohmann::json::array();
-  for (const CameraPair& p : NeighbourPairs(rig, layout))
-    info["pairs"].push_back({{"m", rig.cameras[p.m].name},
-                             {"n", rig.cameras[p.n].name},
-                             {"angle_deg", p.angle_deg},
-                             {"baseline_m", p.baseline_m}});
+  for (const auto* list : {&partners.used, &partners.rejected})
+    for (const CameraPair& p : *list)
+      info["pairs"].push_back({{"m", rig.cameras[p.m].name},
+                               {"n", rig.cameras[p.n].name},
+                               {"angle_deg", p.angle_deg},
+                               {"baseline_m", p.baseline_m},
+                               {"stereo", list == &partners.used}});
+  info["without_partner"] = nlohmann::json::array();
+  for (int m : partners.without_partner)
+    info["without_partner"].push_back(rig.cameras[m].name);
   std::error_code ec;
   info["gt_mesh"] = std::filesystem::is_regular_file(capture.GtMeshPath(), ec);
   return info;
@@ -74,13 +84,22 @@ std::string FormatCaptureInfo(const nlohmann::json& info) {
   out +=
       fmt::format("\nsubject centre: ({:.3f}, {:.3f}, {:.3f}) m\n",
                   s[0].get<double>(), s[1].get<double>(), s[2].get<double>());
-  out += fmt::format("{:<12} {:<12} {:>9} {:>12}\n", "pair m", "n", "angle",
-                     "baseline");
+  const auto& range = info["pair_angles_deg"];
+  out += fmt::format("{:<12} {:<12} {:>9} {:>12}  stereo ({:.0f}-{:.0f}°)\n",
+                     "pair m", "n", "angle", "baseline", range[0].get<double>(),
+                     range[1].get<double>());
   for (const auto& p : info["pairs"])
-    out += fmt::format("{:<12} {:<12} {:>8.2f}° {:>10.3f} m\n",
-                       p["m"].get<std::string>(), p["n"].get<std::string>(),
-                       p["angle_deg"].get<double>(),
-                       p["baseline_m"].get<double>());
+    out +=
+        fmt::format("{:<12} {:<12} {:>8.2f}° {:>10.3f} m  {}\n",
+                    p["m"].get<std::string>(), p["n"].get<std::string>(),
+                    p["angle_deg"].get<double>(), p["baseline_m"].get<double>(),
+                    p["stereo"].get<bool>() ? "yes" : "no: out of range");
+  if (!info["without_partner"].empty()) {
+    out += "warning: no stereo partner in range for";
+    for (const auto& name : info["without_partner"])
+      out += " " + name.get<std::string>();
+    out += " (their coarse depth is kept)\n";
+  }
   out += fmt::format("ground-truth mesh: {}\n",
                      info["gt_mesh"].get<bool>() ? "yes" : "no");
   return out;

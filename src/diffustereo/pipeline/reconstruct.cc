@@ -327,6 +327,9 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     in.hull_metrics = result.hull_metrics;
     in.mesh_metrics = result.mesh_metrics;
     in.timings = timings;
+    if (fs::exists(stereo_dir / "stereo.json"))
+      in.stereo = nlohmann::json::parse(ReadFile(stereo_dir / "stereo.json"),
+                                        nullptr, false);
     result.report_path = WriteReport(in);
   }
   return result;

@@ -10,6 +10,8 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <nlohmann/json.hpp>
+
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/colmap.h"
 #include "diffustereo/io/diffustereo_layout.h"
@@ -19,6 +21,7 @@
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
 
 namespace diffustereo {
 namespace {
@@ -38,7 +41,8 @@ class ReconstructRigs : public ::testing::Test {
   void TearDown() override { fs::remove_all(root_); }
 
   fs::path Synthesize(int views, int resolution, double jitter_mm,
-                      double jitter_deg) {
+                      double jitter_deg,
+                      const std::vector<double>& extra_angles_deg = {}) {
     static const BodyModel body = BodyModel::Load(DataDir() / "makehuman");
     SynthOptions synth;
     synth.seed = 11;
@@ -48,6 +52,7 @@ class ReconstructRigs : public ::testing::Test {
     synth.supersample = 1;
     synth.jitter_mm = jitter_mm;
     synth.jitter_deg = jitter_deg;
+    synth.extra_angles_deg = extra_angles_deg;
     SynthesizeCapture(&body, synth, root_ / "capture");
     return root_ / "capture";
   }
@@ -71,8 +76,54 @@ class ReconstructRigs : public ::testing::Test {
         << "visual hull " << hull.chamfer_mm << " mm";
   }
 
+  // The final mesh against the coarse one reconstruct wrote (both against
+  // the ground truth), after ReconstructAndCheck. Re-fusing the coarse
+  // depths of these 128-pixel captures alone costs 5-10 %: the margin.
+  void ExpectNoWorseThanCoarse() {
+    MeshEvalOptions eval;
+    eval.samples = 20000;
+    const TriangleMesh gt = ReadMesh(root_ / "capture/gt/mesh.ply");
+    const MeshMetrics final_mesh =
+        EvaluateMesh(ReadMesh(root_ / "out/mesh.ply"), gt, eval);
+    const MeshMetrics coarse =
+        EvaluateMesh(ReadMesh(root_ / "out/coarse.ply"), gt, eval);
+    EXPECT_LE(final_mesh.chamfer_mm, 1.15 * coarse.chamfer_mm)
+        << "coarse " << coarse.chamfer_mm << " mm";
+  }
+
   fs::path root_;
 };
+
+// Rigs outside the 20-50 degrees between partners that the models know.
+TEST_F(ReconstructRigs, FourCamerasNinetyDegreesApartKeepTheCoarseDepth) {
+  const fs::path capture = Synthesize(4, 128, 0, 0);
+  ReconstructAndCheck(capture, capture / "gt" / "mesh.ply");
+  const auto stereo = nlohmann::json::parse(
+      ReadFile(root_ / "out/work/stereo/coarse/stereo.json"));
+  EXPECT_TRUE(stereo["pairs"].empty());
+  EXPECT_EQ(stereo["without_partner"].size(), 4u);
+  EXPECT_EQ(stereo["rejected_pairs"].size(), 8u);
+  for (const auto& p : stereo["rejected_pairs"])
+    EXPECT_NEAR(p["angle_deg"].get<double>(), 90, 5);  // cameras look down
+  ExpectNoWorseThanCoarse();
+}
+
+TEST_F(ReconstructRigs, ExtraCamerasTenDegreesApartPairFurther) {
+  const fs::path capture = Synthesize(8, 128, 0, 0, {20, 30, 40});
+  ReconstructAndCheck(capture, capture / "gt" / "mesh.ply");
+  const auto stereo = nlohmann::json::parse(
+      ReadFile(root_ / "out/work/stereo/coarse/stereo.json"));
+  EXPECT_TRUE(stereo["without_partner"].empty());
+  int with_extra30 = 0;
+  for (const auto& p : stereo["pairs"]) {
+    EXPECT_GE(p["angle_deg"].get<double>(), 19) << p.dump();
+    EXPECT_LE(p["angle_deg"].get<double>(), 51) << p.dump();
+    with_extra30 += p["m"] == "extra30";
+  }
+  EXPECT_EQ(with_extra30, 1);  // only cam00 is 20-50 degrees from it
+  EXPECT_FALSE(stereo["rejected_pairs"].empty());
+  ExpectNoWorseThanCoarse();
+}
 
 TEST_F(ReconstructRigs, TwelveCameras) {
   const fs::path capture = Synthesize(12, 128, 0, 0);

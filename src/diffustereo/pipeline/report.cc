@@ -288,6 +288,7 @@ figure {{ margin: 0; }} figcaption {{ font-size: 12px; color: #555; }}
 img {{ display: block; border: 1px solid #ddd; }}
 #viewer {{ width: 100%; height: 600px; border: 1px solid #ccc; }}
 .note {{ color: #555; font-size: 13px; }}
+.warn {{ color: #a40; font-weight: bold; }}
 </style>
 </head>
 <body>
@@ -331,7 +332,13 @@ constexpr const char* kViewerScript = R"(<script>
     camera.add(light);
     scene.add(camera);
     camera.up.set(M.up[0], M.up[1], M.up[2]);
-    var d = 2.6 * M.radius;
+    // Far enough that the mesh's whole bounding sphere is in view, in the
+    // narrower of the two fields of view (a blob from a wide rig too).
+    var half = Math.PI / 360 * camera.fov;
+    var narrow = Math.min(half, Math.atan(Math.tan(half) * camera.aspect));
+    var d = 1.05 * M.radius / Math.sin(narrow);
+    camera.far = d + 4 * M.radius;
+    camera.updateProjectionMatrix();
     camera.position.set(M.front[0] * d, M.front[1] * d, M.front[2] * d);
     camera.lookAt(0, 0, 0);
     var controls = new THREE.OrbitControls(camera, renderer.domElement);
@@ -422,6 +429,40 @@ fs::path WriteReport(const ReportInputs& in) {
         "steps.</p>\n",
         in.timings.value("total_s", 0.0),
         in.timings.value("peak_memory_mib", 0.0), in.timings.value("steps", 0));
+  }
+
+  // Stereo pairs: which views were refined against which, and which not.
+  if (in.stereo.is_object() && in.stereo.contains("pairs")) {
+    const auto& range = in.stereo.value("pair_angles_deg", nlohmann::json());
+    html << "<h2>Stereo pairs</h2>\n";
+    if (range.is_array() && range.size() == 2)
+      html << fmt::format(
+          "<p class=\"note\">The model knows partners {:.0f}–{:.0f}° "
+          "apart.</p>\n",
+          range[0].get<double>(), range[1].get<double>());
+    html << "<table><tr><th>view</th><th>partner</th><th>angle</th>"
+            "<th></th></tr>\n";
+    auto rows = [&](const char* key, const char* what) {
+      for (const auto& p : in.stereo.value(key, nlohmann::json::array()))
+        html << fmt::format(
+            "<tr><td>{}</td><td>{}</td><td>{:.1f}°</td><td>{}</td></tr>\n",
+            Escape(p.value("m", "")), Escape(p.value("n", "")),
+            p.value("angle_deg", 0.0), what);
+    };
+    rows("pairs", "used");
+    rows("rejected_pairs", "not used: outside the range");
+    html << "</table>\n";
+    const auto without =
+        in.stereo.value("without_partner", nlohmann::json::array());
+    if (!without.empty()) {
+      std::string names;
+      for (const auto& v : without)
+        names += (names.empty() ? "" : ", ") + v.get<std::string>();
+      html << fmt::format(
+          "<p class=\"warn\">No partner in range for {}: their coarse depth "
+          "was kept.</p>\n",
+          Escape(names));
+    }
   }
 
   // Interactive view.

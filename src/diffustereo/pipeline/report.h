@@ -23,6 +23,7 @@ struct ReportInputs {
   const TriangleMesh* coarse = nullptr;
   std::optional<MeshMetrics> hull_metrics, coarse_metrics, mesh_metrics;
   nlohmann::json timings;
+  nlohmann::json stereo;          // the stereo stage's stereo.json (pairs)
   int thumb_width = 320;          // pixels of each image tile
   int render_width = 480;         // shaded renders of the mesh
   int viewer_max_faces = 150000;  // the 3D view gets a simplified mesh

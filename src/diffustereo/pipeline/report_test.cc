@@ -75,7 +75,7 @@ class Reconstructed : public ::testing::Test {
     const BodyModel body = BodyModel::Load(DataDir() / "makehuman");
     SynthOptions synth;
     synth.seed = 3;
-    synth.views = 6;
+    synth.views = 6;  // 60 degrees apart: no partner in the model's 20-50
     synth.resolution = 160;
     synth.person.subdivisions = 1;
     synth.supersample = 1;
@@ -115,10 +115,16 @@ void CheckOutputsAndSkipping(const fs::path& root_,
 
 void CheckMeshIsClosed(const fs::path& root_) {
   const EdgeCounts edges = CountEdges(ReadMesh(root_ / "out" / "mesh.ply"));
-  // Closed: no edge bounds an odd number of faces. (Marching cubes may let
-  // two sheets share an edge, 4 faces, where the surface touches itself.)
+  // Closed and 2-manifold: every edge in exactly two faces (the repair
+  // splits where marching cubes let sheets touch).
   EXPECT_EQ(edges.boundary, 0) << "of " << edges.edges << " edges";
-  EXPECT_LT(edges.non_manifold, 0.001 * edges.edges);
+  EXPECT_EQ(edges.non_manifold, 0) << "of " << edges.edges << " edges";
+  // The report lists the stereo pairs and says that none was in range.
+  const std::string html = ReadFile(root_ / "out" / "report.html");
+  EXPECT_NE(html.find("<h2>Stereo pairs</h2>"), std::string::npos);
+  EXPECT_NE(html.find("<td>not used: outside the range</td>"),
+            std::string::npos);
+  EXPECT_NE(html.find("No partner in range for cam00"), std::string::npos);
 }
 
 // The page loads in headless Chromium without errors and the 3D view draws.

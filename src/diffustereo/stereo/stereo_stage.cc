@@ -93,12 +93,60 @@ std::optional<StereoModel> LoadStereoModel(const StereoStageOptions& options) {
   return model;
 }
 
+std::pair<double, double> PairAngleRange(
+    const std::optional<StereoModel>& model) {
+  if (model) {
+    const nlohmann::json& trained = model->config().trained_on;
+    if (trained.contains("pair_angles_deg") &&
+        trained["pair_angles_deg"].is_array() &&
+        trained["pair_angles_deg"].size() == 2 &&
+        trained["pair_angles_deg"][0].is_number() &&
+        trained["pair_angles_deg"][1].is_number())
+      return {trained["pair_angles_deg"][0].get<double>(),
+              trained["pair_angles_deg"][1].get<double>()};
+  }
+  return {kDefaultMinPairDeg, kDefaultMaxPairDeg};
+}
+
+StereoPartners ChooseStereoPairs(const Rig& rig, double min_deg,
+                                 double max_deg) {
+  const StereoPartners partners =
+      ChooseStereoPartners(rig, ComputeRingLayout(rig), min_deg, max_deg);
+  if (!partners.without_partner.empty()) {
+    std::string names;
+    for (int m : partners.without_partner)
+      names += (names.empty() ? "" : ", ") + rig.cameras[m].name;
+    LogWarning(
+        "stereo: no camera {:.0f}-{:.0f} degrees away (the range the model "
+        "was trained for) for {}: their coarse depth is kept",
+        min_deg, max_deg, names);
+  }
+  for (const CameraPair& p : partners.rejected)
+    LogInfo(
+        "stereo: ring neighbours {} and {} are {:.1f} degrees apart, "
+        "outside {:.0f}-{:.0f}: not paired",
+        rig.cameras[p.m].name, rig.cameras[p.n].name, p.angle_deg, min_deg,
+        max_deg);
+  return partners;
+}
+
+nlohmann::json PairsJson(const Rig& rig, const std::vector<CameraPair>& pairs) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const CameraPair& p : pairs)
+    out.push_back({{"m", rig.cameras[p.m].name},
+                   {"n", rig.cameras[p.n].name},
+                   {"angle_deg", p.angle_deg}});
+  return out;
+}
+
 void RunStereo(const Capture& capture, const fs::path& workdir,
                const StereoStageOptions& options) {
   std::optional<StereoModel> model = LoadStereoModel(options);
   const Rig rig = capture.UndistortedRig();
   const int n = static_cast<int>(rig.cameras.size());
-  const auto pairs = NeighbourPairs(rig, ComputeRingLayout(rig));
+  const auto [min_deg, max_deg] = PairAngleRange(model);
+  const StereoPartners partners = ChooseStereoPairs(rig, min_deg, max_deg);
+  const std::vector<CameraPair>& pairs = partners.used;
   std::vector<cv::Mat> coarse(n), images(n);
   for (int i = 0; i < n; ++i) {
     const fs::path path = CoarseDepthPath(workdir, rig.cameras[i].name);
@@ -125,7 +173,13 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
   info["steps"] = options.inference.steps;
   info["model"] = options.model_path;
   info["fusion"] =
-      "both ring neighbours; averaged where they agree within agreement_m";
+      "both partners; averaged where they agree within agreement_m";
+  info["pair_angles_deg"] = {min_deg, max_deg};
+  info["pairs"] = PairsJson(rig, partners.used);
+  info["rejected_pairs"] = PairsJson(rig, partners.rejected);
+  info["without_partner"] = nlohmann::json::array();
+  for (int m : partners.without_partner)
+    info["without_partner"].push_back(rig.cameras[m].name);
   info["views"] = nlohmann::json::object();
   for (int m = 0; m < n; ++m) {
     const std::string& name = rig.cameras[m].name;
@@ -178,7 +232,16 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
       seen.push_back(VisibilityMask(rig.cameras[m], coarse[m],
                                     rig.cameras[pair.n], coarse[pair.n], 0.02));
     }
-    const FusedDepth fused = FuseNeighbours(refined, seen, options);
+    FusedDepth fused;
+    if (refined.empty()) {
+      // No partner in range: the coarse depth, as one estimate.
+      fused.depth = cv::Mat::zeros(coarse[m].size(), CV_32F);
+      coarse[m].copyTo(fused.depth, mask);
+      fused.confidence = cv::Mat::zeros(coarse[m].size(), CV_32F);
+      fused.confidence.setTo(0.5f, fused.depth > 0);
+    } else {
+      fused = FuseNeighbours(refined, seen, options);
+    }
     WriteImageAtomic(depth_path, fused.depth);
     WriteImageAtomic(confidence_path, fused.confidence);
     const double seconds =

@@ -1,5 +1,6 @@
-// The stereo stage over a capture: every view refined against both ring
-// neighbours, the two estimates fused into one depth and a confidence.
+// The stereo stage over a capture: every view refined against its partners
+// (the nearest cameras on each side whose angle lies in the range the model
+// was trained for), the estimates fused into one depth and a confidence.
 //
 // WORKDIR/stereo/<method>/depth/<view>.tiff       refined depth (m, 0 = none)
 // WORKDIR/stereo/<method>/confidence/<view>.tiff  in [0, 1]
@@ -12,8 +13,10 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
+#include "diffustereo/geometry/rig.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/stereo/stereo.h"
 
@@ -55,7 +58,24 @@ std::filesystem::path StereoDir(const std::filesystem::path& workdir,
 // file otherwise); an empty optional for coarse and classical.
 std::optional<StereoModel> LoadStereoModel(const StereoStageOptions& options);
 
-// Runs the stage; reads WORKDIR/depth/ from `diffustereo coarse`.
+// Pairs for models that do not say what they were trained for, and for the
+// classical and coarse methods.
+constexpr double kDefaultMinPairDeg = 20, kDefaultMaxPairDeg = 50;
+
+// The angles between partners a model was trained for (its file's
+// trained_on.pair_angles_deg), else the defaults.
+std::pair<double, double> PairAngleRange(
+    const std::optional<StereoModel>& model);
+
+// ChooseStereoPartners on the rig, with a warning naming the views that have
+// no partner and a line per rejected ring pair.
+StereoPartners ChooseStereoPairs(const Rig& rig, double min_deg,
+                                 double max_deg);
+
+// Runs the stage; reads WORKDIR/depth/ from `diffustereo coarse`. Every view
+// is refined against its partners in the model's angle range; a view with
+// none keeps its coarse depth. stereo.json lists the pairs used, rejected
+// and the views without a partner.
 void RunStereo(const Capture& capture, const std::filesystem::path& workdir,
                const StereoStageOptions& options);
 
