@@ -42,9 +42,11 @@ class Faults : public ::testing::Test {
   // One small generated capture (with ground truth) for every test.
   static void SetUpTestSuite() {
     root_ = new fs::path(CliTempDir("faults"));
+    // 8 views, 45 degrees apart: every view has stereo partners (6 would
+    // have none, and the stereo stage would have nothing to interrupt).
     const CliResult r =
         RunCli("synth -q -o " + Capture().string() +
-               " --resolution 128 --views 6 --supersample 1 --subdivisions 1");
+               " --resolution 128 --views 8 --supersample 1 --subdivisions 1");
     ASSERT_EQ(r.exit_code, 0) << r.output;
   }
   static void TearDownTestSuite() {
@@ -85,7 +87,7 @@ TEST_F(Faults, SigtermMidStereoKeepsFinishedViewsAndTheRerunResumes) {
     finished = CountFiles(views);
   }
   EXPECT_GE(finished, 1);
-  EXPECT_LT(finished, 6) << "the stage finished before the signal";
+  EXPECT_LT(finished, 8) << "the stage finished before the signal";
   EXPECT_TRUE(TempFiles(out).empty());
   // The stage is not marked done, and later stages did not run.
   EXPECT_FALSE(
@@ -115,7 +117,7 @@ TEST_F(Faults, SigtermMidStereoKeepsFinishedViewsAndTheRerunResumes) {
   EXPECT_TRUE(Contains(again.output, "removed 1 temp file")) << again.output;
   EXPECT_FALSE(fs::exists(stale));
   EXPECT_TRUE(fs::exists(out / "mesh.ply"));
-  EXPECT_EQ(CountFiles(views), 6);
+  EXPECT_EQ(CountFiles(views), 8);
   // The views finished before the signal were kept as they were.
   for (const auto& [name, bytes] : kept)
     if (fs::exists(views / (fs::path(name).stem().string() + ".json")))
