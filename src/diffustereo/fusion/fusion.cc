@@ -222,6 +222,153 @@ TriangleMesh TrimInventedComponents(const TriangleMesh& mesh,
   return RemoveUnreferencedVertices(out);
 }
 
+namespace {
+
+// Median pixel footprint at the subject (metres per pixel).
+double MedianFootprint(const std::vector<Camera>& cameras,
+                       const std::vector<OrientedPoints>& view_points) {
+  double footprint_m = 0;
+  std::vector<double> f;
+  for (size_t i = 0; i < cameras.size(); ++i)
+    for (int k = 0; k < view_points[i].Size(); k += 101)
+      f.push_back(cameras[i]
+                      .CamFromWorld(view_points[i].points.row(k).transpose())
+                      .z() /
+                  cameras[i].FocalX());
+  if (!f.empty()) {
+    std::nth_element(f.begin(), f.begin() + f.size() / 2, f.end());
+    footprint_m = f[f.size() / 2];
+  }
+  return footprint_m;
+}
+
+// Samples of the coarse mesh where no view point is near and no view sees
+// past them (`carving`: depths that show free space), with the nearest
+// coarse vertex's normal and confidence 0.
+OrientedPoints CompletionPoints(const std::vector<Camera>& cameras,
+                                const std::vector<cv::Mat>& carving,
+                                const TriangleMesh& coarse,
+                                const OrientedPoints& all,
+                                const FuseOptions& options,
+                                double footprint_m) {
+  const MatrixX3dR samples = SampleSurface(coarse, options.coarse_samples, 7);
+  // Normals of the samples: the nearest coarse vertex normal.
+  TriangleMesh coarse_copy = coarse;
+  coarse_copy.ComputeVertexNormals();
+  // "Near a view point" via a voxel hash of the completion radius: a
+  // sample is near if a view point shares its cell or a neighbour cell.
+  const double r = std::max(options.completion_radius_m, 3 * footprint_m);
+  const double margin = std::max(options.free_space_margin_m, 3 * footprint_m);
+  VoxelHash occupied(r);
+  for (int i = 0; i < all.Size(); ++i)
+    occupied.Insert(all.points.row(i).transpose());
+  auto key = [&](const Eigen::Vector3d& p) { return occupied.Key(p); };
+  OrientedPoints fill;
+  std::vector<Eigen::Vector3d> pts;
+  for (int s = 0; s < samples.rows(); ++s) {
+    const Eigen::Vector3d p = samples.row(s).transpose();
+    if (occupied.Near(p)) continue;
+    // A view that sees past the sample (its surface lies further along
+    // the ray) shows it is empty space: the visual hull's phantom volume
+    // between legs or between arm and chest, not an unseen surface.
+    bool free_space = false;
+    for (size_t v = 0; v < cameras.size() && !free_space; ++v) {
+      if (carving[v].empty()) continue;
+      Eigen::Vector2d uv;
+      if (!cameras[v].ProjectIfInFront(p, &uv)) continue;
+      const int x = static_cast<int>(std::lround(uv.x()));
+      const int y = static_cast<int>(std::lround(uv.y()));
+      if (x < 0 || y < 0 || x >= carving[v].cols || y >= carving[v].rows)
+        continue;
+      const float observed = carving[v].at<float>(y, x);
+      free_space =
+          observed > 0 && cameras[v].CamFromWorld(p).z() < observed - margin;
+    }
+    if (free_space) continue;
+    pts.push_back(p);
+  }
+  // Nearest coarse vertex, searched in the same hash.
+  std::unordered_map<int64_t, std::vector<int>> vertex_cells;
+  for (int v = 0; v < coarse_copy.NumVertices(); ++v)
+    vertex_cells[key(coarse_copy.vertices.row(v).transpose())].push_back(v);
+  fill.points.resize(static_cast<int>(pts.size()), 3);
+  fill.normals.resize(static_cast<int>(pts.size()), 3);
+  int k = 0;
+  for (const Eigen::Vector3d& p : pts) {
+    int best = -1;
+    double best_d = 1e30;
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const auto it =
+              vertex_cells.find(key(p + r * Eigen::Vector3d(dx, dy, dz)));
+          if (it == vertex_cells.end()) continue;
+          for (int v : it->second) {
+            const double d =
+                (coarse_copy.vertices.row(v).transpose() - p).squaredNorm();
+            if (d < best_d) {
+              best_d = d;
+              best = v;
+            }
+          }
+        }
+    if (best < 0) continue;
+    fill.points.row(k) = p.transpose();
+    fill.normals.row(k) = coarse_copy.vertex_normals.row(best);
+    ++k;
+  }
+  fill.points.conservativeResize(k, 3);
+  fill.normals.conservativeResize(k, 3);
+  fill.confidence.assign(k, 0.0f);
+  if (all.colors.rows() == all.Size() && k > 0) {
+    // Unseen regions take the mean colour (there is no image of them).
+    const Eigen::RowVector3d mean = all.colors.colwise().mean();
+    fill.colors = mean.replicate(k, 1);
+  }
+  return fill;
+}
+
+// Screened Poisson over the points, invented components trimmed, then made
+// a closed 2-manifold.
+TriangleMesh MeshPoints(const OrientedPoints& all,
+                        const std::vector<cv::Mat>& depths,
+                        const FuseOptions& options,
+                        const std::function<void(const std::string&)>& say,
+                        FuseReport* rep) {
+  auto now = [] { return std::chrono::steady_clock::now(); };
+  int depth = options.poisson_depth;
+  if (depth == 0) {
+    int width = 0;
+    for (const cv::Mat& d : depths) width = std::max(width, d.cols);
+    depth = std::clamp(
+        9 + static_cast<int>(std::lround(std::log2(width / 1024.0))), 6, 11);
+  }
+  say(fmt::format("screened Poisson, depth {}", depth));
+  const auto t0 = now();
+  TriangleMesh mesh =
+      PoissonSurface(all, depth, options.poisson_scale, options.voxel_m);
+  rep->poisson_s = std::chrono::duration<double>(now() - t0).count();
+  say(fmt::format("Poisson: {} faces ({:.1f} s)", mesh.NumFaces(),
+                  rep->poisson_s));
+  if (options.trim_distance_m > 0) {
+    const int before = mesh.NumFaces();
+    mesh = TrimInventedComponents(mesh, all.points, options.trim_distance_m);
+    if (mesh.NumFaces() < before)
+      say(fmt::format("removed {} faces of invented components",
+                      before - mesh.NumFaces()));
+  }
+  // Marching cubes leaves edges of four faces and zero-area faces.
+  const ManifoldRepairStats repair = RepairManifold(&mesh);
+  if (repair.split_vertices + repair.collapsed_edges + repair.flipped_edges > 0)
+    say(fmt::format(
+        "made 2-manifold: {} vertices split, {} edges collapsed, "
+        "{} flipped",
+        repair.split_vertices, repair.collapsed_edges, repair.flipped_edges));
+  return mesh;
+}
+
+}  // namespace
+
 TriangleMesh FuseViews(const std::vector<Camera>& cameras,
                        const std::vector<cv::Mat>& depths,
                        const std::vector<cv::Mat>& confidences,
@@ -254,21 +401,7 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
   }
   rep.points_s = seconds(t0, now());
   if (used_views == 0) Fail("fusion: no depth points (all depth maps empty)");
-  // Median pixel footprint at the subject (metres per pixel).
-  double footprint_m = 0;
-  {
-    std::vector<double> f;
-    for (size_t i = 0; i < cameras.size(); ++i)
-      for (int k = 0; k < view_points[i].Size(); k += 101)
-        f.push_back(cameras[i]
-                        .CamFromWorld(view_points[i].points.row(k).transpose())
-                        .z() /
-                    cameras[i].FocalX());
-    if (!f.empty()) {
-      std::nth_element(f.begin(), f.begin() + f.size() / 2, f.end());
-      footprint_m = f[f.size() / 2];
-    }
-  }
+  const double footprint_m = MedianFootprint(cameras, view_points);
   if (options.icp && used_views > 1) {
     t0 = now();
     std::vector<IcpView> icp_views;
@@ -299,115 +432,14 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
 
   // Completion: coarse samples far from every view point.
   if (coarse.NumFaces() > 0 && options.coarse_samples > 0) {
-    const MatrixX3dR samples = SampleSurface(coarse, options.coarse_samples, 7);
-    // Normals of the samples: the nearest coarse vertex normal.
-    TriangleMesh coarse_copy = coarse;
-    coarse_copy.ComputeVertexNormals();
-    // "Near a view point" via a voxel hash of the completion radius: a
-    // sample is near if a view point shares its cell or a neighbour cell.
-    const double r = std::max(options.completion_radius_m, 3 * footprint_m);
-    const double margin =
-        std::max(options.free_space_margin_m, 3 * footprint_m);
-    VoxelHash occupied(r);
-    for (int i = 0; i < all.Size(); ++i)
-      occupied.Insert(all.points.row(i).transpose());
-    auto key = [&](const Eigen::Vector3d& p) { return occupied.Key(p); };
-    OrientedPoints fill;
-    std::vector<Eigen::Vector3d> pts;
-    for (int s = 0; s < samples.rows(); ++s) {
-      const Eigen::Vector3d p = samples.row(s).transpose();
-      if (occupied.Near(p)) continue;
-      // A view that sees past the sample (its surface lies further along
-      // the ray) shows it is empty space: the visual hull's phantom volume
-      // between legs or between arm and chest, not an unseen surface.
-      bool free_space = false;
-      const std::vector<cv::Mat>& carving =
-          free_space_depths ? *free_space_depths : depths;
-      for (size_t v = 0; v < cameras.size() && !free_space; ++v) {
-        if (carving[v].empty()) continue;
-        Eigen::Vector2d uv;
-        if (!cameras[v].ProjectIfInFront(p, &uv)) continue;
-        const int x = static_cast<int>(std::lround(uv.x()));
-        const int y = static_cast<int>(std::lround(uv.y()));
-        if (x < 0 || y < 0 || x >= carving[v].cols || y >= carving[v].rows)
-          continue;
-        const float observed = carving[v].at<float>(y, x);
-        free_space =
-            observed > 0 && cameras[v].CamFromWorld(p).z() < observed - margin;
-      }
-      if (free_space) continue;
-      pts.push_back(p);
-    }
-    // Nearest coarse vertex, searched in the same hash.
-    std::unordered_map<int64_t, std::vector<int>> vertex_cells;
-    for (int v = 0; v < coarse_copy.NumVertices(); ++v)
-      vertex_cells[key(coarse_copy.vertices.row(v).transpose())].push_back(v);
-    fill.points.resize(static_cast<int>(pts.size()), 3);
-    fill.normals.resize(static_cast<int>(pts.size()), 3);
-    int k = 0;
-    for (const Eigen::Vector3d& p : pts) {
-      int best = -1;
-      double best_d = 1e30;
-      for (int dz = -1; dz <= 1; ++dz)
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dx = -1; dx <= 1; ++dx) {
-            const auto it =
-                vertex_cells.find(key(p + r * Eigen::Vector3d(dx, dy, dz)));
-            if (it == vertex_cells.end()) continue;
-            for (int v : it->second) {
-              const double d =
-                  (coarse_copy.vertices.row(v).transpose() - p).squaredNorm();
-              if (d < best_d) {
-                best_d = d;
-                best = v;
-              }
-            }
-          }
-      if (best < 0) continue;
-      fill.points.row(k) = p.transpose();
-      fill.normals.row(k) = coarse_copy.vertex_normals.row(best);
-      ++k;
-    }
-    fill.points.conservativeResize(k, 3);
-    fill.normals.conservativeResize(k, 3);
-    fill.confidence.assign(k, 0.0f);
-    if (all.colors.rows() == all.Size() && k > 0) {
-      // Unseen regions take the mean colour (there is no image of them).
-      const Eigen::RowVector3d mean = all.colors.colwise().mean();
-      fill.colors = mean.replicate(k, 1);
-    }
-    rep.completion_points = k;
-    say(fmt::format("{} coarse points fill unseen surfaces", k));
+    const OrientedPoints fill = CompletionPoints(
+        cameras, free_space_depths ? *free_space_depths : depths, coarse, all,
+        options, footprint_m);
+    rep.completion_points = fill.Size();
+    say(fmt::format("{} coarse points fill unseen surfaces", fill.Size()));
     all.Append(fill);
   }
-  int depth = options.poisson_depth;
-  if (depth == 0) {
-    int width = 0;
-    for (const cv::Mat& d : depths) width = std::max(width, d.cols);
-    depth = std::clamp(
-        9 + static_cast<int>(std::lround(std::log2(width / 1024.0))), 6, 11);
-  }
-  say(fmt::format("screened Poisson, depth {}", depth));
-  t0 = now();
-  TriangleMesh mesh =
-      PoissonSurface(all, depth, options.poisson_scale, options.voxel_m);
-  rep.poisson_s = seconds(t0, now());
-  say(fmt::format("Poisson: {} faces ({:.1f} s)", mesh.NumFaces(),
-                  rep.poisson_s));
-  if (options.trim_distance_m > 0) {
-    const int before = mesh.NumFaces();
-    mesh = TrimInventedComponents(mesh, all.points, options.trim_distance_m);
-    if (mesh.NumFaces() < before)
-      say(fmt::format("removed {} faces of invented components",
-                      before - mesh.NumFaces()));
-  }
-  // Marching cubes leaves edges of four faces and zero-area faces.
-  const ManifoldRepairStats repair = RepairManifold(&mesh);
-  if (repair.split_vertices + repair.collapsed_edges + repair.flipped_edges > 0)
-    say(fmt::format(
-        "made 2-manifold: {} vertices split, {} edges collapsed, "
-        "{} flipped",
-        repair.split_vertices, repair.collapsed_edges, repair.flipped_edges));
+  TriangleMesh mesh = MeshPoints(all, depths, options, say, &rep);
   if (report) *report = rep;
   return mesh;
 }
