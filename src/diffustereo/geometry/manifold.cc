@@ -183,12 +183,7 @@ class Repair {
     SplitFans();
     SplitEdgesBetweenSheets();
     Untangle();
-    const ManifoldRepairStats& s = stats_;
-    if (s.collapsed_edges + s.flipped_edges + s.dropped_faces +
-            s.split_vertices + s.filled_holes + s.split_edges +
-            s.smoothed_vertices >
-        0)
-      Write();
+    if (stats_.Changes() > 0) Write();
     return stats_;
   }
 
@@ -638,6 +633,18 @@ MeshTopology AnalyzeTopology(const TriangleMesh& mesh, double relative_area) {
   return t;
 }
 
+ManifoldRepairStats& ManifoldRepairStats::operator+=(
+    const ManifoldRepairStats& o) {
+  collapsed_edges += o.collapsed_edges;
+  flipped_edges += o.flipped_edges;
+  dropped_faces += o.dropped_faces;
+  split_vertices += o.split_vertices;
+  split_edges += o.split_edges;
+  filled_holes += o.filled_holes;
+  smoothed_vertices += o.smoothed_vertices;
+  return *this;
+}
+
 ManifoldRepairStats RepairManifold(TriangleMesh* mesh, double separation_m) {
   DS_CHECK(!mesh->HasUvs());
   ManifoldRepairStats total;
@@ -646,18 +653,8 @@ ManifoldRepairStats RepairManifold(TriangleMesh* mesh, double separation_m) {
   for (int pass = 0; pass < 4 && mesh->NumFaces() > 0; ++pass) {
     if (pass > 0 && AnalyzeTopology(*mesh).IsClosedManifold()) break;
     const ManifoldRepairStats s = Repair(mesh, separation_m).Run();
-    total.collapsed_edges += s.collapsed_edges;
-    total.flipped_edges += s.flipped_edges;
-    total.dropped_faces += s.dropped_faces;
-    total.split_vertices += s.split_vertices;
-    total.split_edges += s.split_edges;
-    total.filled_holes += s.filled_holes;
-    total.smoothed_vertices += s.smoothed_vertices;
-    if (s.collapsed_edges + s.flipped_edges + s.dropped_faces +
-            s.split_vertices + s.split_edges + s.filled_holes +
-            s.smoothed_vertices ==
-        0)
-      break;
+    total += s;
+    if (s.Changes() == 0) break;
   }
   return total;
 }

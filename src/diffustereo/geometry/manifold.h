@@ -42,6 +42,12 @@ struct ManifoldRepairStats {
   int64_t split_edges = 0;        // edges still between sheets after that
   int64_t filled_holes = 0;       // boundary loops closed by a fan
   int64_t smoothed_vertices = 0;  // moves that undid crossing faces
+  // Edits of every kind (0: the mesh was left as it was).
+  int64_t Changes() const {
+    return collapsed_edges + flipped_edges + dropped_faces + split_vertices +
+           split_edges + filled_holes + smoothed_vertices;
+  }
+  ManifoldRepairStats& operator+=(const ManifoldRepairStats& o);
 };
 
 // Makes a consistently oriented mesh a closed 2-manifold without opening

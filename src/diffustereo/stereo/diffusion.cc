@@ -34,6 +34,7 @@ torch::Tensor CropPad(const torch::Tensor& full, int x0, int y0, int w, int h) {
 
 struct FullTensors {
   torch::Tensor image_m, flow, epipolar, valid, image_n;
+  torch::Tensor grey_n;          // inference with ZNCC evidence
   torch::Tensor feat_m, feat_n;  // inference with matching evidence
 };
 
@@ -57,6 +58,7 @@ FullTensors MakeFullWithFeatures(const StereoModel::Impl& model,
     f.feat_m = ImageFeatures(model, f.image_m);
     f.feat_n = ImageFeatures(model, f.image_n[0]).unsqueeze(0);
   }
+  if (model.config.zncc_window > 0) f.grey_n = GreyImage(f.image_n);
   return f;
 }
 
@@ -109,6 +111,7 @@ RegionTensors MakeRegion(const FullTensors& full, const GlobalInputs& global,
   r.epipolar = CropPad(full.epipolar, x0, y0, w, h);
   r.valid = CropPad(full.valid, x0, y0, w, h);
   r.image_n = full.image_n;
+  r.grey_n = full.grey_n;
   r.global = GlobalOverRegion(global, global_low_res, x0, y0, w, h);
   if (full.feat_m.defined()) {
     r.feat_m = CropPad(full.feat_m, x0, y0, w, h);
@@ -337,6 +340,7 @@ std::vector<cv::Mat> CorrelationMaps(const StereoModel& model,
   r.epipolar = full.epipolar;
   r.image_m = full.image_m;
   r.image_n = full.image_n;
+  r.grey_n = full.grey_n;
   r.feat_m = full.feat_m;
   r.feat_n = full.feat_n;
   const torch::Tensor y = MatTensor(residual_px) / m.config.residual_scale_px;

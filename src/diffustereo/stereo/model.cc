@@ -353,37 +353,53 @@ std::vector<double> CorrelationOffsets(const StereoModelConfig& config) {
   return out;
 }
 
+namespace {
+
+// `source` (1 x C x H x W, its pixel (0, 0) at (x0, y0) of n) sampled at
+// (qx, qy) + o e for every offset o of the config, one C x H x W at a time.
+template <typename Body>
+void ForEachOffsetSample(
+    const StereoModel::Impl& model, const torch::Tensor& source, int x0, int y0,
+    const RegionTensors& r, const torch::Tensor& qx, const torch::Tensor& qy,
+    torch::nn::functional::GridSampleFuncOptions::padding_mode_t padding,
+    Body body) {
+  const int64_t w = source.size(3), h = source.size(2);
+  const torch::Tensor gx = (qx - x0) * (2.0 / (w - 1)) - 1.0;
+  const torch::Tensor gy = (qy - y0) * (2.0 / (h - 1)) - 1.0;
+  const torch::Tensor ex = r.epipolar[0] * (2.0 / (w - 1));
+  const torch::Tensor ey = r.epipolar[1] * (2.0 / (h - 1));
+  for (double o : CorrelationOffsets(model.config)) {
+    const torch::Tensor grid =
+        torch::stack({gx + ex * o, gy + ey * o}, 2).unsqueeze(0);
+    body(F::grid_sample(source, grid,
+                        F::GridSampleFuncOptions()
+                            .mode(torch::kBilinear)
+                            .padding_mode(padding)
+                            .align_corners(true))
+             .squeeze(0));
+  }
+}
+
+}  // namespace
+
 torch::Tensor Correlation(const StereoModel::Impl& model,
                           const RegionTensors& r, const torch::Tensor& qx,
                           const torch::Tensor& qy) {
   DS_CHECK(r.feat_m.defined() && r.feat_n.defined());
-  const int64_t wf = r.feat_n.size(3), hf = r.feat_n.size(2);
-  const torch::Tensor gx = (qx - r.feat_n_x0) * (2.0 / (wf - 1)) - 1.0;
-  const torch::Tensor gy = (qy - r.feat_n_y0) * (2.0 / (hf - 1)) - 1.0;
-  const torch::Tensor ex = r.epipolar[0] * (2.0 / (wf - 1));
-  const torch::Tensor ey = r.epipolar[1] * (2.0 / (hf - 1));
   std::vector<torch::Tensor> out;
   // One offset at a time: memory stays at one F x H x W sample.
-  for (double o : CorrelationOffsets(model.config)) {
-    const torch::Tensor grid =
-        torch::stack({gx + ex * o, gy + ey * o}, 2).unsqueeze(0);
-    const torch::Tensor sampled =
-        F::grid_sample(r.feat_n, grid,
-                       F::GridSampleFuncOptions()
-                           .mode(torch::kBilinear)
-                           .padding_mode(torch::kZeros)
-                           .align_corners(true))
-            .squeeze(0);
-    out.push_back((sampled * r.feat_m).sum(0, true));
-  }
+  ForEachOffsetSample(model, r.feat_n, r.feat_n_x0, r.feat_n_y0, r, qx, qy,
+                      torch::kZeros, [&](const torch::Tensor& sampled) {
+                        out.push_back((sampled * r.feat_m).sum(0, true));
+                      });
   return torch::cat(out, 0);
 }
 
-namespace {
-
-torch::Tensor Grey(const torch::Tensor& image) {  // ... x 3 x H x W
+torch::Tensor GreyImage(const torch::Tensor& image) {
   return image.mean(-3, true);
 }
+
+namespace {
 
 torch::Tensor BoxMean(const torch::Tensor& x, int window) {  // 1 x H x W
   return F::avg_pool2d(x.unsqueeze(0), F::AvgPool2dFuncOptions(window)
@@ -401,32 +417,21 @@ torch::Tensor Zncc(const StereoModel::Impl& model, const RegionTensors& r,
   DS_CHECK(w > 0);
   // Flat windows (variance below this; images in [-1, 1]) give ~0.
   constexpr double kFlat = 1e-4;
-  const torch::Tensor gm = Grey(r.image_m);
+  const torch::Tensor gm = GreyImage(r.image_m);
   const torch::Tensor mean_m = BoxMean(gm, w);
   const torch::Tensor var_m =
       (BoxMean(gm * gm, w) - mean_m * mean_m).clamp_min(0);
-  const torch::Tensor gn = Grey(r.image_n);  // 1 x 1 x Hn x Wn
-  const int64_t wn = gn.size(3), hn = gn.size(2);
-  const torch::Tensor gx = qx * (2.0 / (wn - 1)) - 1.0;
-  const torch::Tensor gy = qy * (2.0 / (hn - 1)) - 1.0;
-  const torch::Tensor ex = r.epipolar[0] * (2.0 / (wn - 1));
-  const torch::Tensor ey = r.epipolar[1] * (2.0 / (hn - 1));
+  // n's grey image once per region, not once per step.
+  const torch::Tensor gn = r.grey_n.defined() ? r.grey_n : GreyImage(r.image_n);
   std::vector<torch::Tensor> out;
-  for (double o : CorrelationOffsets(model.config)) {
-    const torch::Tensor grid =
-        torch::stack({gx + ex * o, gy + ey * o}, 2).unsqueeze(0);
-    const torch::Tensor s = F::grid_sample(gn, grid,
-                                           F::GridSampleFuncOptions()
-                                               .mode(torch::kBilinear)
-                                               .padding_mode(torch::kBorder)
-                                               .align_corners(true))
-                                .squeeze(0);
-    const torch::Tensor mean_n = BoxMean(s, w);
-    const torch::Tensor var_n =
-        (BoxMean(s * s, w) - mean_n * mean_n).clamp_min(0);
-    const torch::Tensor cov = BoxMean(gm * s, w) - mean_m * mean_n;
-    out.push_back(cov / (var_m * var_n + kFlat * kFlat).sqrt());
-  }
+  ForEachOffsetSample(
+      model, gn, 0, 0, r, qx, qy, torch::kBorder, [&](const torch::Tensor& s) {
+        const torch::Tensor mean_n = BoxMean(s, w);
+        const torch::Tensor var_n =
+            (BoxMean(s * s, w) - mean_n * mean_n).clamp_min(0);
+        const torch::Tensor cov = BoxMean(gm * s, w) - mean_m * mean_n;
+        out.push_back(cov / (var_m * var_n + kFlat * kFlat).sqrt());
+      });
   return torch::cat(out, 0);
 }
 

@@ -82,6 +82,7 @@ struct RegionTensors {
   torch::Tensor valid;     // 1 x H x W (0/1)
   torch::Tensor global;    // (1 + Cg) x H x W: upsampled R_g and features
   torch::Tensor image_n;   // 1 x 3 x Hn x Wn in [-1, 1]: all of view n
+  torch::Tensor grey_n;    // 1 x 1 x Hn x Wn, its grey (ZNCC; may be empty)
   // With matching evidence: m's features over the region (F x H x W) and
   // n's over a window of n whose pixel (0, 0) is n's (feat_n_x0, feat_n_y0).
   torch::Tensor feat_m;  // F x H x W
@@ -98,6 +99,9 @@ torch::Tensor ImageFeatures(const StereoModel::Impl& model,
 torch::Tensor Correlation(const StereoModel::Impl& model,
                           const RegionTensors& r, const torch::Tensor& qx,
                           const torch::Tensor& qy);
+
+// Mean of the colour channels: ... x 3 x H x W -> ... x 1 x H x W.
+torch::Tensor GreyImage(const torch::Tensor& image);
 
 // ZNCC of grey windows of m with n warped to (qx, qy) + o e, for every offset
 // o of the config: #O x H x W (needs image_m, image_n, epipolar).
