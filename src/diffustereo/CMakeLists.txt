@@ -1,4 +1,4 @@
-# Modules, low to high: util -> geometry -> io -> render -> synth -> eval
+# Modules, low to high: util -> geometry -> io -> segment -> render -> synth -> eval
 # (mesh metrics) -> fusion -> coarse -> stereo -> eval (stereo table) ->
 # pipeline -> exe.
 include_directories(${CMAKE_SOURCE_DIR}/src)
@@ -11,6 +11,7 @@ if(DIFFUSTEREO_FUZZ)
   add_subdirectory(fuzz)
   return()
 endif()
+add_subdirectory(segment)
 add_subdirectory(render)
 add_subdirectory(synth)
 add_subdirectory(coarse)

@@ -3,6 +3,7 @@
 
 #include <iostream>
 #include <memory>
+#include <sstream>
 
 #include "diffustereo/exe/commands.h"
 #include "diffustereo/io/capture.h"
@@ -10,6 +11,7 @@
 #include "diffustereo/io/colmap.h"
 #include "diffustereo/io/diffustereo_layout.h"
 #include "diffustereo/io/image.h"
+#include "diffustereo/segment/capture_masks.h"
 #include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
@@ -40,6 +42,30 @@ struct ExportCommandOptions {
   void Check() const {
     if (format != "colmap")
       Fail("export: --format must be 'colmap', got '{}'", format);
+  }
+};
+
+struct MasksCommandOptions {
+  std::string capture;
+  std::string background, output, key, compare, json;
+  CaptureMasksOptions masks;
+  bool no_grabcut = false;
+
+  // Parses --key R,G,B into the BGR key and fills `masks`.
+  void Finish() {
+    masks.background_dir = background;
+    masks.output_dir = output;
+    masks.mask.grabcut = !no_grabcut;
+    if (!key.empty()) {
+      double r = 0, g = 0, b = 0;
+      char c1 = 0, c2 = 0;
+      std::stringstream in(key);
+      if (!(in >> r >> c1 >> g >> c2 >> b) || c1 != ',' || c2 != ',' ||
+          !in.eof() || r < 0 || g < 0 || b < 0 || r > 255 || g > 255 || b > 255)
+        Fail("--key: expected R,G,B in 0..255 (e.g. 40,180,60), got '{}'", key);
+      masks.key_bgr = cv::Vec3d(b, g, r);
+    }
+    masks.Check();
   }
 };
 
@@ -101,6 +127,66 @@ void RegisterExportCommand(CLI::App& app) {
     }
     LogInfo("exported {} cameras and {} images to {}",
             capture.rig.cameras.size(), copied, options->out);
+  });
+}
+
+void RegisterMasksCommand(CLI::App& app) {
+  auto o = std::make_shared<MasksCommandOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "masks",
+      "Person masks from clean plates of the empty stage (--background) or "
+      "a green screen (--chroma), written to CAPTURE/masks/");
+  cmd->add_option("capture", o->capture, "Capture directory")->required();
+  cmd->add_option("--background", o->background,
+                  "Clean plates, one per camera (<name>.png|jpg)");
+  cmd->add_flag("--chroma", o->masks.chroma, "Chroma key (green screen)");
+  cmd->add_option("--key", o->key,
+                  "Chroma key colour R,G,B (default: the image border's)");
+  cmd->add_option("-o,--output", o->output,
+                  "Mask directory (default CAPTURE/masks)");
+  cmd->add_flag("--force", o->masks.force, "Replace existing masks");
+  cmd->add_option("--threshold", o->masks.mask.color_sigmas,
+                  "Colour difference that is the person, in noise sigmas")
+      ->capture_default_str();
+  cmd->add_option("--shadow-floor", o->masks.mask.min_shadow_brightness,
+                  "Darkest a shadow gets, as a share of the plate's "
+                  "brightness; darker is the person")
+      ->capture_default_str();
+  cmd->add_flag("--no-grabcut", o->no_grabcut,
+                "Skip the grabCut decision of ambiguous pixels");
+  cmd->add_option("--compare", o->compare,
+                  "Reference masks (same names): print the IoU per view");
+  cmd->add_option("--json", o->json, "Also write per-view statistics as JSON");
+  cmd->callback([o] {
+    o->Finish();
+    const Capture capture = ReadCapture(o->capture);
+    const std::vector<ViewMask> views =
+        WriteCaptureMasks(capture, o->masks, o->compare);
+    nlohmann::json out;
+    out["views"] = nlohmann::json::array();
+    double iou_sum = 0;
+    for (const ViewMask& v : views) {
+      nlohmann::json j;
+      j["camera"] = v.camera;
+      j["foreground_share"] = v.stats.foreground_share;
+      j["shadow_share"] = v.stats.shadow_share;
+      j["noise_sigma"] = v.stats.noise_sigma;
+      if (v.iou) {
+        j["iou"] = *v.iou;
+        iou_sum += *v.iou;
+      }
+      out["views"].push_back(j);
+    }
+    const fs::path dir =
+        o->output.empty() ? capture.dir / "masks" : fs::path(o->output);
+    std::cout << fmt::format("wrote {} masks to {}\n", views.size(),
+                             dir.string());
+    if (!o->compare.empty()) {
+      out["mean_iou"] = iou_sum / views.size();
+      std::cout << fmt::format("mean IoU against {}: {:.4f}\n", o->compare,
+                               iou_sum / views.size());
+    }
+    if (!o->json.empty()) WriteFileAtomic(o->json, out.dump(2) + "\n");
   });
 }
 

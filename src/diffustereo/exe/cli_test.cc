@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "diffustereo/exe/cli_test_util.h"
 #include "diffustereo/geometry/primitives.h"
@@ -188,6 +190,73 @@ TEST(Cli, DemoRunsEveryStageAndPointsToTheReport) {
   EXPECT_NE(r.output.find("report.html"), std::string::npos) << r.output;
   EXPECT_TRUE(fs::exists(dir / "reconstruction" / "report.html"));
   EXPECT_TRUE(fs::exists(dir / "reconstruction" / "mesh.ply"));
+  fs::remove_all(dir);
+}
+
+// A capture as a rig without segmentation delivers it: cameras, images and
+// the ground truth (with the clean plates), no masks/.
+fs::path WithoutMasks(const fs::path& capture, const fs::path& bare) {
+  fs::create_directories(bare);
+  fs::copy_file(capture / "cameras.json", bare / "cameras.json");
+  fs::copy(capture / "images", bare / "images", fs::copy_options::recursive);
+  fs::copy(capture / "gt", bare / "gt", fs::copy_options::recursive);
+  return bare;
+}
+
+TEST(Cli, MasksFromCleanPlatesAndReconstructWithBackground) {
+  const fs::path dir = TempDir("masks");
+  const fs::path cap = dir / "capture";
+  ASSERT_EQ(RunCli("synth --seed 4 --views 4 --resolution 192 --subdivisions 1 "
+                   "--backdrop random -o " +
+                   cap.string())
+                .exit_code,
+            0);
+  const fs::path plates = cap / "gt" / "background";
+  ASSERT_TRUE(fs::exists(plates / "cam00.png"));
+  const fs::path bare = WithoutMasks(cap, dir / "bare");
+  ExpectCleanFailure(RunCli("masks " + bare.string()), "--background");
+
+  // A plate of the wrong size, a plate that is the photo itself.
+  const fs::path bad = dir / "bad_plates";
+  fs::copy(plates, bad);
+  cv::Mat plate = cv::imread((bad / "cam02.png").string()), small;
+  cv::resize(plate, small, cv::Size(96, 96));
+  cv::imwrite((bad / "cam02.png").string(), small);
+  ExpectCleanFailure(
+      RunCli("masks " + bare.string() + " --background " + bad.string()),
+      "cam02.png");
+  fs::copy_file(cap / "images" / "cam02.png", bad / "cam02.png",
+                fs::copy_options::overwrite_existing);
+  ExpectCleanFailure(
+      RunCli("masks " + bare.string() + " --background " + bad.string()),
+      "identical");
+  EXPECT_FALSE(fs::exists(bare / "masks"));
+
+  const fs::path json = dir / "masks.json";
+  Result r = RunCli("masks " + bare.string() + " --background " +
+                    plates.string() + " --compare " + (cap / "masks").string() +
+                    " --json " + json.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto stats = nlohmann::json::parse(ReadFile(json));
+  // Small images: the boundary is a large share (1024^2: 0.99, README).
+  EXPECT_GE(stats["mean_iou"].get<double>(), 0.92) << r.output;
+  ASSERT_EQ(stats["views"].size(), 4u);
+  EXPECT_TRUE(fs::exists(bare / "masks" / "cam03.png"));
+  ExpectCleanFailure(
+      RunCli("masks " + bare.string() + " --background " + plates.string()),
+      "--force");
+
+  // reconstruct makes the missing masks itself, then runs as usual.
+  const fs::path bare2 = WithoutMasks(cap, dir / "bare2");
+  r = RunCli("reconstruct " + bare2.string() + " -o " + (dir / "out").string() +
+             " --background " + plates.string() +
+             " --method coarse --coarse-method hull --no-report "
+             "--eval-samples 20000");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("no masks; making them"), std::string::npos)
+      << r.output;
+  EXPECT_TRUE(fs::exists(bare2 / "masks" / "cam00.png"));
+  EXPECT_TRUE(fs::exists(dir / "out" / "mesh.ply"));
   fs::remove_all(dir);
 }
 

@@ -9,6 +9,7 @@ namespace diffustereo {
 void RegisterImportCommand(CLI::App& app);
 void RegisterExportCommand(CLI::App& app);
 void RegisterInfoCommand(CLI::App& app);
+void RegisterMasksCommand(CLI::App& app);
 void RegisterDemoCommand(CLI::App& app);
 void RegisterSynthCommands(CLI::App& app);
 void RegisterCoarseCommands(CLI::App& app);

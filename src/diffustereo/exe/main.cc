@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   RegisterImportCommand(app);
   RegisterExportCommand(app);
   RegisterInfoCommand(app);
+  RegisterMasksCommand(app);
   RegisterSynthCommands(app);
   RegisterCoarseCommands(app);
   RegisterStereoCommand(app);

@@ -38,6 +38,7 @@ void PrintReconstructSummary(const ReconstructResult& r) {
 void RegisterReconstructCommand(CLI::App& app) {
   struct Options {
     std::string capture, out, method = "diffusion", coarse_method = "mvs";
+    std::string background;
     ReconstructOptions reconstruct;
   };
   auto o = std::make_shared<Options>();
@@ -59,6 +60,12 @@ void RegisterReconstructCommand(CLI::App& app) {
                   "Coarse stage: mvs (matching inside the visual hull) | hull")
       ->capture_default_str();
   cmd->add_flag("--force", o->reconstruct.force, "Re-run finished stages");
+  cmd->add_option("--background", o->background,
+                  "Clean plates (<camera>.png): make the masks first when the "
+                  "capture has none");
+  cmd->add_flag("--chroma", o->reconstruct.masks.chroma,
+                "Green screen: make the masks by chroma key when the capture "
+                "has none");
   cmd->add_flag(
       "--no-icp", [o](int64_t) { o->reconstruct.fuse.icp = false; },
       "Fuse without non-rigid ICP");
@@ -74,6 +81,7 @@ void RegisterReconstructCommand(CLI::App& app) {
   cmd->callback([o] {
     o->reconstruct.method = ParseStereoMethod(o->method);
     o->reconstruct.coarse_method = ParseCoarseMethod(o->coarse_method);
+    o->reconstruct.masks.background_dir = o->background;
     PrintReconstructSummary(Reconstruct(o->capture, o->out, o->reconstruct));
   });
 }

@@ -57,8 +57,11 @@ struct SynthCommandOptions {
       synth.backdrop = Backdrop::kPlain;
     } else if (backdrop == "random") {
       synth.backdrop = Backdrop::kRandom;
+    } else if (backdrop == "green") {
+      synth.backdrop = Backdrop::kGreen;
     } else {
-      Fail("--backdrop must be 'plain' or 'random', got '{}'", backdrop);
+      Fail("--backdrop must be 'plain', 'random' or 'green', got '{}'",
+           backdrop);
     }
     if (count < 1) Fail("synth-set: --count must be at least 1, got {}", count);
     synth.Check();
@@ -98,7 +101,9 @@ void AddSynthOptions(CLI::App* cmd, SynthCommandOptions& o) {
       ->capture_default_str();
   cmd->add_option("--specular", o.synth.specular, "Specular weight")
       ->capture_default_str();
-  cmd->add_option("--backdrop", o.backdrop, "plain | random")
+  cmd->add_option("--backdrop", o.backdrop,
+                  "plain | random | green (random and green: floor shadows, "
+                  "and the clean plates in gt/background/)")
       ->capture_default_str();
   cmd->add_option("--subdivisions", o.synth.person.subdivisions,
                   "Loop subdivision levels of the body")

@@ -31,6 +31,7 @@ void ReconstructOptions::Check() const {
   hull.Check();
   eval.Check();
   if (!coarse_mesh.empty()) RequireFile(coarse_mesh, "coarse mesh");
+  if (masks.Enabled()) masks.Check();
 }
 
 double PeakMemoryMiB() {
@@ -98,6 +99,24 @@ void CopyAtomic(const fs::path& from, const fs::path& to) {
   WriteFileAtomic(to, ReadFile(from));
 }
 
+// Masks from plates or a chroma key, written into the capture, when it has
+// none; a capture with masks keeps them. Returns whether it made them.
+bool MakeMissingMasks(const Capture& capture,
+                      const CaptureMasksOptions& options) {
+  if (!options.Enabled()) return false;
+  if (!CaptureHasNoMasks(capture)) {
+    LogInfo(
+        "{} has masks: keeping them (not making new ones from {})",
+        capture.dir.string(),
+        options.chroma ? "the chroma key" : options.background_dir.string());
+    return false;
+  }
+  LogInfo("{}: no masks; making them from {}", capture.dir.string(),
+          options.chroma ? "the chroma key" : options.background_dir.string());
+  WriteCaptureMasks(capture, options);
+  return true;
+}
+
 }  // namespace
 
 ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
@@ -124,6 +143,9 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     LoadStereoModel(check);
   }
   RequireWritableDirectory(out);
+  const auto masks_start = Clock::now();
+  const bool made_masks = MakeMissingMasks(capture, options.masks);
+  const double masks_s = Seconds(masks_start);
   // Every image and mask decodes and has its camera's size.
   for (int i = 0; i < n; ++i) {
     ThrowIfInterrupted();
@@ -151,6 +173,7 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
     result.stages.push_back(t);
   };
   const auto total_start = Clock::now();
+  if (made_masks) result.stages.push_back({"masks", masks_s, false});
 
   // 1. Coarse.
   {

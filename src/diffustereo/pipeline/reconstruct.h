@@ -24,6 +24,7 @@
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/fusion/fusion.h"
+#include "diffustereo/segment/capture_masks.h"
 #include "diffustereo/stereo/stereo.h"
 
 namespace diffustereo {
@@ -35,11 +36,13 @@ struct ReconstructOptions {
   int steps = 10;           // reverse diffusion steps
   std::string coarse_mesh;  // use this coarse mesh instead of the hull
   CoarseMethod coarse_method = CoarseMethod::kMvs;
-  bool force = false;       // re-run finished stages
+  bool force = false;  // re-run finished stages
   bool report = true;
   FuseOptions fuse;
   VisualHullOptions hull;
   MeshEvalOptions eval;  // against CAPTURE/gt/mesh.ply, when it exists
+  // When enabled and the capture has no masks: make them first (`masks`).
+  CaptureMasksOptions masks;
   int num_threads = 0;
   void Check() const;
 };

@@ -4,11 +4,13 @@
 #include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <random>
 
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
 #include "diffustereo/util/threads.h"
 
 namespace diffustereo {
@@ -158,16 +160,128 @@ cv::Mat MakeBackdrop(const CaptureWriteOptions& options, int w, int h,
   const Eigen::Vector3d rgb = options.backdrop_rgb;
   backdrop.setTo(cv::Scalar(255 * rgb.z(), 255 * rgb.y(), 255 * rgb.x()));
   if (options.backdrop == Backdrop::kRandom) {
-    // Smooth random blobs of colour: a studio that is not a green screen.
     cv::Mat small(8, 8, CV_8UC3);
     cv::RNG rng(options.seed * 1000003ull + view);
     rng.fill(small, cv::RNG::UNIFORM, 30, 200);
     cv::resize(small, backdrop, backdrop.size(), 0, 0, cv::INTER_CUBIC);
+  } else if (options.backdrop == Backdrop::kGreen) {
+    // Studio green, brighter at the top (the screen's lights) and with a
+    // slow sideways falloff, so a key cannot be one fixed colour.
+    cv::RNG rng(options.seed * 1000003ull + view);
+    const double tilt = rng.uniform(-0.15, 0.15);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const double g = 0.85 - 0.3 * y / h + tilt * (x - 0.5 * w) / w;
+        backdrop.at<cv::Vec3b>(y, x) =
+            cv::Vec3b(cv::saturate_cast<uint8_t>(255 * 0.20 * g),
+                      cv::saturate_cast<uint8_t>(255 * 0.72 * g),
+                      cv::saturate_cast<uint8_t>(255 * 0.16 * g));
+      }
   }
   return backdrop;
 }
 
+// Scales an sRGB8 image's linear light by `factor` (CV_32F, same size).
+void Darken(cv::Mat& image, const cv::Mat& factor) {
+  for (int y = 0; y < image.rows; ++y)
+    for (int x = 0; x < image.cols; ++x) {
+      const float f = factor.at<float>(y, x);
+      if (f >= 1.f) continue;
+      cv::Vec3b& p = image.at<cv::Vec3b>(y, x);
+      for (int c = 0; c < 3; ++c)
+        p[c] = ToSrgb8(std::pow(p[c] / 255.0, 2.2) * f);
+    }
+}
+
+void BlurAndNoise(cv::Mat& image, const CaptureWriteOptions& options,
+                  uint64_t noise_seed) {
+  if (options.blur_sigma_px > 0)
+    cv::GaussianBlur(image, image, cv::Size(0, 0), options.blur_sigma_px);
+  if (options.noise_sigma > 0) {
+    cv::Mat noise(image.size(), CV_32FC3);
+    cv::RNG rng(noise_seed);
+    rng.fill(noise, cv::RNG::NORMAL, 0, options.noise_sigma);
+    cv::Mat noisy;
+    image.convertTo(noisy, CV_32FC3);
+    noisy += noise;
+    noisy.convertTo(image, CV_8UC3);  // saturating
+  }
+}
+
+// Unit vector within `radius` radians of unit `axis`, from two uniforms.
+Eigen::Vector3d InCone(const Eigen::Vector3d& axis, double radius, double u1,
+                       double u2) {
+  const Eigen::Vector3d a = std::abs(axis.x()) < 0.9 ? Eigen::Vector3d::UnitX()
+                                                     : Eigen::Vector3d::UnitY();
+  const Eigen::Vector3d b1 = axis.cross(a).normalized(), b2 = axis.cross(b1);
+  const double r = radius * std::sqrt(u1), phi = 2 * M_PI * u2;
+  return (axis + r * std::cos(phi) * b1 + r * std::sin(phi) * b2).normalized();
+}
+
 }  // namespace
+
+cv::Mat FloorShadowFactor(const RayCaster& caster, const Camera& camera,
+                          const Lighting& lighting, double floor_y,
+                          uint64_t seed) {
+  // Soft shadows are smooth: shade every 4th pixel, interpolate the rest.
+  constexpr int kStep = 4, kLightSamples = 24, kAmbientSamples = 32;
+  constexpr double kLightRadius = 3.0 * M_PI / 180, kAmbientReach = 1.5;
+  const int sw = (camera.width + kStep - 1) / kStep;
+  const int sh = (camera.height + kStep - 1) / kStep;
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitY();
+  const Eigen::Vector3d center = camera.Center();
+  double full = lighting.ambient;
+  for (const Light& l : lighting.lights)
+    full += l.intensity * std::max(0.0, l.direction_to_light.normalized().y());
+  cv::Mat small(sh, sw, CV_32F, cv::Scalar(1));
+  if (!(full > 0)) return cv::Mat(camera.height, camera.width, CV_32F, 1.f);
+  ParallelFor(sh, [&](int64_t sy) {
+    for (int sx = 0; sx < sw; ++sx) {
+      const Eigen::Vector2d pixel(kStep * sx + 0.5 * (kStep - 1),
+                                  kStep * sy + 0.5 * (kStep - 1));
+      const Eigen::Vector3d dir = camera.PixelRay(pixel);
+      if (dir.y() > -1e-6) continue;
+      const double t = (floor_y - center.y()) / dir.y();
+      if (t <= 0 || caster.Cast(center, dir, t).hit) continue;
+      const Eigen::Vector3d p = center + t * dir + 1e-4 * up;
+      std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + sy * sw + sx);
+      std::uniform_real_distribution<double> u(0, 1);
+      double lit = 0;
+      for (const Light& l : lighting.lights) {
+        const Eigen::Vector3d axis = l.direction_to_light.normalized();
+        if (axis.y() <= 0) continue;
+        int free = 0;
+        for (int k = 0; k < kLightSamples; ++k) {
+          // Stratified in the disc's angle: less Monte-Carlo speckle.
+          const double u1 = u(rng), u2 = (k + u(rng)) / kLightSamples;
+          free += !caster.Cast(p, InCone(axis, kLightRadius, u1, u2)).hit;
+        }
+        lit += l.intensity * axis.y() * free / kLightSamples;
+      }
+      int open = 0;
+      for (int k = 0; k < kAmbientSamples; ++k) {
+        // Cosine-weighted directions over the floor's hemisphere.
+        const double u1 = (k + u(rng)) / kAmbientSamples, u2 = u(rng);
+        const double r = std::sqrt(u1), phi = 2 * M_PI * u2;
+        const Eigen::Vector3d d(r * std::cos(phi), std::sqrt(1 - u1),
+                                r * std::sin(phi));
+        open += !caster.Cast(p, d, kAmbientReach).hit;
+      }
+      lit += lighting.ambient * open / kAmbientSamples;
+      small.at<float>(sy, sx) = static_cast<float>(std::min(1.0, lit / full));
+    }
+  });
+  // Real penumbrae are smooth; what is left of the sampling noise is not.
+  cv::GaussianBlur(small, small, cv::Size(0, 0), 1.0);
+  cv::Mat factor;
+  cv::resize(small, factor, cv::Size(sw * kStep, sh * kStep), 0, 0,
+             cv::INTER_LINEAR);
+  return factor(cv::Rect(0, 0, camera.width, camera.height)).clone();
+}
+
+fs::path PlateWritePath(const fs::path& dir, const std::string& name) {
+  return dir / "gt" / "background" / (name + ".png");
+}
 
 void RenderCapture(const RayCaster& caster, const TriangleMesh& mesh,
                    const AlbedoFunction& albedo, const Rig& rig,
@@ -190,21 +304,22 @@ void RenderCapture(const RayCaster& caster, const TriangleMesh& mesh,
     if (cv::countNonZero(views.back().mask) == 0)
       Fail("camera '{}' does not see the mesh", camera.name);
   }
+  const bool staged = options.backdrop != Backdrop::kPlain;
+  const double floor_y = mesh.MinCorner().y();
   for (int i = 0; i < total; ++i) {
     const Camera& camera = rig.cameras[i];
+    const cv::Mat plate = MakeBackdrop(options, camera.width, camera.height, i);
+    cv::Mat backdrop = plate.clone();
+    if (staged && options.floor_shadows)
+      Darken(backdrop, FloorShadowFactor(caster, camera, options.color.lighting,
+                                         floor_y, options.seed + i));
     cv::Mat image =
-        RenderColor(caster, camera, albedo, options.color,
-                    MakeBackdrop(options, camera.width, camera.height, i));
-    if (options.blur_sigma_px > 0)
-      cv::GaussianBlur(image, image, cv::Size(0, 0), options.blur_sigma_px);
-    if (options.noise_sigma > 0) {
-      cv::Mat noise(image.size(), CV_32FC3);
-      cv::RNG rng(options.seed * 7919ull + i + 1);
-      rng.fill(noise, cv::RNG::NORMAL, 0, options.noise_sigma);
-      cv::Mat noisy;
-      image.convertTo(noisy, CV_32FC3);
-      noisy += noise;
-      noisy.convertTo(image, CV_8UC3);  // saturating
+        RenderColor(caster, camera, albedo, options.color, backdrop);
+    BlurAndNoise(image, options, options.seed * 7919ull + i + 1);
+    if (staged && options.write_plates) {
+      cv::Mat empty = plate.clone();
+      BlurAndNoise(empty, options, options.seed * 7919ull + i + 1 + 5003);
+      WriteImageAtomic(PlateWritePath(dir, camera.name), empty);
     }
     WriteImageAtomic(ImageWritePath(dir, camera.name), image);
     WriteImageAtomic(MaskWritePath(dir, camera.name), views[i].mask);

@@ -51,12 +51,20 @@ cv::Mat RenderColor(const RayCaster& caster, const Camera& camera,
                     const ColorRenderOptions& options,
                     const cv::Mat& background = cv::Mat());
 
-enum class Backdrop { kPlain, kRandom };
+// kPlain: one grey; kRandom: smooth random colour blobs (a studio that is not
+// a green screen); kGreen: a chroma-key green with a brightness falloff.
+enum class Backdrop { kPlain, kRandom, kGreen };
 
 struct CaptureWriteOptions {
   ColorRenderOptions color;
   Backdrop backdrop = Backdrop::kPlain;
   Eigen::Vector3d backdrop_rgb{0.35, 0.35, 0.37};
+  // The person's soft shadows on the floor (the plane under the mesh's
+  // lowest point, lit by `color.lighting`). Off for kPlain.
+  bool floor_shadows = true;
+  // gt/background/<camera>.png: the empty stage (backdrop without person or
+  // shadow, its own sensor noise), as a rig records it once. Not for kPlain.
+  bool write_plates = true;
   double noise_sigma = 0.0;    // sensor noise, 8-bit levels
   double blur_sigma_px = 0.0;  // optical blur
   uint64_t seed = 0;           // noise and random backdrop
@@ -68,6 +76,18 @@ struct CaptureWriteOptions {
   std::function<void(int, int)> progress;
   void Check() const;
 };
+
+// Linear-light factor in (0, 1] per pixel of `camera` (H x W, CV_32F): the
+// share of the floor's light (ambient and `lighting`) that `caster` leaves
+// at the floor point each pixel sees; 1 where the ray misses the floor
+// plane y = floor_y or hits the person. Soft: lights are 3-degree discs.
+cv::Mat FloorShadowFactor(const RayCaster& caster, const Camera& camera,
+                          const Lighting& lighting, double floor_y,
+                          uint64_t seed);
+
+// Where a writer puts camera `name`'s clean plate.
+std::filesystem::path PlateWritePath(const std::filesystem::path& dir,
+                                     const std::string& name);
 
 // Renders every camera of `rig` against `caster` (whose geometry 0 is
 // `mesh`) and writes the capture into `dir`. Throws Error, before writing
