@@ -26,6 +26,7 @@ struct ImportCommandOptions {
   std::string src;
   std::string out;
   std::string subject;
+  std::string rows = "auto";
   void Check() const {
     if (format != "colmap" && format != "diffustereo")
       Fail("import: --format must be 'colmap' or 'diffustereo', got '{}'",
@@ -90,6 +91,11 @@ void RegisterImportCommand(CLI::App& app) {
       ->required();
   cmd->add_option("--subject", options->subject,
                   "DiffuStereo layout: subject folder (default: the only one)");
+  cmd->add_option("--rows", options->rows,
+                  "DiffuStereo layout: K for image rows top-down (opencv), "
+                  "bottom-up (rows-up: taichi / DeepMultiCap renders), or "
+                  "auto: whichever the masks agree with")
+      ->capture_default_str();
   cmd->callback([options] {
     options->Check();
     if (options->format == "colmap") {
@@ -97,6 +103,7 @@ void RegisterImportCommand(CLI::App& app) {
     } else {
       ImportOptions import;
       import.subject = options->subject;
+      import.rows = ParseRowConvention(options->rows);
       ImportDiffuStereo(options->src, options->out, import);
     }
     const Capture capture = ReadCapture(options->out);

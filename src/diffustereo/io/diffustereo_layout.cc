@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <Eigen/Cholesky>
 #include <opencv2/core.hpp>
 #include <vector>
 
@@ -112,6 +113,55 @@ bool ImportMask(const fs::path& source, const Camera& camera,
   return true;
 }
 
+// The camera a rows-bottom-up K describes, with the world mirrored in x:
+// flipping the rows flips the camera's y axis, and mirroring the world
+// keeps R a rotation.
+Camera FromRowsUp(const Camera& c) {
+  Camera out = c;
+  out.K(1, 2) = c.height - c.K(1, 2);
+  const Eigen::Matrix3d flip_y = Eigen::Vector3d(1, -1, 1).asDiagonal();
+  const Eigen::Matrix3d mirror_x = Eigen::Vector3d(-1, 1, 1).asDiagonal();
+  out.R = flip_y * c.R * mirror_x;
+  out.t = flip_y * c.t;
+  return out;
+}
+
+// Picks the row convention: asked for, or the one whose cameras the masks
+// agree with (clearly better, else OpenCV's).
+Rig ResolveRows(const Rig& as_stored, const std::vector<cv::Mat>& masks,
+                RowConvention rows) {
+  Rig rows_up = as_stored;
+  for (Camera& c : rows_up.cameras) c = FromRowsUp(c);
+  if (rows == RowConvention::kOpenCv) return as_stored;
+  if (rows == RowConvention::kRowsUp) return rows_up;
+  const bool all_masks = std::all_of(
+      masks.begin(), masks.end(), [](const cv::Mat& m) { return !m.empty(); });
+  if (!all_masks) {
+    LogWarning(
+        "no masks for every view: reading K as OpenCV intrinsics (if the "
+        "data were rendered with rows bottom-up, pass --rows rows-up)");
+    return as_stored;
+  }
+  const double opencv = SilhouetteAgreement(as_stored, masks);
+  const double up = SilhouetteAgreement(rows_up, masks);
+  LogInfo(
+      "masks covered by the visual hull: {:.0f} % reading K as OpenCV "
+      "intrinsics, {:.0f} % with image rows bottom-up",
+      100 * opencv, 100 * up);
+  const bool choose_up = up > 0.6 && up > opencv + 0.1;
+  if (choose_up)
+    LogInfo(
+        "K is for image rows bottom-up (DiffuStereo's taichi_intrinsic, "
+        "DeepMultiCap's infer_reverse): imported so, in a world mirrored in "
+        "x");
+  if (std::max(opencv, up) < 0.6)
+    LogWarning(
+        "the masks agree with neither reading of the cameras (best {:.0f} % "
+        "covered): check the calibration and the masks",
+        100 * std::max(opencv, up));
+  return choose_up ? rows_up : as_stored;
+}
+
 std::string ShapeString(const std::vector<size_t>& shape) {
   std::string s = "(";
   for (size_t i = 0; i < shape.size(); ++i)
@@ -156,6 +206,81 @@ fs::path FindColmapModel(const fs::path& src) {
 }
 
 }  // namespace
+
+RowConvention ParseRowConvention(const std::string& name) {
+  if (name == "auto") return RowConvention::kAuto;
+  if (name == "opencv") return RowConvention::kOpenCv;
+  if (name == "rows-up") return RowConvention::kRowsUp;
+  Fail("--rows must be 'auto', 'opencv' or 'rows-up', got '{}'", name);
+}
+
+double SilhouetteAgreement(const Rig& rig, const std::vector<cv::Mat>& masks) {
+  DS_CHECK(masks.size() == rig.cameras.size());
+  // The point nearest all optical axes, in the least-squares sense.
+  Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  for (const Camera& c : rig.cameras) {
+    const Eigen::Vector3d d = c.ViewDirection();
+    const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - d * d.transpose();
+    a += p;
+    b += p * c.Center();
+  }
+  const Eigen::Vector3d center = a.ldlt().solve(b);
+  double nearest = 1e30;
+  for (const Camera& c : rig.cameras)
+    nearest = std::min(nearest, (c.Center() - center).norm());
+  if (!std::isfinite(center.norm()) || !(nearest > 0)) return 0;
+  constexpr int kN = 96;
+  const double half = 0.8 * nearest, voxel = 2 * half / kN;
+  std::vector<cv::Mat> splats;
+  for (const cv::Mat& m : masks)
+    splats.push_back(cv::Mat::zeros(m.size(), CV_8U));
+  int carved = 0;
+  for (int i = 0; i < kN; ++i)
+    for (int j = 0; j < kN; ++j)
+      for (int k = 0; k < kN; ++k) {
+        const Eigen::Vector3d p = center +
+                                  voxel * (Eigen::Vector3d(i, j, k) +
+                                           Eigen::Vector3d::Constant(0.5)) -
+                                  Eigen::Vector3d::Constant(half);
+        bool inside = true;
+        for (size_t v = 0; v < masks.size() && inside; ++v) {
+          const Camera& c = rig.cameras[v];
+          if (c.CamFromWorld(p).z() <= 1e-6) {
+            inside = false;
+            break;
+          }
+          const Eigen::Vector2d uv = c.Project(p);
+          const int x = static_cast<int>(std::lround(uv.x()));
+          const int y = static_cast<int>(std::lround(uv.y()));
+          inside = x >= 0 && y >= 0 && x < masks[v].cols && y < masks[v].rows &&
+                   masks[v].at<uint8_t>(y, x) != 0;
+        }
+        if (!inside) continue;
+        ++carved;
+        for (size_t v = 0; v < masks.size(); ++v) {
+          const Camera& c = rig.cameras[v];
+          const Eigen::Vector2d uv = c.Project(p);
+          const int r = static_cast<int>(
+              std::ceil(0.5 * c.FocalX() * voxel / c.CamFromWorld(p).z()));
+          const cv::Rect box =
+              cv::Rect(static_cast<int>(uv.x()) - r,
+                       static_cast<int>(uv.y()) - r, 2 * r + 1, 2 * r + 1) &
+              cv::Rect(0, 0, masks[v].cols, masks[v].rows);
+          if (box.area() > 0) splats[v](box).setTo(255);
+        }
+      }
+  if (carved == 0) return 0;
+  double worst = 1;
+  for (size_t v = 0; v < masks.size(); ++v) {
+    const int area = cv::countNonZero(masks[v]);
+    if (area == 0) return 0;
+    worst = std::min(
+        worst,
+        static_cast<double>(cv::countNonZero(splats[v] & masks[v])) / area);
+  }
+  return worst;
+}
 
 void ImportColmap(const fs::path& src, const fs::path& out_dir) {
   const fs::path model_dir = FindColmapModel(src);
@@ -263,6 +388,7 @@ void ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
   PrepareOutput(out_dir);
   Rig rig;
   int masks = 0;
+  std::vector<cv::Mat> mask_images;
   for (const std::string& view : views) {
     const fs::path intrinsic_path = param_dir / (view + kIntrinsic);
     const fs::path extrinsic_path = param_dir / (view + "_extrinsic.npy");
@@ -317,10 +443,12 @@ void ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
     }
     ImportImage(image_path, camera, nullptr, out_dir);
     const fs::path mask_path = FindByStem(mask_dir, view);
-    masks += ImportMask(mask_path, camera, out_dir,
-                        (mask_dir / view).string() + ".jpg|png")
-                 ? 1
-                 : 0;
+    const bool has_mask = ImportMask(mask_path, camera, out_dir,
+                                     (mask_dir / view).string() + ".jpg|png");
+    masks += has_mask ? 1 : 0;
+    mask_images.push_back(
+        has_mask ? ReadMaskImage(MaskWritePath(out_dir, camera.name))
+                 : cv::Mat());
     rig.cameras.push_back(camera);
   }
 
@@ -337,6 +465,8 @@ void ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
                  kIntrinsic, param_dir.string());
   }
 
+  rig.Check();
+  rig = ResolveRows(rig, mask_images, options.rows);
   rig.Check();
   WriteCamerasJson(rig, out_dir / "cameras.json");
   LogInfo(

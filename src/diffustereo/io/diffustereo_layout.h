@@ -16,17 +16,40 @@
 #pragma once
 
 #include <filesystem>
+#include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "diffustereo/io/colmap.h"
 
 namespace diffustereo {
 
+// How the DiffuStereo layout's K reads image rows. The authors' code reads
+// the same files both ways: as OpenCV intrinsics, or (DiffuStereo's
+// `taichi_intrinsic`, DeepMultiCap's `infer_reverse`) as K of an image whose
+// rows run bottom-up, i.e. K[1] -> -K[1] and K[1][2] += height.
+enum class RowConvention {
+  kAuto,    // the one under which the masks agree (OpenCV without masks)
+  kOpenCv,  // rows top-down: K and [R|t] as they are
+  kRowsUp,  // rows bottom-up; imported with a mirrored world (x -> -x), so
+            // that R stays a rotation
+};
+
 struct ImportOptions {
   // DiffuStereo layout: which subject (a folder of SRC/img). Empty: the only
   // one; Error listing them if there are several.
   std::string subject;
+  RowConvention rows = RowConvention::kAuto;
 };
+
+// Parses "auto" | "opencv" | "rows-up"; Error otherwise.
+RowConvention ParseRowConvention(const std::string& name);
+
+// How well `rig` explains `masks` (one per camera, 0/255): the share of
+// each mask covered by the projection of the coarse visual hull (a 96^3
+// voxel grid around the point nearest all optical axes) carved from all of
+// them; the smallest over the views, 0 when nothing is carved.
+double SilhouetteAgreement(const Rig& rig, const std::vector<cv::Mat>& masks);
 
 // From a COLMAP text model: cameras.txt + images.txt in SRC/, SRC/sparse/0/ or
 // SRC/sparse/ (first found), images in SRC/images/<NAME>, optional masks in

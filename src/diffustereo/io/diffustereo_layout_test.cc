@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "diffustereo/geometry/primitives.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/npy.h"
 #include "diffustereo/util/error.h"
@@ -319,6 +320,84 @@ TEST(DiffuStereoLayout, IntrinsicShapeAndMissingImageNamed) {
       ErrorOf([&] { ImportDiffuStereo(root / "nothing", root / "c", {}); });
   EXPECT_TRUE(Contains(no_layout, (root / "nothing" / "img").string()))
       << no_layout;
+}
+
+// Two balls off the axis: silhouettes only the right cameras explain.
+cv::Mat BallsMask(const Camera& camera) {
+  const std::vector<std::pair<Eigen::Vector3d, double>> balls = {
+      {Eigen::Vector3d(0.25, 1.25, 0.1), 0.2},
+      {Eigen::Vector3d(-0.2, 0.6, -0.15), 0.25}};
+  cv::Mat mask = cv::Mat::zeros(camera.height, camera.width, CV_8U);
+  const Eigen::Vector3d o = camera.Center();
+  for (int y = 0; y < camera.height; ++y)
+    for (int x = 0; x < camera.width; ++x) {
+      const Eigen::Vector3d d = camera.PixelRay(Eigen::Vector2d(x, y));
+      for (const auto& [center, radius] : balls) {
+        const double along = (center - o).dot(d);
+        if ((o + along * d - center).norm() <= radius)
+          mask.at<uint8_t>(y, x) = 255;
+      }
+    }
+  return mask;
+}
+
+TEST(DiffuStereoLayout, RowsBottomUpIntrinsicsAreDetectedFromTheMasks) {
+  const fs::path root = TestDir();
+  const fs::path src = root / "dataset";
+  RingRigOptions ring;
+  ring.num_cameras = 6;
+  ring.width = 80;
+  ring.height = 64;
+  ring.fov_deg = 60;
+  const Rig rig = MakeRingRig(ring);
+  // Stored as renders with rows bottom-up keep them (DeepMultiCap): K of
+  // the flipped image, [R|t] of a world mirrored in x.
+  const Eigen::Matrix3d flip_y = Eigen::Vector3d(1, -1, 1).asDiagonal();
+  const Eigen::Matrix3d mirror_x = Eigen::Vector3d(-1, 1, 1).asDiagonal();
+  Rig as_opencv = rig;
+  std::vector<cv::Mat> masks;
+  for (size_t i = 0; i < rig.cameras.size(); ++i) {
+    const Camera& c = rig.cameras[i];
+    Camera& stored = as_opencv.cameras[i];
+    stored.name = std::to_string(i);
+    stored.K(1, 2) = c.height - c.K(1, 2);
+    stored.R = flip_y * c.R * mirror_x;
+    stored.t = flip_y * c.t;
+    View v;
+    v.name = stored.name;
+    for (int r = 0; r < 3; ++r) {
+      for (int k = 0; k < 3; ++k) {
+        v.K.push_back(stored.K(r, k));
+        v.Rt.push_back(stored.R(r, k));
+      }
+      v.Rt.push_back(stored.t[r]);
+    }
+    WriteView(src, "s", v, c.width, c.height, static_cast<int>(i),
+              /*with_mask=*/false);
+    masks.push_back(BallsMask(c));
+    ASSERT_TRUE(cv::imwrite((src / "mask" / "s" / (v.name + ".png")).string(),
+                            masks.back()));
+  }
+  const double right = SilhouetteAgreement(rig, masks);
+  const double wrong = SilhouetteAgreement(as_opencv, masks);
+  EXPECT_GT(right, 0.9);
+  EXPECT_LT(wrong, right - 0.1);  // the margin the importer asks for
+
+  ImportDiffuStereo(src, root / "auto", {});
+  const Rig imported = ReadCapture(root / "auto").rig;
+  ASSERT_EQ(imported.cameras.size(), rig.cameras.size());
+  for (size_t i = 0; i < rig.cameras.size(); ++i) {
+    EXPECT_LT((imported.cameras[i].K - rig.cameras[i].K).norm(), 1e-9);
+    EXPECT_LT((imported.cameras[i].R - rig.cameras[i].R).norm(), 1e-9);
+    EXPECT_LT((imported.cameras[i].t - rig.cameras[i].t).norm(), 1e-9);
+  }
+  // Asked for OpenCV's reading, it is taken as stored.
+  ImportOptions opencv;
+  opencv.rows = RowConvention::kOpenCv;
+  ImportDiffuStereo(src, root / "opencv", opencv);
+  EXPECT_NEAR(ReadCapture(root / "opencv").rig.cameras[0].K(1, 2),
+              as_opencv.cameras[0].K(1, 2), 1e-9);
+  EXPECT_THROW(ParseRowConvention("upside-down"), Error);
 }
 
 }  // namespace
