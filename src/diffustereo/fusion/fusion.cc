@@ -163,6 +163,51 @@ class VoxelHash {
 
 }  // namespace
 
+void ColorFromViews(TriangleMesh& mesh, const std::vector<Camera>& cameras,
+                    const std::vector<cv::Mat>& depths,
+                    const std::vector<cv::Mat>& images, double tolerance_m) {
+  DS_CHECK(cameras.size() == depths.size() && cameras.size() == images.size());
+  mesh.ComputeVertexNormals();
+  const int nv = mesh.NumVertices();
+  mesh.vertex_colors = MatrixX3dR::Zero(nv, 3);
+  std::vector<double> weight(nv, 0);
+  ParallelFor(nv, [&](int64_t v) {
+    const Eigen::Vector3d p = mesh.vertices.row(v).transpose();
+    const Eigen::Vector3d n = mesh.vertex_normals.row(v).transpose();
+    for (size_t c = 0; c < cameras.size(); ++c) {
+      if (depths[c].empty() || images[c].empty()) continue;
+      const Camera& camera = cameras[c];
+      const double z = camera.CamFromWorld(p).z();
+      const double facing = n.dot((camera.Center() - p).normalized());
+      if (z <= 0 || facing <= 0.1) continue;
+      const Eigen::Vector2d uv = camera.Project(p);
+      const int x = static_cast<int>(std::lround(uv.x()));
+      const int y = static_cast<int>(std::lround(uv.y()));
+      if (x < 0 || y < 0 || x >= depths[c].cols || y >= depths[c].rows)
+        continue;
+      const float d = depths[c].at<float>(y, x);
+      if (!(d > 0) || std::abs(d - z) > tolerance_m) continue;
+      const cv::Vec3b bgr = images[c].at<cv::Vec3b>(y, x);
+      mesh.vertex_colors.row(v) +=
+          facing * Eigen::RowVector3d(bgr[2], bgr[1], bgr[0]) / 255.0;
+      weight[v] += facing;
+    }
+  });
+  Eigen::RowVector3d sum = Eigen::RowVector3d::Zero();
+  double total = 0;
+  for (int v = 0; v < nv; ++v)
+    if (weight[v] > 0) {
+      mesh.vertex_colors.row(v) /= weight[v];
+      sum += mesh.vertex_colors.row(v);
+      ++total;
+    }
+  const Eigen::RowVector3d mean =
+      total > 0 ? Eigen::RowVector3d(sum / total)
+                : Eigen::RowVector3d::Constant(0.5);
+  for (int v = 0; v < nv; ++v)
+    if (weight[v] == 0) mesh.vertex_colors.row(v) = mean;
+}
+
 ViewInputs LoadViewInputs(const Capture& capture,
                           const std::filesystem::path& dir) {
   ViewInputs in;

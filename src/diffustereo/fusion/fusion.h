@@ -87,6 +87,15 @@ TriangleMesh FuseViews(
     FuseReport* report = nullptr,
     const std::vector<cv::Mat>* free_space_depths = nullptr);
 
+// Vertex colours (RGB in [0, 1]) of `mesh` from the views that see each
+// vertex: in front of the camera, facing it, its camera depth within
+// `tolerance_m` of the view's depth map (H x W CV_32F, 0 = none); weighted
+// by the cosine to the camera. Vertices no view sees get the mean colour.
+void ColorFromViews(TriangleMesh& mesh, const std::vector<Camera>& cameras,
+                    const std::vector<cv::Mat>& depths,
+                    const std::vector<cv::Mat>& images,
+                    double tolerance_m = 0.01);
+
 struct Capture;
 
 // The inputs of FuseViews for every view of `capture`: depth maps from

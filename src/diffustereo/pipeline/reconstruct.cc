@@ -99,6 +99,15 @@ void CopyAtomic(const fs::path& from, const fs::path& to) {
   WriteFileAtomic(to, ReadFile(from));
 }
 
+// The stereo stage found no pair for any view (stereo.json "pairs" empty).
+bool NoViewRefined(const fs::path& stereo_dir) {
+  if (!fs::exists(stereo_dir / "stereo.json")) return false;
+  const auto info = nlohmann::json::parse(ReadFile(stereo_dir / "stereo.json"),
+                                          nullptr, false);
+  return !info.is_discarded() && info.contains("pairs") &&
+         info["pairs"].is_array() && info["pairs"].empty();
+}
+
 // Masks from plates or a chroma key, written into the capture, when it has
 // none; a capture with masks keeps them. Returns whether it made them.
 bool MakeMissingMasks(const Capture& capture,
@@ -289,11 +298,20 @@ ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
       std::error_code ec;
       fs::remove(result.mesh_path, ec);
       const ViewInputs in = LoadViewInputs(capture, out);
-      FuseReport report;
-      mesh = FuseViews(
-          rig.cameras, in.depths, in.confidences, in.images, coarse_mesh,
-          options.fuse, [&](const std::string& s) { progress.Show(s, -1); },
-          &report);
+      if (NoViewRefined(stereo_dir)) {
+        // Re-fusing the coarse depths could only lose detail.
+        LogWarning(
+            "no view has a stereo partner: the final mesh is the coarse mesh, "
+            "coloured from the images");
+        mesh = coarse_mesh;
+        ColorFromViews(mesh, rig.cameras, in.depths, in.images);
+      } else {
+        FuseReport report;
+        mesh = FuseViews(
+            rig.cameras, in.depths, in.confidences, in.images, coarse_mesh,
+            options.fuse, [&](const std::string& s) { progress.Show(s, -1); },
+            &report);
+      }
       WriteMesh(result.mesh_path, mesh);
       t.skipped = false;
     } else {

@@ -58,9 +58,10 @@ class ReconstructRigs : public ::testing::Test {
   }
 
   // Runs reconstruct and checks the mesh is closed and lies on the person.
-  void ReconstructAndCheck(const fs::path& capture, const fs::path& gt_mesh) {
+  void ReconstructAndCheck(const fs::path& capture, const fs::path& gt_mesh,
+                           StereoMethod method = StereoMethod::kCoarse) {
     ReconstructOptions options;
-    options.method = StereoMethod::kCoarse;
+    options.method = method;
     options.report = false;
     options.fuse.poisson_depth = 7;
     options.eval.samples = 20000;  // the checks are relative; fewer is faster
@@ -77,9 +78,8 @@ class ReconstructRigs : public ::testing::Test {
   }
 
   // The final mesh against the coarse one reconstruct wrote (both against
-  // the ground truth), after ReconstructAndCheck. Re-fusing the coarse
-  // depths of these 128-pixel captures alone costs 5-10 %: the margin.
-  void ExpectNoWorseThanCoarse() {
+  // the ground truth), after ReconstructAndCheck, within `margin`.
+  void ExpectNoWorseThanCoarse(double margin = 1.0) {
     MeshEvalOptions eval;
     eval.samples = 20000;
     const TriangleMesh gt = ReadMesh(root_ / "capture/gt/mesh.ply");
@@ -87,7 +87,7 @@ class ReconstructRigs : public ::testing::Test {
         EvaluateMesh(ReadMesh(root_ / "out/mesh.ply"), gt, eval);
     const MeshMetrics coarse =
         EvaluateMesh(ReadMesh(root_ / "out/coarse.ply"), gt, eval);
-    EXPECT_LE(final_mesh.chamfer_mm, 1.15 * coarse.chamfer_mm)
+    EXPECT_LE(final_mesh.chamfer_mm, margin * coarse.chamfer_mm + 1e-9)
         << "coarse " << coarse.chamfer_mm << " mm";
   }
 
@@ -105,14 +105,26 @@ TEST_F(ReconstructRigs, FourCamerasNinetyDegreesApartKeepTheCoarseDepth) {
   EXPECT_EQ(stereo["rejected_pairs"].size(), 8u);
   for (const auto& p : stereo["rejected_pairs"])
     EXPECT_NEAR(p["angle_deg"].get<double>(), 90, 5);  // cameras look down
+  // Nothing refined: the final mesh is the coarse one, coloured.
   ExpectNoWorseThanCoarse();
+  const TriangleMesh final_mesh = ReadMesh(root_ / "out/mesh.ply");
+  EXPECT_EQ(final_mesh.NumFaces(),
+            ReadMesh(root_ / "out/coarse.ply").NumFaces());
+  ASSERT_TRUE(final_mesh.HasColors());
+  EXPECT_GT((final_mesh.vertex_colors.rowwise() -
+             final_mesh.vertex_colors.colwise().mean())
+                .norm(),
+            1.0);  // not one flat colour
 }
 
 TEST_F(ReconstructRigs, ExtraCamerasTenDegreesApartPairFurther) {
   const fs::path capture = Synthesize(8, 128, 0, 0, {20, 30, 40});
-  ReconstructAndCheck(capture, capture / "gt" / "mesh.ply");
+  // The matcher as the stereo: it refines, and needs partners that it can
+  // match (the learned model's own accuracy is the stereo table's).
+  ReconstructAndCheck(capture, capture / "gt" / "mesh.ply",
+                      StereoMethod::kClassical);
   const auto stereo = nlohmann::json::parse(
-      ReadFile(root_ / "out/work/stereo/coarse/stereo.json"));
+      ReadFile(root_ / "out/work/stereo/classical/stereo.json"));
   EXPECT_TRUE(stereo["without_partner"].empty());
   int with_extra30 = 0;
   for (const auto& p : stereo["pairs"]) {
@@ -122,7 +134,9 @@ TEST_F(ReconstructRigs, ExtraCamerasTenDegreesApartPairFurther) {
   }
   EXPECT_EQ(with_extra30, 1);  // only cam00 is 20-50 degrees from it
   EXPECT_FALSE(stereo["rejected_pairs"].empty());
-  ExpectNoWorseThanCoarse();
+  // Re-fusing refined depths of a 128-pixel capture costs up to 10 % by
+  // itself (Poisson at depth 7): the margin.
+  ExpectNoWorseThanCoarse(1.15);
 }
 
 TEST_F(ReconstructRigs, TwelveCameras) {
