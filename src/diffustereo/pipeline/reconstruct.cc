@@ -128,252 +128,313 @@ bool MakeMissingMasks(const Capture& capture,
 
 }  // namespace
 
-ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
-                              const ReconstructOptions& options) {
-  options.Check();
-  const Capture capture = ReadCapture(capture_dir);
-  const Rig rig = capture.UndistortedRig();
-  const int n = static_cast<int>(rig.cameras.size());
-  const fs::path work = out / "work";
-  const bool learned = options.method == StereoMethod::kDiffusion ||
-                       options.method == StereoMethod::kNoDiff;
-  const std::string method_name = StereoMethodName(options.method);
-  const std::string model_path =
-      !learned ? std::string()
-      : options.model_path.empty()
-          ? (ModelsDir() / (method_name + ".dsm")).string()
-          : options.model_path;
-  // Fail now, not after minutes of work: the model, the output directory.
-  if (learned) {
-    RequireFile(model_path, "stereo model");
-    StereoStageOptions check;
-    check.method = options.method;
-    check.model_path = model_path;
-    LoadStereoModel(check);
+namespace {
+
+// One reconstruct run: its inputs, the state shared by the stages (whether
+// an earlier stage re-ran, the timings) and one method per step.
+class ReconstructRun {
+ public:
+  ReconstructRun(const fs::path& capture_dir, const fs::path& out,
+                 const ReconstructOptions& options)
+      : options_(options),
+        capture_(ReadCapture(capture_dir)),
+        rig_(capture_.UndistortedRig()),
+        out_(out),
+        work_(out / "work"),
+        method_name_(StereoMethodName(options.method)),
+        model_path_(ModelPath()),
+        stereo_dir_(StereoDir(work_, options.method)),
+        dirty_(options.force) {}
+
+  ReconstructResult Run() {
+    CheckInputs();
+    LoadEarlierTimings();
+    total_start_ = Clock::now();
+    if (made_masks_) result_.stages.push_back({"masks", masks_s_, false});
+    Coarse();
+    Stereo();
+    Fusion();
+    progress_.Finish();
+    Evaluate();
+    WriteTimings();
+    if (options_.report) Report();
+    return result_;
   }
-  RequireWritableDirectory(out);
-  const auto masks_start = Clock::now();
-  const bool made_masks = MakeMissingMasks(capture, options.masks);
-  const double masks_s = Seconds(masks_start);
-  // Every image and mask decodes and has its camera's size.
-  for (int i = 0; i < n; ++i) {
-    ThrowIfInterrupted();
-    capture.LoadImage(i);
-    capture.LoadMask(i);
+
+ private:
+  bool Learned() const {
+    return options_.method == StereoMethod::kDiffusion ||
+           options_.method == StereoMethod::kNoDiff;
   }
-  if (const int stale = RemoveStaleTempFiles(out))
-    LogInfo("removed {} temp file(s) of an earlier, killed run", stale);
-  ReconstructResult result;
-  ProgressLine progress;
-  bool dirty = options.force;
+
+  std::string ModelPath() const {
+    if (!Learned()) return {};
+    return options_.model_path.empty()
+               ? (ModelsDir() / (method_name_ + ".dsm")).string()
+               : options_.model_path;
+  }
+
+  // Fails now, not after minutes of work: the model, the output directory,
+  // every image and mask (made first from plates when asked).
+  void CheckInputs() {
+    if (Learned()) {
+      RequireFile(model_path_, "stereo model");
+      StereoStageOptions check;
+      check.method = options_.method;
+      check.model_path = model_path_;
+      LoadStereoModel(check);
+    }
+    RequireWritableDirectory(out_);
+    const auto masks_start = Clock::now();
+    made_masks_ = MakeMissingMasks(capture_, options_.masks);
+    masks_s_ = Seconds(masks_start);
+    for (int i = 0; i < NumViews(); ++i) {
+      ThrowIfInterrupted();
+      capture_.LoadImage(i);
+      capture_.LoadMask(i);
+    }
+    if (const int stale = RemoveStaleTempFiles(out_))
+      LogInfo("removed {} temp file(s) of an earlier, killed run", stale);
+  }
+
   // A skipped stage reports the time it took when it ran.
-  std::map<std::string, double> earlier_s;
-  if (fs::exists(out / "timings.json")) {
+  void LoadEarlierTimings() {
+    if (!fs::exists(out_ / "timings.json")) return;
     const auto old =
-        nlohmann::json::parse(ReadFile(out / "timings.json"), nullptr, false);
+        nlohmann::json::parse(ReadFile(out_ / "timings.json"), nullptr, false);
     if (old.is_object() && old.contains("stages") && old["stages"].is_array())
       for (const auto& st : old["stages"])
         if (st.is_object() && st.value("seconds", -1.0) >= 0)
-          earlier_s[st.value("name", "")] = st.value("seconds", 0.0);
+          earlier_s_[st.value("name", "")] = st.value("seconds", 0.0);
   }
-  auto finish = [&](StageTiming& t, Clock::time_point start) {
-    t.seconds = Seconds(start);
-    if (t.skipped && earlier_s.count(t.name)) t.seconds = earlier_s[t.name];
-    result.stages.push_back(t);
-  };
-  const auto total_start = Clock::now();
-  if (made_masks) result.stages.push_back({"masks", masks_s, false});
 
-  // 1. Coarse.
-  {
-    progress.Stage(1, 3,
-                   options.coarse_method == CoarseMethod::kMvs &&
-                           options.coarse_mesh.empty()
-                       ? "coarse (visual hull, matching, meshing, pair maps)"
-                       : "coarse (visual hull, coarse depth, pair maps)");
+  void Finish(StageTiming& t, Clock::time_point start) {
+    t.seconds = Seconds(start);
+    if (t.skipped && earlier_s_.count(t.name)) t.seconds = earlier_s_[t.name];
+    result_.stages.push_back(t);
+  }
+
+  int NumViews() const { return static_cast<int>(rig_.cameras.size()); }
+
+  // Finished with the same coarse method (or the same given mesh).
+  bool CoarseDone() const {
+    if (dirty_ || !fs::exists(work_ / "coarse.json")) return false;
+    const auto info =
+        nlohmann::json::parse(ReadFile(work_ / "coarse.json"), nullptr, false);
+    const std::string want = options_.coarse_mesh.empty()
+                                 ? CoarseMethodName(options_.coarse_method)
+                                 : "given";
+    return !info.is_discarded() && info.value("method", "") == want;
+  }
+
+  void Coarse() {
+    progress_.Stage(1, 3,
+                    options_.coarse_method == CoarseMethod::kMvs &&
+                            options_.coarse_mesh.empty()
+                        ? "coarse (visual hull, matching, meshing, pair maps)"
+                        : "coarse (visual hull, coarse depth, pair maps)");
     const auto start = Clock::now();
     StageTiming t{"coarse", 0, true};
-    bool done = !dirty && fs::exists(work / "coarse.json");
-    if (done) {
-      // Finished, but with another coarse method: run again.
-      const auto info =
-          nlohmann::json::parse(ReadFile(work / "coarse.json"), nullptr, false);
-      const std::string want = options.coarse_mesh.empty()
-                                   ? CoarseMethodName(options.coarse_method)
-                                   : "given";
-      done = !info.is_discarded() && info.value("method", "") == want;
-    }
-    if (!done) {
+    if (!CoarseDone()) {
       // Its marker goes first, so a stop midway reruns the stage.
       std::error_code ec;
-      fs::remove(work / "coarse.json", ec);
+      fs::remove(work_ / "coarse.json", ec);
       CoarseOptions coarse;
-      coarse.hull = options.hull;
-      coarse.method = options.coarse_method;
-      coarse.coarse_mesh = options.coarse_mesh;
-      coarse.progress = [&](const std::string& s) { progress.Show(s, -1); };
-      RunCoarse(capture, work, coarse);
-      std::error_code none;
-      fs::remove(out / "hull.ply", none);
+      coarse.hull = options_.hull;
+      coarse.method = options_.coarse_method;
+      coarse.coarse_mesh = options_.coarse_mesh;
+      coarse.progress = [&](const std::string& s) { progress_.Show(s, -1); };
+      RunCoarse(capture_, work_, coarse);
+      fs::remove(out_ / "hull.ply", ec);
       t.skipped = false;
-      dirty = true;
+      dirty_ = true;
     }
-    CopyAtomic(work / "coarse.ply", out / "coarse.ply");
-    const bool has_hull = options.coarse_mesh.empty() &&
-                          options.coarse_method == CoarseMethod::kMvs &&
-                          fs::exists(work / "hull.ply");
-    if (has_hull) CopyAtomic(work / "hull.ply", out / "hull.ply");
-    finish(t, start);
+    CopyAtomic(work_ / "coarse.ply", out_ / "coarse.ply");
+    const bool has_hull = options_.coarse_mesh.empty() &&
+                          options_.coarse_method == CoarseMethod::kMvs &&
+                          fs::exists(work_ / "hull.ply");
+    if (has_hull) CopyAtomic(work_ / "hull.ply", out_ / "hull.ply");
+    Finish(t, start);
   }
 
-  // 2. Stereo: both ring neighbours of every view.
-  const fs::path stereo_dir = StereoDir(work, options.method);
-  {
-    progress.Stage(
+  // Finished with the same steps and model.
+  bool StereoDone() const {
+    if (dirty_ || !fs::exists(stereo_dir_ / "stereo.json")) return false;
+    const auto info = nlohmann::json::parse(
+        ReadFile(stereo_dir_ / "stereo.json"), nullptr, false);
+    return !info.is_discarded() && info.value("steps", -1) == options_.steps &&
+           info.value("model", "") == model_path_;
+  }
+
+  // The stage's progress (views, each with up to two pairs of `steps`) on
+  // the run's progress line.
+  void ReportStereoProgress(StereoStageOptions& stage) {
+    struct Position {
+      int view = -1, pair = 0;
+      std::string last_view, label;
+    };
+    auto at = std::make_shared<Position>();
+    const int n = NumViews();
+    stage.progress = [this, at, n](const std::string& s) {
+      const std::string name = s.substr(0, s.find(' '));
+      if (name != at->last_view) {
+        ++at->view;
+        at->pair = 0;
+        at->last_view = name;
+      } else {
+        ++at->pair;
+      }
+      at->label = fmt::format("view {}/{} {}", at->view + 1, n, s);
+      progress_.Show(at->label, static_cast<double>(at->view) / n);
+    };
+    stage.inference.on_step = [this, at, n](int step, int steps) {
+      const double f =
+          (at->view + (at->pair + static_cast<double>(step) / steps) / 2.0) / n;
+      progress_.Show(fmt::format("{}  step {}/{}", at->label, step, steps), f);
+    };
+  }
+
+  void Stereo() {
+    progress_.Stage(
         2, 3,
-        options.method == StereoMethod::kDiffusion
-            ? fmt::format("diffusion stereo ({} steps)", options.steps)
-            : fmt::format("{} stereo", method_name));
+        options_.method == StereoMethod::kDiffusion
+            ? fmt::format("diffusion stereo ({} steps)", options_.steps)
+            : fmt::format("{} stereo", method_name_));
     const auto start = Clock::now();
     StageTiming t{"stereo", 0, true};
-    bool done = !dirty && fs::exists(stereo_dir / "stereo.json");
-    if (done) {
-      // Finished, but with other settings: run again.
-      const auto info = nlohmann::json::parse(
-          ReadFile(stereo_dir / "stereo.json"), nullptr, false);
-      done = !info.is_discarded() && info.value("steps", -1) == options.steps &&
-             info.value("model", "") == model_path;
-    }
-    if (!done) {
+    if (!StereoDone()) {
       StereoStageOptions stage;
-      stage.method = options.method;
-      stage.model_path = model_path;
-      stage.inference.steps = options.steps;
-      stage.inference.num_threads = options.num_threads;
+      stage.method = options_.method;
+      stage.model_path = model_path_;
+      stage.inference.steps = options_.steps;
+      stage.inference.num_threads = options_.num_threads;
       // Inputs unchanged since the views on disk were made: keep them.
-      stage.resume = !dirty;
-      // Fraction done: views, each with (up to) two pairs of `steps`.
-      int view = -1;
-      int pair = 0;
-      std::string last_view, label;
-      stage.progress = [&](const std::string& s) {
-        const std::string name = s.substr(0, s.find(' '));
-        if (name != last_view) {
-          ++view;
-          pair = 0;
-          last_view = name;
-        } else {
-          ++pair;
-        }
-        label = fmt::format("view {}/{} {}", view + 1, n, s);
-        progress.Show(label, static_cast<double>(view) / n);
-      };
-      stage.inference.on_step = [&](int step, int steps) {
-        const double f =
-            (view + (pair + static_cast<double>(step) / steps) / 2.0) / n;
-        progress.Show(fmt::format("{}  step {}/{}", label, step, steps), f);
-      };
-      RunStereo(capture, work, stage);
+      stage.resume = !dirty_;
+      ReportStereoProgress(stage);
+      RunStereo(capture_, work_, stage);
       t.skipped = false;
-      dirty = true;
+      dirty_ = true;
     }
-    for (const Camera& c : rig.cameras) {
+    for (const Camera& c : rig_.cameras)
       for (const char* kind : {"depth", "confidence"}) {
-        const fs::path from = stereo_dir / kind / (c.name + ".tiff");
-        if (fs::exists(from)) CopyAtomic(from, out / kind / (c.name + ".tiff"));
+        const fs::path from = stereo_dir_ / kind / (c.name + ".tiff");
+        if (fs::exists(from))
+          CopyAtomic(from, out_ / kind / (c.name + ".tiff"));
       }
-    }
-    finish(t, start);
+    Finish(t, start);
   }
 
-  // 3. Fusion.
-  result.mesh_path = out / "mesh.ply";
-  const TriangleMesh coarse_mesh = ReadMesh(out / "coarse.ply");
-  TriangleMesh mesh;
-  {
-    progress.Stage(3, 3, "fusion (points, non-rigid ICP, Poisson)");
+  void Fusion() {
+    result_.mesh_path = out_ / "mesh.ply";
+    coarse_mesh_ = ReadMesh(out_ / "coarse.ply");
+    progress_.Stage(3, 3, "fusion (points, non-rigid ICP, Poisson)");
     const auto start = Clock::now();
     StageTiming t{"fusion", 0, true};
-    if (dirty || !fs::exists(result.mesh_path)) {
+    if (dirty_ || !fs::exists(result_.mesh_path)) {
       std::error_code ec;
-      fs::remove(result.mesh_path, ec);
-      const ViewInputs in = LoadViewInputs(capture, out);
-      if (NoViewRefined(stereo_dir)) {
+      fs::remove(result_.mesh_path, ec);
+      const ViewInputs in = LoadViewInputs(capture_, out_);
+      if (NoViewRefined(stereo_dir_)) {
         // Re-fusing the coarse depths could only lose detail.
         LogWarning(
             "no view has a stereo partner: the final mesh is the coarse mesh, "
             "coloured from the images");
-        mesh = coarse_mesh;
-        ColorFromViews(mesh, rig.cameras, in.depths, in.images);
+        mesh_ = coarse_mesh_;
+        ColorFromViews(mesh_, rig_.cameras, in.depths, in.images);
       } else {
         FuseReport report;
-        mesh = FuseViews(
-            rig.cameras, in.depths, in.confidences, in.images, coarse_mesh,
-            options.fuse, [&](const std::string& s) { progress.Show(s, -1); },
+        mesh_ = FuseViews(
+            rig_.cameras, in.depths, in.confidences, in.images, coarse_mesh_,
+            options_.fuse, [&](const std::string& s) { progress_.Show(s, -1); },
             &report);
       }
-      WriteMesh(result.mesh_path, mesh);
+      WriteMesh(result_.mesh_path, mesh_);
       t.skipped = false;
     } else {
-      mesh = ReadMesh(result.mesh_path);
+      mesh_ = ReadMesh(result_.mesh_path);
     }
-    finish(t, start);
+    Finish(t, start);
   }
-  progress.Finish();
 
-  // Evaluation against the ground truth, when the capture has it.
-  nlohmann::json metrics_json;
-  if (fs::exists(capture.GtMeshPath())) {
-    LogInfo("evaluating against {}", capture.GtMeshPath().string());
-    const TriangleMesh gt = ReadMesh(capture.GtMeshPath());
-    result.coarse_metrics = EvaluateMesh(coarse_mesh, gt, options.eval);
-    result.mesh_metrics = EvaluateMesh(mesh, gt, options.eval);
-    metrics_json = {{"coarse", result.coarse_metrics->ToJson()},
-                    {"mesh", result.mesh_metrics->ToJson()}};
-    if (fs::exists(out / "hull.ply")) {
-      result.hull_metrics =
-          EvaluateMesh(ReadMesh(out / "hull.ply"), gt, options.eval);
-      metrics_json["hull"] = result.hull_metrics->ToJson();
+  // Against the ground truth, when the capture has it.
+  void Evaluate() {
+    if (!fs::exists(capture_.GtMeshPath())) return;
+    LogInfo("evaluating against {}", capture_.GtMeshPath().string());
+    const TriangleMesh gt = ReadMesh(capture_.GtMeshPath());
+    result_.coarse_metrics = EvaluateMesh(coarse_mesh_, gt, options_.eval);
+    result_.mesh_metrics = EvaluateMesh(mesh_, gt, options_.eval);
+    nlohmann::json metrics = {{"coarse", result_.coarse_metrics->ToJson()},
+                              {"mesh", result_.mesh_metrics->ToJson()}};
+    if (fs::exists(out_ / "hull.ply")) {
+      result_.hull_metrics =
+          EvaluateMesh(ReadMesh(out_ / "hull.ply"), gt, options_.eval);
+      metrics["hull"] = result_.hull_metrics->ToJson();
     }
-    WriteFileAtomic(out / "metrics.json", metrics_json.dump(2) + "\n");
+    WriteFileAtomic(out_ / "metrics.json", metrics.dump(2) + "\n");
   }
-  result.peak_memory_mib = PeakMemoryMiB();
-  nlohmann::json timings = {{"stages", nlohmann::json::array()},
-                            {"total_s", Seconds(total_start)},
-                            {"peak_memory_mib", result.peak_memory_mib},
-                            {"steps", options.steps},
-                            {"method", method_name},
-                            {"model", model_path}};
-  for (const StageTiming& t : result.stages)
-    timings["stages"].push_back(
-        {{"name", t.name}, {"seconds", t.seconds}, {"skipped", t.skipped}});
-  // The coarse stage's parts (hull, matching, meshing, maps), as it ran.
-  if (fs::exists(work / "coarse.json")) {
-    const auto info =
-        nlohmann::json::parse(ReadFile(work / "coarse.json"), nullptr, false);
-    if (!info.is_discarded() && info.contains("seconds"))
-      timings["coarse_parts"] = info["seconds"];
-  }
-  WriteFileAtomic(out / "timings.json", timings.dump(2) + "\n");
 
-  if (options.report) {
+  void WriteTimings() {
+    result_.peak_memory_mib = PeakMemoryMiB();
+    timings_ = {{"stages", nlohmann::json::array()},
+                {"total_s", Seconds(total_start_)},
+                {"peak_memory_mib", result_.peak_memory_mib},
+                {"steps", options_.steps},
+                {"method", method_name_},
+                {"model", model_path_}};
+    for (const StageTiming& t : result_.stages)
+      timings_["stages"].push_back(
+          {{"name", t.name}, {"seconds", t.seconds}, {"skipped", t.skipped}});
+    // The coarse stage's parts (hull, matching, meshing, maps), as it ran.
+    if (fs::exists(work_ / "coarse.json")) {
+      const auto info = nlohmann::json::parse(ReadFile(work_ / "coarse.json"),
+                                              nullptr, false);
+      if (!info.is_discarded() && info.contains("seconds"))
+        timings_["coarse_parts"] = info["seconds"];
+    }
+    WriteFileAtomic(out_ / "timings.json", timings_.dump(2) + "\n");
+  }
+
+  void Report() {
     LogInfo("writing the report");
     ReportInputs in;
-    in.capture = &capture;
-    in.out = out;
-    in.work = work;
-    in.mesh = &mesh;
-    in.coarse = &coarse_mesh;
-    in.coarse_metrics = result.coarse_metrics;
-    in.hull_metrics = result.hull_metrics;
-    in.mesh_metrics = result.mesh_metrics;
-    in.timings = timings;
-    if (fs::exists(stereo_dir / "stereo.json"))
-      in.stereo = nlohmann::json::parse(ReadFile(stereo_dir / "stereo.json"),
+    in.capture = &capture_;
+    in.out = out_;
+    in.work = work_;
+    in.mesh = &mesh_;
+    in.coarse = &coarse_mesh_;
+    in.coarse_metrics = result_.coarse_metrics;
+    in.hull_metrics = result_.hull_metrics;
+    in.mesh_metrics = result_.mesh_metrics;
+    in.timings = timings_;
+    if (fs::exists(stereo_dir_ / "stereo.json"))
+      in.stereo = nlohmann::json::parse(ReadFile(stereo_dir_ / "stereo.json"),
                                         nullptr, false);
-    result.report_path = WriteReport(in);
+    result_.report_path = WriteReport(in);
   }
-  return result;
+
+  const ReconstructOptions& options_;
+  const Capture capture_;
+  const Rig rig_;
+  const fs::path out_, work_;
+  const std::string method_name_, model_path_;
+  const fs::path stereo_dir_;
+  bool dirty_;  // a stage re-ran: the later ones must too
+  bool made_masks_ = false;
+  double masks_s_ = 0;
+  std::map<std::string, double> earlier_s_;
+  Clock::time_point total_start_ = Clock::now();
+  ProgressLine progress_;
+  ReconstructResult result_;
+  TriangleMesh coarse_mesh_, mesh_;
+  nlohmann::json timings_;
+};
+
+}  // namespace
+
+ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
+                              const ReconstructOptions& options) {
+  options.Check();
+  return ReconstructRun(capture_dir, out, options).Run();
 }
 
 }  // namespace diffustereo
