@@ -77,23 +77,27 @@ Eigen::Vector3d Displacement(const Grid& g, const cv::Point& px,
   return d;
 }
 
-}  // namespace
-
-std::vector<MatrixX3dR> NonRigidIcp(const std::vector<IcpView>& views,
-                                    const TriangleMesh& coarse,
-                                    const NonRigidIcpOptions& options,
-                                    NonRigidIcpReport* report) {
-  options.Check();
-  const int num_views = static_cast<int>(views.size());
-  std::vector<Grid> grids(num_views);
+// The views' grids and the scales every term is measured in.
+struct IcpSetup {
+  std::vector<Grid> grids;
   int num_nodes = 0;
+  double footprint_m = 0;  // median pixel footprint at the subject
+  double per_node = 1;     // data terms per node
+};
+
+// A grid node wherever a view has points, and every stride-th point as a
+// data-term sample.
+IcpSetup BuildGrids(const std::vector<IcpView>& views,
+                    const NonRigidIcpOptions& options) {
+  IcpSetup setup;
+  setup.grids.resize(views.size());
   std::vector<double> footprints;
   double total_samples = 0;
-  for (int v = 0; v < num_views; ++v) {
+  for (size_t v = 0; v < views.size(); ++v) {
     const IcpView& view = views[v];
     DS_CHECK(view.camera && view.points && view.normals && view.pixels);
     DS_CHECK(static_cast<int>(view.pixels->size()) == view.points->rows());
-    Grid& g = grids[v];
+    Grid& g = setup.grids[v];
     const int w = view.size.width, h = view.size.height;
     g.spacing = options.node_spacing_px > 0 ? options.node_spacing_px
                                             : std::max(8, w / 16);
@@ -103,7 +107,7 @@ std::vector<MatrixX3dR> NonRigidIcp(const std::vector<IcpView>& views,
     g.ny = std::max(2, (h - 1) / g.spacing + 2);
     g.unknown.assign(g.nx * g.ny, -1);
     g.point_index = cv::Mat(view.size, CV_32S, cv::Scalar(-1));
-    g.offset = num_nodes;
+    g.offset = setup.num_nodes;
     std::vector<double> depths;
     for (int i = 0; i < view.points->rows(); ++i) {
       const cv::Point px = (*view.pixels)[i];
@@ -119,7 +123,7 @@ std::vector<MatrixX3dR> NonRigidIcp(const std::vector<IcpView>& views,
             view.camera->CamFromWorld(view.points->row(i).transpose()).z());
     }
     for (int& u : g.unknown)
-      if (u == 0) u = num_nodes++;
+      if (u == 0) u = setup.num_nodes++;
     total_samples += static_cast<double>(g.samples.size());
     if (!depths.empty()) {
       std::nth_element(depths.begin(), depths.begin() + depths.size() / 2,
@@ -127,43 +131,46 @@ std::vector<MatrixX3dR> NonRigidIcp(const std::vector<IcpView>& views,
       footprints.push_back(depths[depths.size() / 2] / view.camera->FocalX());
     }
   }
-  std::vector<MatrixX3dR> out(num_views);
-  for (int v = 0; v < num_views; ++v)
-    out[v] = MatrixX3dR::Zero(views[v].points->rows(), 3);
-  if (num_nodes == 0 || footprints.empty()) return out;
-  std::sort(footprints.begin(), footprints.end());
-  const double footprint_m = footprints[footprints.size() / 2];
+  if (!footprints.empty()) {
+    std::sort(footprints.begin(), footprints.end());
+    setup.footprint_m = footprints[footprints.size() / 2];
+  }
   // Terms per node, so that smoothness and damping keep their meaning
   // whatever the grid and sampling.
-  const double per_node = std::max(1.0, total_samples / num_nodes);
+  setup.per_node = std::max(1.0, total_samples / std::max(1, setup.num_nodes));
+  return setup;
+}
 
-  // Node positions (weighted mean of their points) for the 1/d² weights.
-  std::vector<Eigen::Vector3d> node_pos(num_nodes, Eigen::Vector3d::Zero());
-  std::vector<double> node_w(num_nodes, 0);
-  for (int v = 0; v < num_views; ++v) {
+struct Edge {
+  int a, b;
+  double weight;
+};
+
+// Smoothness edges (4-neighbours on each grid), weighted by (spacing / 3D
+// distance)² between the nodes' positions (weighted means of their points):
+// nodes across a depth edge barely pull on each other.
+std::vector<Edge> SmoothnessEdges(const std::vector<IcpView>& views,
+                                  const IcpSetup& setup) {
+  std::vector<Eigen::Vector3d> node_pos(setup.num_nodes,
+                                        Eigen::Vector3d::Zero());
+  std::vector<double> node_w(setup.num_nodes, 0);
+  for (size_t v = 0; v < views.size(); ++v) {
     const IcpView& view = views[v];
     for (int i = 0; i < view.points->rows(); ++i) {
       int nodes[4];
       double w[4];
-      const int k = grids[v].Nodes((*view.pixels)[i], nodes, w);
+      const int k = setup.grids[v].Nodes((*view.pixels)[i], nodes, w);
       for (int j = 0; j < k; ++j) {
         node_pos[nodes[j]] += w[j] * view.points->row(i).transpose();
         node_w[nodes[j]] += w[j];
       }
     }
   }
-  for (int n = 0; n < num_nodes; ++n)
+  for (int n = 0; n < setup.num_nodes; ++n)
     if (node_w[n] > 0) node_pos[n] /= node_w[n];
-
-  // Smoothness edges (4-neighbours on each grid) and their weights.
-  struct Edge {
-    int a, b;
-    double weight;
-  };
   std::vector<Edge> edges;
-  for (int v = 0; v < num_views; ++v) {
-    const Grid& g = grids[v];
-    const double nominal_m = g.spacing * footprint_m;
+  for (const Grid& g : setup.grids) {
+    const double nominal_m = g.spacing * setup.footprint_m;
     for (int y = 0; y < g.ny; ++y)
       for (int x = 0; x < g.nx; ++x) {
         const int a = g.unknown[y * g.nx + x];
@@ -179,121 +186,239 @@ std::vector<MatrixX3dR> NonRigidIcp(const std::vector<IcpView>& views,
         }
       }
   }
+  return edges;
+}
 
-  std::unique_ptr<RayCaster> coarse_caster;
-  if (coarse.NumFaces() > 0 && options.coarse_weight > 0)
-    coarse_caster = std::make_unique<RayCaster>(coarse);
-  MatrixX3dR coarse_normals;
-  if (coarse_caster) {
-    coarse_normals.resize(coarse.NumFaces(), 3);
-    for (int f = 0; f < coarse.NumFaces(); ++f) {
-      const Eigen::Vector3d a = coarse.vertices.row(coarse.faces(f, 0));
-      const Eigen::Vector3d b = coarse.vertices.row(coarse.faces(f, 1));
-      const Eigen::Vector3d c = coarse.vertices.row(coarse.faces(f, 2));
-      coarse_normals.row(f) = (b - a).cross(c - a).normalized().transpose();
-    }
+// The coarse mesh as a target: closest points and face normals.
+struct CoarseTarget {
+  std::unique_ptr<RayCaster> caster;
+  MatrixX3dR normals;  // #F x 3
+};
+
+CoarseTarget MakeCoarseTarget(const TriangleMesh& coarse, double weight) {
+  CoarseTarget target;
+  if (coarse.NumFaces() == 0 || weight <= 0) return target;
+  target.caster = std::make_unique<RayCaster>(coarse);
+  target.normals.resize(coarse.NumFaces(), 3);
+  for (int f = 0; f < coarse.NumFaces(); ++f) {
+    const Eigen::Vector3d a = coarse.vertices.row(coarse.faces(f, 0));
+    const Eigen::Vector3d b = coarse.vertices.row(coarse.faces(f, 1));
+    const Eigen::Vector3d c = coarse.vertices.row(coarse.faces(f, 2));
+    target.normals.row(f) = (b - a).cross(c - a).normalized().transpose();
   }
+  return target;
+}
 
-  Eigen::VectorXd x = Eigen::VectorXd::Zero(3 * num_nodes);
-  // Collects the residuals at the current displacements.
-  auto associate = [&](double radius_m, bool with_coarse) {
+// The residuals at displacements `x`: every sample of every view against
+// the point another view sees at its projection (within `radius_m`,
+// normals agreeing) and, with `coarse`, against the coarse mesh.
+class Associator {
+ public:
+  Associator(const std::vector<IcpView>& views, const IcpSetup& setup,
+             const NonRigidIcpOptions& options)
+      : views_(views), setup_(setup), options_(options) {}
+
+  std::vector<Row> Rows(const Eigen::VectorXd& x, double radius_m,
+                        const CoarseTarget* coarse) const {
     std::vector<std::vector<Row>> per_thread(NumThreads());
-    const double sigma = footprint_m;  // robust scale (Cauchy)
-    for (int i = 0; i < num_views; ++i) {
-      const IcpView& vi = views[i];
-      const Grid& gi = grids[i];
+    for (size_t i = 0; i < views_.size(); ++i) {
+      const Grid& gi = setup_.grids[i];
       ParallelFor(static_cast<int64_t>(gi.samples.size()), [&](int64_t s) {
-        std::vector<Row>& rows = per_thread[ThreadIndex()];
-        const int pi = gi.samples[s];
-        const cv::Point px = (*vi.pixels)[pi];
-        Row base;
-        double w[4];
-        int nodes[4];
-        const int ki = gi.Nodes(px, nodes, w);
-        const Eigen::Vector3d p =
-            vi.points->row(pi).transpose() + Displacement(gi, px, x);
-        const Eigen::Vector3d np = vi.normals->row(pi).transpose();
-        for (int j = 0; j < num_views; ++j) {
-          if (j == i) continue;
-          const IcpView& vj = views[j];
-          const Camera& cj = *vj.camera;
-          Eigen::Vector2d uv;
-          if (!cj.ProjectIfInFront(p, &uv)) continue;
-          const int ux = static_cast<int>(std::lround(uv.x()));
-          const int uy = static_cast<int>(std::lround(uv.y()));
-          if (ux < 0 || uy < 0 || ux >= vj.size.width || uy >= vj.size.height)
-            continue;
-          const int qi = grids[j].point_index.at<int>(uy, ux);
-          if (qi < 0) continue;
-          const cv::Point qpx(ux, uy);
-          const Eigen::Vector3d q =
-              vj.points->row(qi).transpose() + Displacement(grids[j], qpx, x);
-          const Eigen::Vector3d nq = vj.normals->row(qi).transpose();
-          if (np.dot(nq) < options.min_normal_cos) continue;
-          if ((p - q).norm() > radius_m) continue;
-          const Eigen::Vector3d n = (np + nq).normalized();
-          Row row;
-          row.normal = n;
-          row.value = n.dot(p - q);
-          row.weight = 1.0 / (1.0 + std::pow(row.value / sigma, 2));
-          for (int k = 0; k < ki; ++k) {
-            row.nodes[row.count] = nodes[k];
-            row.coef[row.count++] = w[k];
-          }
-          int qn[4];
-          double qw[4];
-          const int kj = grids[j].Nodes(qpx, qn, qw);
-          for (int k = 0; k < kj; ++k) {
-            row.nodes[row.count] = qn[k];
-            row.coef[row.count++] = -qw[k];
-          }
-          rows.push_back(row);
-        }
-        if (with_coarse && coarse_caster) {
-          const RayCaster::ClosestPoint c = coarse_caster->Closest(p, radius_m);
-          if (std::isfinite(c.distance_m) && c.primitive_id >= 0) {
-            Eigen::Vector3d n = coarse_normals.row(c.primitive_id).transpose();
-            if (n.dot(np) >= options.min_normal_cos) {
-              Row row;
-              row.view_view = false;
-              row.normal = n;
-              row.value = n.dot(p - c.point_in_world);
-              row.weight = options.coarse_weight /
-                           (1.0 + std::pow(row.value / sigma, 2));
-              for (int k = 0; k < ki; ++k) {
-                row.nodes[row.count] = nodes[k];
-                row.coef[row.count++] = w[k];
-              }
-              rows.push_back(row);
-            }
-          }
-        }
+        SampleRows(static_cast<int>(i), gi.samples[s], x, radius_m, coarse,
+                   per_thread[ThreadIndex()]);
       });
     }
     std::vector<Row> all;
     for (auto& rows : per_thread)
       all.insert(all.end(), rows.begin(), rows.end());
     return all;
-  };
-  auto rms = [](const std::vector<Row>& rows, int* count) {
-    double sum = 0;
-    int n = 0;
-    for (const Row& r : rows)
-      if (r.view_view) {
-        sum += r.value * r.value;
-        ++n;
-      }
-    if (count) *count = n;
-    return n ? std::sqrt(sum / n) : 0.0;
-  };
+  }
 
+ private:
+  void SampleRows(int i, int pi, const Eigen::VectorXd& x, double radius_m,
+                  const CoarseTarget* coarse, std::vector<Row>& rows) const {
+    const IcpView& vi = views_[i];
+    const Grid& gi = setup_.grids[i];
+    const double sigma = setup_.footprint_m;  // robust scale (Cauchy)
+    const cv::Point px = (*vi.pixels)[pi];
+    double w[4];
+    int nodes[4];
+    const int ki = gi.Nodes(px, nodes, w);
+    const Eigen::Vector3d p =
+        vi.points->row(pi).transpose() + Displacement(gi, px, x);
+    const Eigen::Vector3d np = vi.normals->row(pi).transpose();
+    for (size_t j = 0; j < views_.size(); ++j) {
+      if (static_cast<int>(j) == i) continue;
+      const IcpView& vj = views_[j];
+      const Grid& gj = setup_.grids[j];
+      Eigen::Vector2d uv;
+      if (!vj.camera->ProjectIfInFront(p, &uv)) continue;
+      const int ux = static_cast<int>(std::lround(uv.x()));
+      const int uy = static_cast<int>(std::lround(uv.y()));
+      if (ux < 0 || uy < 0 || ux >= vj.size.width || uy >= vj.size.height)
+        continue;
+      const int qi = gj.point_index.at<int>(uy, ux);
+      if (qi < 0) continue;
+      const cv::Point qpx(ux, uy);
+      const Eigen::Vector3d q =
+          vj.points->row(qi).transpose() + Displacement(gj, qpx, x);
+      const Eigen::Vector3d nq = vj.normals->row(qi).transpose();
+      if (np.dot(nq) < options_.min_normal_cos) continue;
+      if ((p - q).norm() > radius_m) continue;
+      Row row;
+      row.normal = (np + nq).normalized();
+      row.value = row.normal.dot(p - q);
+      row.weight = 1.0 / (1.0 + std::pow(row.value / sigma, 2));
+      for (int k = 0; k < ki; ++k) {
+        row.nodes[row.count] = nodes[k];
+        row.coef[row.count++] = w[k];
+      }
+      int qn[4];
+      double qw[4];
+      const int kj = gj.Nodes(qpx, qn, qw);
+      for (int k = 0; k < kj; ++k) {
+        row.nodes[row.count] = qn[k];
+        row.coef[row.count++] = -qw[k];
+      }
+      rows.push_back(row);
+    }
+    if (!coarse || !coarse->caster) return;
+    const RayCaster::ClosestPoint c = coarse->caster->Closest(p, radius_m);
+    if (!std::isfinite(c.distance_m) || c.primitive_id < 0) return;
+    const Eigen::Vector3d n = coarse->normals.row(c.primitive_id).transpose();
+    if (n.dot(np) < options_.min_normal_cos) return;
+    Row row;
+    row.view_view = false;
+    row.normal = n;
+    row.value = n.dot(p - c.point_in_world);
+    row.weight =
+        options_.coarse_weight / (1.0 + std::pow(row.value / sigma, 2));
+    for (int k = 0; k < ki; ++k) {
+      row.nodes[row.count] = nodes[k];
+      row.coef[row.count++] = w[k];
+    }
+    rows.push_back(row);
+  }
+
+  const std::vector<IcpView>& views_;
+  const IcpSetup& setup_;
+  const NonRigidIcpOptions& options_;
+};
+
+// RMS of the view-view residuals; `count` gets how many there are.
+double ViewViewRms(const std::vector<Row>& rows, int* count) {
+  double sum = 0;
+  int n = 0;
+  for (const Row& r : rows)
+    if (r.view_view) {
+      sum += r.value * r.value;
+      ++n;
+    }
+  if (count) *count = n;
+  return n ? std::sqrt(sum / n) : 0.0;
+}
+
+// One Gauss-Newton step of the weighted least squares (data rows,
+// smoothness edges, damping) at `x`: the normal equations H dx = -g.
+Eigen::VectorXd SolveStep(const std::vector<Row>& rows,
+                          const std::vector<Edge>& edges,
+                          const Eigen::VectorXd& x, const IcpSetup& setup,
+                          const NonRigidIcpOptions& options) {
+  const int unknowns = 3 * setup.num_nodes;
+  std::vector<Eigen::Triplet<double>> jt;
+  jt.reserve(rows.size() * 24);
+  Eigen::VectorXd r(static_cast<int64_t>(rows.size()));
+  for (size_t k = 0; k < rows.size(); ++k) {
+    const Row& row = rows[k];
+    const double sw = std::sqrt(row.weight);
+    r[static_cast<int64_t>(k)] = sw * row.value;
+    for (int c = 0; c < row.count; ++c)
+      for (int d = 0; d < 3; ++d)
+        jt.emplace_back(static_cast<int>(k), 3 * row.nodes[c] + d,
+                        sw * row.coef[c] * row.normal[d]);
+  }
+  Eigen::SparseMatrix<double> J(static_cast<int64_t>(rows.size()), unknowns);
+  J.setFromTriplets(jt.begin(), jt.end());
+  jt.clear();
+  jt.shrink_to_fit();
+  Eigen::SparseMatrix<double> H = J.transpose() * J;
+  Eigen::VectorXd g = J.transpose() * r;
+  std::vector<Eigen::Triplet<double>> reg;
+  const double ls = options.smoothness * setup.per_node;
+  for (const Edge& e : edges) {
+    const double w = ls * e.weight;
+    for (int d = 0; d < 3; ++d) {
+      const int a = 3 * e.a + d, b = 3 * e.b + d;
+      reg.emplace_back(a, a, w);
+      reg.emplace_back(b, b, w);
+      reg.emplace_back(a, b, -w);
+      reg.emplace_back(b, a, -w);
+      g[a] += w * (x[a] - x[b]);
+      g[b] += w * (x[b] - x[a]);
+    }
+  }
+  const double mu = options.damping * setup.per_node;
+  for (int k = 0; k < unknowns; ++k) {
+    reg.emplace_back(k, k, mu);
+    g[k] += mu * x[k];
+  }
+  Eigen::SparseMatrix<double> R(unknowns, unknowns);
+  R.setFromTriplets(reg.begin(), reg.end());
+  H += R;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver(H);
+  if (solver.info() != Eigen::Success)
+    Fail("icp: the normal equations could not be factorised");
+  const Eigen::VectorXd dx = solver.solve(-g);
+  if (!dx.allFinite()) Fail("icp: the solve produced non-finite values");
+  return dx;
+}
+
+// Per view, the #P x 3 displacement of each point at `x`, and its mean.
+std::vector<MatrixX3dR> PointDisplacements(const std::vector<IcpView>& views,
+                                           const IcpSetup& setup,
+                                           const Eigen::VectorXd& x,
+                                           std::vector<double>* mean_m) {
+  std::vector<MatrixX3dR> out(views.size());
+  mean_m->assign(views.size(), 0);
+  for (size_t v = 0; v < views.size(); ++v) {
+    const IcpView& view = views[v];
+    out[v] = MatrixX3dR::Zero(view.points->rows(), 3);
+    for (int i = 0; i < view.points->rows(); ++i) {
+      out[v].row(i) =
+          Displacement(setup.grids[v], (*view.pixels)[i], x).transpose();
+      (*mean_m)[v] += out[v].row(i).norm();
+    }
+    if (view.points->rows() > 0)
+      (*mean_m)[v] /= static_cast<double>(view.points->rows());
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<MatrixX3dR> NonRigidIcp(const std::vector<IcpView>& views,
+                                    const TriangleMesh& coarse,
+                                    const NonRigidIcpOptions& options,
+                                    NonRigidIcpReport* report) {
+  options.Check();
+  const IcpSetup setup = BuildGrids(views, options);
+  NonRigidIcpReport rep;
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(3 * setup.num_nodes);
+  if (setup.num_nodes == 0 || !(setup.footprint_m > 0)) {
+    std::vector<MatrixX3dR> zero(views.size());
+    for (size_t v = 0; v < views.size(); ++v)
+      zero[v] = MatrixX3dR::Zero(views[v].points->rows(), 3);
+    return zero;
+  }
+  const std::vector<Edge> edges = SmoothnessEdges(views, setup);
+  const CoarseTarget target = MakeCoarseTarget(coarse, options.coarse_weight);
+  const Associator associator(views, setup, options);
   // Correspondence radius for a radius in pixel footprints, capped.
   auto radius_for = [&](double px) {
-    return std::min(options.max_radius_m, footprint_m * px);
+    return std::min(options.max_radius_m, setup.footprint_m * px);
   };
-  NonRigidIcpReport rep;
-  rep.rms_before_m =
-      rms(associate(radius_for(options.radius_end_px), false), nullptr);
+  rep.rms_before_m = ViewViewRms(
+      associator.Rows(x, radius_for(options.radius_end_px), nullptr), nullptr);
   const int iterations = options.iterations;
   for (int it = 0; it < iterations; ++it) {
     const double t =
@@ -301,73 +426,20 @@ std::vector<MatrixX3dR> NonRigidIcp(const std::vector<IcpView>& views,
     const double radius_m =
         radius_for(options.radius_start_px +
                    t * (options.radius_end_px - options.radius_start_px));
-    const std::vector<Row> rows = associate(radius_m, true);
-    // Normal equations H dx = -g of the weighted least squares.
-    std::vector<Eigen::Triplet<double>> jt;
-    jt.reserve(rows.size() * 24);
-    Eigen::VectorXd r(static_cast<int64_t>(rows.size()));
-    for (size_t k = 0; k < rows.size(); ++k) {
-      const Row& row = rows[k];
-      const double sw = std::sqrt(row.weight);
-      r[static_cast<int64_t>(k)] = sw * row.value;
-      for (int c = 0; c < row.count; ++c)
-        for (int d = 0; d < 3; ++d)
-          jt.emplace_back(static_cast<int>(k), 3 * row.nodes[c] + d,
-                          sw * row.coef[c] * row.normal[d]);
-    }
-    Eigen::SparseMatrix<double> J(static_cast<int64_t>(rows.size()),
-                                  3 * num_nodes);
-    J.setFromTriplets(jt.begin(), jt.end());
-    jt.clear();
-    jt.shrink_to_fit();
-    Eigen::SparseMatrix<double> H = J.transpose() * J;
-    Eigen::VectorXd g = J.transpose() * r;
-    std::vector<Eigen::Triplet<double>> reg;
-    const double ls = options.smoothness * per_node;
-    for (const Edge& e : edges) {
-      const double w = ls * e.weight;
-      for (int d = 0; d < 3; ++d) {
-        const int a = 3 * e.a + d, b = 3 * e.b + d;
-        reg.emplace_back(a, a, w);
-        reg.emplace_back(b, b, w);
-        reg.emplace_back(a, b, -w);
-        reg.emplace_back(b, a, -w);
-        g[a] += w * (x[a] - x[b]);
-        g[b] += w * (x[b] - x[a]);
-      }
-    }
-    const double mu = options.damping * per_node;
-    for (int k = 0; k < 3 * num_nodes; ++k) {
-      reg.emplace_back(k, k, mu);
-      g[k] += mu * x[k];
-    }
-    Eigen::SparseMatrix<double> R(3 * num_nodes, 3 * num_nodes);
-    R.setFromTriplets(reg.begin(), reg.end());
-    H += R;
-    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver(H);
-    if (solver.info() != Eigen::Success)
-      Fail("icp: the normal equations could not be factorised");
-    const Eigen::VectorXd dx = solver.solve(-g);
-    if (!dx.allFinite()) Fail("icp: the solve produced non-finite values");
+    const Eigen::VectorXd dx = SolveStep(associator.Rows(x, radius_m, &target),
+                                         edges, x, setup, options);
     x += dx;
     rep.iterations = it + 1;
     double max_step = 0;
-    for (int n = 0; n < num_nodes; ++n)
+    for (int n = 0; n < setup.num_nodes; ++n)
       max_step = std::max(max_step, dx.segment<3>(3 * n).norm());
     if (max_step < options.tolerance_m) break;
   }
-  rep.rms_after_m = rms(associate(radius_for(options.radius_end_px), false),
-                        &rep.correspondences);
-  rep.mean_displacement_m.assign(num_views, 0);
-  for (int v = 0; v < num_views; ++v) {
-    const IcpView& view = views[v];
-    for (int i = 0; i < view.points->rows(); ++i) {
-      out[v].row(i) = Displacement(grids[v], (*view.pixels)[i], x).transpose();
-      rep.mean_displacement_m[v] += out[v].row(i).norm();
-    }
-    if (view.points->rows() > 0)
-      rep.mean_displacement_m[v] /= static_cast<double>(view.points->rows());
-  }
+  rep.rms_after_m = ViewViewRms(
+      associator.Rows(x, radius_for(options.radius_end_px), nullptr),
+      &rep.correspondences);
+  std::vector<MatrixX3dR> out =
+      PointDisplacements(views, setup, x, &rep.mean_displacement_m);
   if (report) *report = rep;
   return out;
 }
