@@ -1,6 +1,7 @@
 // Runs the built CLI on bad and good inputs: it must exit non-zero with one
 // clear message naming the file, never abort or crash.
 #include <gtest/gtest.h>
+#include <signal.h>
 
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -257,6 +258,68 @@ TEST(Cli, MasksFromCleanPlatesAndReconstructWithBackground) {
       << r.output;
   EXPECT_TRUE(fs::exists(bare2 / "masks" / "cam00.png"));
   EXPECT_TRUE(fs::exists(dir / "out" / "mesh.ply"));
+  fs::remove_all(dir);
+}
+
+// Three tiny captures, one with a corrupt image; SIGTERM after the first
+// finishes, then the same command again.
+TEST(Cli, ReconstructBatchResumesAndABadCaptureFailsAlone) {
+  const fs::path dir = TempDir("batch");
+  const fs::path set = dir / "set";
+  ASSERT_EQ(RunCli("-q synth-set --count 3 --seed 7 --views 6 --resolution 96 "
+                   "--subdivisions 1 -o " +
+                   set.string())
+                .exit_code,
+            0);
+  std::ofstream(set / "person_00008" / "images" / "cam02.png") << "garbage";
+  const std::string args =
+      "reconstruct-batch " + set.string() + " -o " + (dir / "out").string() +
+      " --local 1 --retries 1 --method coarse --coarse-method hull "
+      "--no-report --eval-samples 5000";
+  {
+    CliProcess run(args);
+    ASSERT_TRUE(run.WaitFor(
+        [&] { return fs::exists(dir / "out/person_00007/batch.json"); }, 300))
+        << run.Output();
+    run.Signal(SIGTERM);
+    const CliResult r = run.Wait();
+    EXPECT_EQ(r.exit_code, 128 + SIGTERM) << r.output;
+  }
+  const auto stopped =
+      nlohmann::json::parse(ReadFile(dir / "out" / "summary.json"));
+  EXPECT_EQ(stopped["done"], 1) << stopped.dump(2);
+  const Result r = RunCli(args);
+  EXPECT_EQ(r.exit_code, 1) << r.output;  // one capture failed
+  const auto summary =
+      nlohmann::json::parse(ReadFile(dir / "out" / "summary.json"));
+  EXPECT_EQ(summary["done"], 2) << summary.dump(2);
+  EXPECT_EQ(summary["skipped"], 1) << summary.dump(2);  // not redone
+  EXPECT_EQ(summary["failed"], 1) << summary.dump(2);
+  for (const auto& c : summary["captures"]) {
+    if (c["name"] == "person_00008") {
+      EXPECT_EQ(c["status"], "failed");
+      EXPECT_EQ(c["attempts"], 2);  // retried once
+      EXPECT_NE(c["error"].get<std::string>().find("cam02.png"),
+                std::string::npos)
+          << c.dump();
+    } else {
+      EXPECT_EQ(c["status"], "done") << c.dump();
+      EXPECT_TRUE(c.contains("chamfer_mm")) << c.dump();
+    }
+  }
+  // Each job is the reconstruct one runs alone: the same mesh, byte for
+  // byte.
+  ASSERT_EQ(RunCli("-q reconstruct " + (set / "person_00009").string() +
+                   " -o " + (dir / "alone").string() +
+                   " --method coarse --coarse-method hull --no-report "
+                   "--eval-samples 5000")
+                .exit_code,
+            0);
+  EXPECT_EQ(ReadFile(dir / "alone" / "mesh.ply"),
+            ReadFile(dir / "out" / "person_00009" / "mesh.ply"));
+  ExpectCleanFailure(RunCli("reconstruct-batch " + set.string() + " -o " +
+                            (dir / "out2").string() + " --stepz 3"),
+                     "--stepz");
   fs::remove_all(dir);
 }
 

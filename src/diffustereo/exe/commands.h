@@ -3,6 +3,9 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <string>
+
+#include "diffustereo/pipeline/reconstruct.h"
 
 namespace diffustereo {
 
@@ -18,6 +21,17 @@ void RegisterEvalStereoCommand(CLI::App& app);
 void RegisterTrainCommand(CLI::App& app);
 void RegisterFuseCommand(CLI::App& app);
 void RegisterReconstructCommand(CLI::App& app);
+void RegisterReconstructBatchCommand(CLI::App& app);
+
+// reconstruct's options, shared with reconstruct-batch (which checks the
+// ones it passes on).
+struct ReconstructCliOptions {
+  std::string capture, out, method = "diffusion", coarse_method = "mvs";
+  std::string background;
+  ReconstructOptions reconstruct;
+  void Finish();  // the strings into `reconstruct`
+};
+void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& options);
 
 struct ReconstructResult;
 // The stage timings, metrics and paths of a reconstruct, on stdout.

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   RegisterTrainCommand(app);
   RegisterFuseCommand(app);
   RegisterReconstructCommand(app);
+  RegisterReconstructBatchCommand(app);
   RegisterDemoCommand(app);
   app.parse_complete_callback([&] {
     if (quiet) SetLogLevel(LogLevel::kWarning);

@@ -35,53 +35,56 @@ void PrintReconstructSummary(const ReconstructResult& r) {
     std::cout << fmt::format("report: {}\n", r.report_path.string());
 }
 
+void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& o) {
+  cmd->add_option("--method", o.method,
+                  "Stereo: diffusion | nodiff | classical | coarse")
+      ->capture_default_str();
+  cmd->add_option("--model", o.reconstruct.model_path,
+                  "Stereo model (default: the bundled models/<method>.dsm)");
+  cmd->add_option("--steps", o.reconstruct.steps, "Reverse diffusion steps")
+      ->capture_default_str();
+  cmd->add_option("--coarse", o.reconstruct.coarse_mesh,
+                  "Coarse mesh to start from instead of the coarse stage's");
+  cmd->add_option("--coarse-method", o.coarse_method,
+                  "Coarse stage: mvs (matching inside the visual hull) | hull")
+      ->capture_default_str();
+  cmd->add_flag("--force", o.reconstruct.force, "Re-run finished stages");
+  cmd->add_option("--background", o.background,
+                  "Clean plates (<camera>.png): make the masks first when the "
+                  "capture has none");
+  cmd->add_flag("--chroma", o.reconstruct.masks.chroma,
+                "Green screen: make the masks by chroma key when the capture "
+                "has none");
+  cmd->add_flag(
+      "--no-icp", [&o](int64_t) { o.reconstruct.fuse.icp = false; },
+      "Fuse without non-rigid ICP");
+  cmd->add_option("--poisson-depth", o.reconstruct.fuse.poisson_depth,
+                  "Poisson octree depth (0 = from the image size)")
+      ->capture_default_str();
+  cmd->add_flag(
+      "--no-report", [&o](int64_t) { o.reconstruct.report = false; },
+      "Skip report.html");
+  cmd->add_option("--eval-samples", o.reconstruct.eval.samples,
+                  "Surface samples per mesh for the evaluation against GT")
+      ->capture_default_str();
+}
+
+void ReconstructCliOptions::Finish() {
+  reconstruct.method = ParseStereoMethod(method);
+  reconstruct.coarse_method = ParseCoarseMethod(coarse_method);
+  reconstruct.masks.background_dir = background;
+}
+
 void RegisterReconstructCommand(CLI::App& app) {
-  struct Options {
-    std::string capture, out, method = "diffusion", coarse_method = "mvs";
-    std::string background;
-    ReconstructOptions reconstruct;
-  };
-  auto o = std::make_shared<Options>();
+  auto o = std::make_shared<ReconstructCliOptions>();
   CLI::App* cmd = app.add_subcommand(
       "reconstruct",
       "Photos to mesh: coarse, diffusion stereo, fusion, evaluation, report");
   cmd->add_option("capture", o->capture, "Capture directory")->required();
   cmd->add_option("-o,--output", o->out, "Output directory")->required();
-  cmd->add_option("--method", o->method,
-                  "Stereo: diffusion | nodiff | classical | coarse")
-      ->capture_default_str();
-  cmd->add_option("--model", o->reconstruct.model_path,
-                  "Stereo model (default: the bundled models/<method>.dsm)");
-  cmd->add_option("--steps", o->reconstruct.steps, "Reverse diffusion steps")
-      ->capture_default_str();
-  cmd->add_option("--coarse", o->reconstruct.coarse_mesh,
-                  "Coarse mesh to start from instead of the coarse stage's");
-  cmd->add_option("--coarse-method", o->coarse_method,
-                  "Coarse stage: mvs (matching inside the visual hull) | hull")
-      ->capture_default_str();
-  cmd->add_flag("--force", o->reconstruct.force, "Re-run finished stages");
-  cmd->add_option("--background", o->background,
-                  "Clean plates (<camera>.png): make the masks first when the "
-                  "capture has none");
-  cmd->add_flag("--chroma", o->reconstruct.masks.chroma,
-                "Green screen: make the masks by chroma key when the capture "
-                "has none");
-  cmd->add_flag(
-      "--no-icp", [o](int64_t) { o->reconstruct.fuse.icp = false; },
-      "Fuse without non-rigid ICP");
-  cmd->add_option("--poisson-depth", o->reconstruct.fuse.poisson_depth,
-                  "Poisson octree depth (0 = from the image size)")
-      ->capture_default_str();
-  cmd->add_flag(
-      "--no-report", [o](int64_t) { o->reconstruct.report = false; },
-      "Skip report.html");
-  cmd->add_option("--eval-samples", o->reconstruct.eval.samples,
-                  "Surface samples per mesh for the evaluation against GT")
-      ->capture_default_str();
+  AddReconstructOptions(cmd, *o);
   cmd->callback([o] {
-    o->reconstruct.method = ParseStereoMethod(o->method);
-    o->reconstruct.coarse_method = ParseCoarseMethod(o->coarse_method);
-    o->reconstruct.masks.background_dir = o->background;
+    o->Finish();
     PrintReconstructSummary(Reconstruct(o->capture, o->out, o->reconstruct));
   });
 }

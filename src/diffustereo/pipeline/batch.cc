@@ -1,0 +1,351 @@
+#include "diffustereo/pipeline/batch.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <deque>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
+#include "diffustereo/util/interrupt.h"
+#include "diffustereo/util/log.h"
+#include "diffustereo/util/threads.h"
+
+namespace diffustereo {
+
+void BatchOptions::Check() const {
+  if (jobs < 1 || jobs > 256)
+    Fail("reconstruct-batch: --local must be within 1..256, got {}", jobs);
+  if (retries < 0 || retries > 20)
+    Fail("reconstruct-batch: --retries must be within 0..20, got {}", retries);
+  if (threads_per_job < 0)
+    Fail("reconstruct-batch: --threads-per-job must be >= 0");
+  std::error_code ec;
+  if (!fs::is_directory(source, ec))
+    Fail("{}: source directory not found", source.string());
+  if (fs::equivalent(source, output, ec))
+    Fail("reconstruct-batch: the output must not be the source directory");
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Natural order: digit runs compare as numbers.
+bool NaturalLess(const std::string& a, const std::string& b) {
+  size_t i = 0, j = 0;
+  while (i < a.size() && j < b.size()) {
+    if (std::isdigit(static_cast<unsigned char>(a[i])) &&
+        std::isdigit(static_cast<unsigned char>(b[j]))) {
+      size_t ie = i, je = j;
+      while (ie < a.size() && std::isdigit(static_cast<unsigned char>(a[ie])))
+        ++ie;
+      while (je < b.size() && std::isdigit(static_cast<unsigned char>(b[je])))
+        ++je;
+      const std::string na = a.substr(i, ie - i), nb = b.substr(j, je - j);
+      const std::string ta =
+          na.substr(std::min(na.find_first_not_of('0'), na.size() - 1));
+      const std::string tb =
+          nb.substr(std::min(nb.find_first_not_of('0'), nb.size() - 1));
+      if (ta.size() != tb.size()) return ta.size() < tb.size();
+      if (ta != tb) return ta < tb;
+      i = ie;
+      j = je;
+    } else {
+      if (a[i] != b[j]) return a[i] < b[j];
+      ++i;
+      ++j;
+    }
+  }
+  return a.size() - i < b.size() - j;
+}
+
+fs::path SelfExecutable() {
+  std::error_code ec;
+  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) Fail("reconstruct-batch: cannot find its own executable");
+  return self;
+}
+
+// OUT/<capture>/batch.json marks a capture done by an earlier run.
+bool DoneEarlier(const BatchCapture& c) {
+  const fs::path marker = c.output / "batch.json";
+  if (!fs::exists(marker) || !fs::exists(c.output / "mesh.ply")) return false;
+  const auto j = nlohmann::json::parse(ReadFile(marker), nullptr, false);
+  return !j.is_discarded() && j.value("status", "") == "done";
+}
+
+// The last "error: ..." line of a log, or its last line.
+std::string LastError(const fs::path& log) {
+  std::error_code ec;
+  if (!fs::exists(log, ec)) return "no log";
+  const std::string text = ReadFile(log);
+  std::string last, last_error;
+  size_t start = 0;
+  while (start < text.size()) {
+    size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    std::string line = text.substr(start, end - start);
+    // A progress line rewritten in place keeps only its last state.
+    if (const size_t cr = line.rfind('\r'); cr != std::string::npos)
+      line = line.substr(cr + 1);
+    if (!line.empty()) last = line;
+    if (line.rfind("error: ", 0) == 0) last_error = line.substr(7);
+    start = end + 1;
+  }
+  return last_error.empty() ? last : last_error;
+}
+
+void ReadMetrics(BatchCapture& c) {
+  const fs::path metrics = c.output / "metrics.json";
+  if (!fs::exists(metrics)) return;
+  const auto j = nlohmann::json::parse(ReadFile(metrics), nullptr, false);
+  if (j.is_discarded()) return;
+  if (j.contains("mesh")) c.chamfer_mm = j["mesh"].value("chamfer_mm", 0.0);
+  if (j.contains("coarse"))
+    c.coarse_chamfer_mm = j["coarse"].value("chamfer_mm", 0.0);
+}
+
+nlohmann::json SummaryJson(const BatchSummary& s) {
+  nlohmann::json j;
+  j["jobs"] = s.jobs;
+  j["done"] = s.done;
+  j["failed"] = s.failed;
+  j["skipped"] = s.skipped;
+  j["wall_s"] = s.wall_s;
+  const int ran = s.done - s.skipped;
+  j["captures_per_minute"] = s.wall_s > 0 ? 60.0 * ran / s.wall_s : 0.0;
+  j["captures"] = nlohmann::json::array();
+  for (const BatchCapture& c : s.captures) {
+    nlohmann::json e = {{"name", c.name},
+                        {"capture", c.capture.string()},
+                        {"output", c.output.string()},
+                        {"log", c.log.string()},
+                        {"status", c.status},
+                        {"skipped", c.skipped},
+                        {"attempts", c.attempts},
+                        {"seconds", c.seconds}};
+    if (!c.error.empty()) e["error"] = c.error;
+    if (c.chamfer_mm) e["chamfer_mm"] = *c.chamfer_mm;
+    if (c.coarse_chamfer_mm) e["coarse_chamfer_mm"] = *c.coarse_chamfer_mm;
+    j["captures"].push_back(e);
+  }
+  return j;
+}
+
+// One child process: `exe reconstruct CAPTURE -o OUT args...`, output to
+// the log, OMP_NUM_THREADS set to its share of the cores.
+pid_t Spawn(const fs::path& exe, const BatchCapture& c,
+            const std::vector<std::string>& extra, int threads, int attempt) {
+  std::vector<std::string> args = {exe.string(), "reconstruct",
+                                   c.capture.string(), "-o", c.output.string()};
+  args.insert(args.end(), extra.begin(), extra.end());
+  const std::string header = fmt::format("== attempt {}:", attempt);
+  fs::create_directories(c.log.parent_path());
+  const int fd = ::open(c.log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  if (fd < 0) Fail("{}: cannot open the log", c.log.string());
+  std::string line = header;
+  for (const std::string& a : args) line += " " + a;
+  line += "\n";
+  if (::write(fd, line.data(), line.size()) < 0) {
+    ::close(fd);
+    Fail("{}: cannot write the log", c.log.string());
+  }
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const std::string omp = std::to_string(threads);
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(fd);
+    Fail("reconstruct-batch: fork failed");
+  }
+  if (pid == 0) {
+    ::dup2(fd, STDOUT_FILENO);
+    ::dup2(fd, STDERR_FILENO);
+    ::close(fd);
+    ::setenv("OMP_NUM_THREADS", omp.c_str(), 1);
+    // A batch is not interactive: no terminal progress rewriting.
+    ::execv(argv[0], argv.data());
+    _exit(127);
+  }
+  ::close(fd);
+  return pid;
+}
+
+class LocalRunner {
+ public:
+  LocalRunner(const BatchOptions& options, BatchSummary& summary)
+      : options_(options),
+        summary_(summary),
+        exe_(options.executable.empty() ? SelfExecutable()
+                                        : options.executable),
+        threads_(options.threads_per_job > 0
+                     ? options.threads_per_job
+                     : std::max(1, NumThreads() / options.jobs)) {}
+
+  void Run() {
+    for (size_t i = 0; i < summary_.captures.size(); ++i)
+      if (summary_.captures[i].status == "pending") pending_.push_back(i);
+    const auto start = Clock::now();
+    while (!pending_.empty() || !running_.empty()) {
+      if (InterruptRequested()) StopAll();
+      while (!pending_.empty() &&
+             static_cast<int>(running_.size()) < options_.jobs) {
+        const size_t i = pending_.front();
+        pending_.pop_front();
+        BatchCapture& c = summary_.captures[i];
+        ++c.attempts;
+        running_[Spawn(exe_, c, options_.reconstruct_args, threads_,
+                       c.attempts)] = {i, Clock::now()};
+      }
+      int status = 0;
+      const pid_t pid = ::waitpid(-1, &status, WNOHANG);
+      if (pid > 0 && running_.count(pid)) {
+        Finished(pid, status);
+        summary_.wall_s =
+            std::chrono::duration<double>(Clock::now() - start).count();
+        Save();
+      } else {
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+      Progress(start);
+    }
+    summary_.wall_s =
+        std::chrono::duration<double>(Clock::now() - start).count();
+  }
+
+  void Save() const {
+    WriteFileAtomic(options_.output / "summary.json",
+                    SummaryJson(summary_).dump(2) + "\n");
+  }
+
+ private:
+  void Finished(pid_t pid, int status) {
+    const auto [i, started] = running_[pid];
+    running_.erase(pid);
+    BatchCapture& c = summary_.captures[i];
+    c.seconds = std::chrono::duration<double>(Clock::now() - started).count();
+    const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+    if (ok) {
+      c.status = "done";
+      c.error.clear();
+      ReadMetrics(c);
+      WriteFileAtomic(c.output / "batch.json",
+                      nlohmann::json({{"status", "done"},
+                                      {"attempts", c.attempts},
+                                      {"seconds", c.seconds}})
+                              .dump(2) +
+                          "\n");
+      ++summary_.done;
+      LogInfo("{}: done in {:.0f} s", c.name, c.seconds);
+      return;
+    }
+    c.error = WIFSIGNALED(status)
+                  ? fmt::format("killed by signal {}", WTERMSIG(status))
+                  : LastError(c.log);
+    if (c.attempts <= options_.retries) {
+      LogWarning("{}: failed (attempt {}): {}; retrying", c.name, c.attempts,
+                 c.error);
+      pending_.push_back(i);
+      return;
+    }
+    c.status = "failed";
+    ++summary_.failed;
+    LogWarning("{}: failed after {} attempt(s): {} (log: {})", c.name,
+               c.attempts, c.error, c.log.string());
+  }
+
+  // Asks every running reconstruct to stop at its next safe point, waits,
+  // saves the summary and stops the batch.
+  [[noreturn]] void StopAll() {
+    for (const auto& [pid, run] : running_) ::kill(pid, SIGTERM);
+    for (const auto& [pid, run] : running_) {
+      int status = 0;
+      ::waitpid(pid, &status, 0);
+      summary_.captures[run.first].status = "interrupted";
+    }
+    running_.clear();
+    Save();
+    throw Interrupted(InterruptSignal());
+  }
+
+  void Progress(Clock::time_point start) {
+    const auto now = Clock::now();
+    if (std::chrono::duration<double>(now - last_progress_).count() < 5.0)
+      return;
+    last_progress_ = now;
+    const int finished = summary_.done + summary_.failed - summary_.skipped;
+    const double elapsed = std::chrono::duration<double>(now - start).count();
+    const int left = static_cast<int>(pending_.size() + running_.size());
+    std::string eta;
+    if (finished > 0)
+      eta = fmt::format(", ETA {:.0f} s", elapsed / finished * left);
+    LogInfo("batch: {} done, {} running, {} pending, {} failed{}",
+            summary_.done, running_.size(), pending_.size(), summary_.failed,
+            eta);
+  }
+
+  const BatchOptions& options_;
+  BatchSummary& summary_;
+  const fs::path exe_;
+  const int threads_;
+  std::deque<size_t> pending_;
+  std::map<pid_t, std::pair<size_t, Clock::time_point>> running_;
+  Clock::time_point last_progress_ = Clock::now();
+};
+
+}  // namespace
+
+std::vector<fs::path> FindCaptures(const fs::path& source) {
+  std::vector<std::string> names;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(source, ec))
+    if (entry.is_directory() && fs::exists(entry.path() / "cameras.json"))
+      names.push_back(entry.path().filename().string());
+  if (ec) Fail("{}: cannot list ({})", source.string(), ec.message());
+  if (names.empty())
+    Fail("{}: no captures (subfolders with a cameras.json)", source.string());
+  std::sort(names.begin(), names.end(), NaturalLess);
+  std::vector<fs::path> out;
+  for (const std::string& n : names) out.push_back(source / n);
+  return out;
+}
+
+BatchSummary RunBatch(const BatchOptions& options) {
+  options.Check();
+  RequireWritableDirectory(options.output);
+  BatchSummary summary;
+  summary.jobs = options.jobs;
+  for (const fs::path& capture : FindCaptures(options.source)) {
+    BatchCapture c;
+    c.name = capture.filename().string();
+    c.capture = capture;
+    c.output = options.output / c.name;
+    c.log = options.output / "logs" / (c.name + ".log");
+    if (DoneEarlier(c)) {
+      c.status = "done";
+      c.skipped = true;
+      ReadMetrics(c);
+      ++summary.done;
+      ++summary.skipped;
+    }
+    summary.captures.push_back(c);
+  }
+  LogInfo("reconstruct-batch: {} captures, {} done earlier, {} at a time",
+          summary.captures.size(), summary.skipped, options.jobs);
+  LocalRunner runner(options, summary);
+  runner.Run();
+  runner.Save();
+  return summary;
+}
+
+}  // namespace diffustereo
