@@ -26,7 +26,10 @@ struct SynthCommandOptions {
   std::string calib_noise;   // "MM,DEG"
   std::string backdrop = "plain";
   std::string preview;
-  int count = 1;       // synth-set
+  int count = 1;   // synth-set
+  int frames = 8;  // synth-sequence
+  double fps = 30;
+  int keyframe_every = 15;
   bool force = false;  // synth-set: redo finished captures
 
   // Parses the comma lists into `synth` and checks everything.
@@ -173,6 +176,28 @@ void RunSynthSet(SynthCommandOptions& o) {
 
 }  // namespace
 
+void RunSynthSequence(SynthCommandOptions& o) {
+  o.Finish();
+  SequenceOptions seq;
+  seq.synth = o.synth;
+  seq.frames = o.frames;
+  seq.fps = o.fps;
+  seq.keyframe_every = o.keyframe_every;
+  seq.force = o.force;
+  seq.Check();
+  const auto body = LoadBody(o.synth);
+  if (!body) Fail("synth-sequence: generated people only (no --mesh)");
+  const auto start = std::chrono::steady_clock::now();
+  SynthesizeSequence(*body, seq, o.out, [&](int done, int total) {
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count();
+    LogInfo("frame {}/{}  ETA {:.0f} s", done, total,
+            elapsed / done * (total - done));
+  });
+  std::cout << fmt::format("{}: {} frames at {} fps\n", o.out, o.frames, o.fps);
+}
+
 void RegisterSynthCommands(CLI::App& app) {
   auto single = std::make_shared<SynthCommandOptions>();
   CLI::App* cmd = app.add_subcommand(
@@ -191,6 +216,22 @@ void RegisterSynthCommands(CLI::App& app) {
   set_cmd->add_option("--count", set->count, "Number of captures")->required();
   set_cmd->add_flag("--force", set->force, "Regenerate finished captures");
   set_cmd->callback([set] { RunSynthSet(*set); });
+
+  auto seq = std::make_shared<SynthCommandOptions>();
+  CLI::App* seq_cmd = app.add_subcommand(
+      "synth-sequence",
+      "One generated person moving smoothly, FRAMES captures from one rig "
+      "into DIR/<frame>/ (resumes)");
+  AddSynthOptions(seq_cmd, *seq);
+  seq_cmd->add_option("--frames", seq->frames, "Number of frames")->required();
+  seq_cmd->add_option("--fps", seq->fps, "Frame rate (sequence.json)")
+      ->capture_default_str();
+  seq_cmd
+      ->add_option("--keyframe-every", seq->keyframe_every,
+                   "Frames between keyframe poses")
+      ->capture_default_str();
+  seq_cmd->add_flag("--force", seq->force, "Regenerate finished frames");
+  seq_cmd->callback([seq] { RunSynthSequence(*seq); });
 }
 
 }  // namespace diffustereo

@@ -21,6 +21,8 @@ void PersonOptions::Check() const {
         max_height_m < 2.5))
     Fail("person: height range [{}, {}] m is not plausible", min_height_m,
          max_height_m);
+  if (pose_key < -1 || !(pose_blend >= 0 && pose_blend <= 1))
+    Fail("person: pose key must be >= -1 and the blend within [0, 1]");
 }
 
 namespace {
@@ -206,7 +208,24 @@ Person GeneratePerson(const BodyModel& body, uint64_t seed,
                         Y = Eigen::Vector3d::UnitY(),
                         Z = Eigen::Vector3d::UnitZ();
   if (options.pose) {
-    auto& r = pose_rng;
+    // Every angle is one uniform draw; a sequence blends the draws of two
+    // keyframes, so that the pose moves smoothly between them.
+    Random key_a(seed * 0x9E3779B97F4A7C15ull + 2 * options.pose_key + 1);
+    Random key_b(seed * 0x9E3779B97F4A7C15ull + 2 * options.pose_key + 3);
+    const bool keyed = options.pose_key >= 0;
+    const double blend = options.pose_blend;
+    struct Draw {
+      Random& own;
+      Random& a;
+      Random& b;
+      bool keyed;
+      double blend;
+      double Uniform(double lo, double hi) {
+        if (!keyed) return own.Uniform(lo, hi);
+        const double ua = a.Uniform(lo, hi), ub = b.Uniform(lo, hi);
+        return (1 - blend) * ua + blend * ub;
+      }
+    } r{pose_rng, key_a, key_b, keyed, blend};
     for (const char* side : {"L", "R"}) {
       const double s = std::string(side) == "L" ? 1.0 : -1.0;
       const int upper = bone(fmt::format("upperarm01.{}", side));

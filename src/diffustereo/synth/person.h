@@ -24,6 +24,11 @@ struct PersonOptions {
   double max_height_m = 1.95;
   bool clothes = true;  // false: the bare posed body
   bool pose = true;     // false: MakeHuman's rest A-pose
+  // Sequences: the pose blends keyframe poses `pose_key` and `pose_key` + 1
+  // (each drawn from the seed and its key) by `pose_blend` in [0, 1]; the
+  // body, clothes and look stay the seed's. -1: the seed's own pose.
+  int pose_key = -1;
+  double pose_blend = 0;
   void Check() const;
 };
 

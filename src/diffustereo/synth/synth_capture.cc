@@ -154,7 +154,8 @@ SynthResult SynthesizeCapture(const BodyModel* body,
     result.description = person.description;
   }
   result.num_triangles = mesh->NumFaces();
-  result.rig = MakeSynthRig(mesh->vertices, options);
+  result.rig =
+      options.rig ? *options.rig : MakeSynthRig(mesh->vertices, options);
 
   // Lights fixed in world space, 1-3 of them, from above the horizon.
   Random rng(options.seed ^ 0x11647ull);
@@ -225,6 +226,74 @@ cv::Mat ContactSheet(const std::filesystem::path& capture_dir, int tile_px,
                 0.5, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
   }
   return sheet;
+}
+
+void SequenceOptions::Check() const {
+  synth.Check();
+  if (!synth.mesh_path.empty())
+    Fail("synth-sequence: generated people only (no --mesh)");
+  if (frames < 1 || frames > 100000)
+    Fail("synth-sequence: --frames must be within 1..100000, got {}", frames);
+  if (!(fps > 0)) Fail("synth-sequence: --fps must be > 0");
+  if (keyframe_every < 1)
+    Fail("synth-sequence: --keyframe-every must be >= 1, got {}",
+         keyframe_every);
+}
+
+namespace {
+
+// Keyframe `key` and blend of frame `frame`, eased so that the motion is C1.
+std::pair<int, double> KeyAndBlend(int frame, int every) {
+  const int key = frame / every;
+  const double t = static_cast<double>(frame % every) / every;
+  return {key, t * t * (3 - 2 * t)};
+}
+
+}  // namespace
+
+void SynthesizeSequence(const BodyModel& body, const SequenceOptions& options,
+                        const fs::path& dir,
+                        const std::function<void(int, int)>& progress) {
+  options.Check();
+  // One rig for every frame, framed on the keyframe poses and half-way
+  // between them (coarse meshes: only the extent matters).
+  SynthOptions synth = options.synth;
+  if (!synth.rig) {
+    PersonOptions coarse = synth.person;
+    coarse.subdivisions = 0;
+    MatrixX3dR points(0, 3);
+    const int keys = (options.frames - 1) / options.keyframe_every + 1;
+    for (int k = 0; k < keys; ++k)
+      for (double blend : {0.0, 0.5}) {
+        coarse.pose_key = k;
+        coarse.pose_blend = blend;
+        const MatrixX3dR v =
+            GeneratePerson(body, synth.seed, coarse).mesh.vertices;
+        points.conservativeResize(points.rows() + v.rows(), 3);
+        points.bottomRows(v.rows()) = v;
+      }
+    synth.rig = MakeSynthRig(points, synth);
+  }
+  nlohmann::json info;
+  info["seed"] = synth.seed;
+  info["frames"] = options.frames;
+  info["fps"] = options.fps;
+  info["keyframe_every"] = options.keyframe_every;
+  info["frame_dirs"] = nlohmann::json::array();
+  for (int f = 0; f < options.frames; ++f) {
+    const std::string name = fmt::format("{:04d}", f);
+    info["frame_dirs"].push_back(name);
+    const fs::path frame_dir = dir / name;
+    std::error_code ec;
+    if (options.force || !fs::exists(frame_dir / "cameras.json", ec)) {
+      SynthOptions frame = synth;
+      std::tie(frame.person.pose_key, frame.person.pose_blend) =
+          KeyAndBlend(f, options.keyframe_every);
+      SynthesizeCapture(&body, frame, frame_dir);
+    }
+    if (progress) progress(f + 1, options.frames);
+  }
+  WriteFileAtomic(dir / "sequence.json", info.dump(2) + "\n");
 }
 
 }  // namespace diffustereo

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <functional>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -36,6 +37,9 @@ struct SynthOptions {
   Backdrop backdrop = Backdrop::kPlain;
   double specular = 0.0;  // Blinn-Phong weight of the cloth sheen
   PersonOptions person;
+  // Render from this rig instead of framing one on the person (the frames
+  // of a sequence share one).
+  std::optional<Rig> rig;
   std::function<void(int, int)> progress;  // views rendered, total
   void Check() const;                      // throws Error on a bad option
 };
@@ -51,6 +55,24 @@ struct SynthResult {
 SynthResult SynthesizeCapture(const BodyModel* body,
                               const SynthOptions& options,
                               const std::filesystem::path& out_dir);
+
+struct SequenceOptions {
+  SynthOptions synth;  // the person (seed), rig and rendering
+  int frames = 8;
+  double fps = 30;
+  int keyframe_every = 15;  // frames between keyframe poses
+  bool force = false;       // redo finished frames
+  void Check() const;
+};
+
+// One generated person moving smoothly: frame f blends the keyframe poses
+// f / K and f / K + 1 (K = keyframe_every) with a smoothstep, seen by one
+// rig framed on all keyframes. Writes DIR/<frame, 4 digits>/ captures
+// (frames with a cameras.json are kept: resumable) and DIR/sequence.json.
+// `progress(frame, frames)` after each frame.
+void SynthesizeSequence(const BodyModel& body, const SequenceOptions& options,
+                        const std::filesystem::path& dir,
+                        const std::function<void(int, int)>& progress = {});
 
 // The rig preset for a person with surface points `points` (#P x 3):
 // cameras evenly on a ring of radius 2-3 m (from `seed`) at chest height, all

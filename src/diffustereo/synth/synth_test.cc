@@ -1,6 +1,8 @@
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include "diffustereo/io/capture.h"
@@ -268,6 +270,52 @@ TEST(SynthCapture, RendersAGivenMeshWithItsColours) {
   cv::Scalar mean, stddev;
   cv::meanStdDev(image, mean, stddev, mask);
   EXPECT_GT(stddev[0] + stddev[1] + stddev[2], 10.0);
+}
+
+}  // namespace
+}  // namespace diffustereo
+
+namespace diffustereo {
+namespace {
+
+TEST(SynthSequence, FramesShareTheRigAndMoveSmoothlyBetweenKeyframes) {
+  const fs::path dir = TempDir("sequence");
+  SequenceOptions seq;
+  seq.synth.seed = 5;
+  seq.synth.views = 4;
+  seq.synth.resolution = 96;
+  seq.synth.person = FastPerson();
+  seq.frames = 5;
+  seq.keyframe_every = 4;  // frames 0 and 4 are keyframes 0 and 1
+  SynthesizeSequence(Body(), seq, dir);
+  const std::string rig = ReadFile(dir / "0000" / "cameras.json");
+  std::vector<TriangleMesh> meshes;
+  for (int f = 0; f < 5; ++f) {
+    const fs::path frame = dir / fmt::format("{:04d}", f);
+    EXPECT_EQ(ReadFile(frame / "cameras.json"), rig) << "frame " << f;
+    meshes.push_back(ReadMesh(frame / "gt" / "mesh.ply"));
+    ASSERT_EQ(meshes.back().NumVertices(), meshes[0].NumVertices());
+  }
+  auto motion = [&](int a, int b) {
+    return (meshes[b].vertices - meshes[a].vertices).rowwise().norm().mean();
+  };
+  const double whole = motion(0, 4);
+  EXPECT_GT(whole, 0.01);  // the keyframes differ by centimetres
+  double steps = 0;
+  for (int f = 0; f < 4; ++f) {
+    EXPECT_GT(motion(f, f + 1), 0) << "frame " << f;
+    EXPECT_LT(motion(f, f + 1), 0.6 * whole) << "a jump at frame " << f;
+    steps += motion(f, f + 1);
+  }
+  EXPECT_LT(steps, 1.5 * whole);  // no detour between the keyframes
+  const auto info = nlohmann::json::parse(ReadFile(dir / "sequence.json"));
+  EXPECT_EQ(info["frames"], 5);
+  // Resumable and deterministic: a removed frame comes back the same.
+  const std::string before = ReadFile(dir / "0002" / "gt" / "mesh.ply");
+  fs::remove_all(dir / "0002");
+  SynthesizeSequence(Body(), seq, dir);
+  EXPECT_EQ(ReadFile(dir / "0002" / "gt" / "mesh.ply"), before);
+  fs::remove_all(dir);
 }
 
 }  // namespace
