@@ -16,6 +16,7 @@ PACKAGES=(
   libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev chromium
   python3-numpy python3-tifffile
+  slurm-wlm munge
 )
 
 missing=()

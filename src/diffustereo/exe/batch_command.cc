@@ -56,12 +56,31 @@ void RegisterReconstructBatchCommand(CLI::App& app) {
                   "Threads of each reconstruct (0: the cores split between "
                   "the jobs)")
       ->capture_default_str();
+  cmd->add_flag("--slurm", o->slurm.enabled,
+                "Submit one sbatch array and follow it (squeue)");
+  cmd->add_option("--partition", o->slurm.partition, "Slurm partition");
+  cmd->add_option("--time", o->slurm.time, "Slurm time limit per capture");
+  cmd->add_option("--mem", o->slurm.mem, "Slurm memory per capture (e.g. 4G)");
+  cmd->add_option("--cpus-per-task", o->slurm.cpus_per_task,
+                  "Slurm CPUs per capture")
+      ->capture_default_str();
+  cmd->add_option("--throttle", o->slurm.throttle,
+                  "At most this many captures at once (--array=...%N)");
+  cmd->add_flag("--no-wait", o->slurm.no_wait,
+                "Submit, print the job id and return; run again to collect");
   cmd->allow_extras();
   cmd->fallthrough(false);  // unknown options are reconstruct's, not the app's
   cmd->callback([o, cmd] {
     o->reconstruct_args = cmd->remaining();
     CheckReconstructArgs(o->reconstruct_args);
     const BatchSummary s = RunBatch(*o);
+    if (o->slurm.no_wait) {
+      std::cout << fmt::format(
+          "submitted Slurm job {}; run the same command without --no-wait "
+          "to follow and collect it\n",
+          s.slurm_job);
+      return;
+    }
     std::cout << fmt::format(
         "\n{} captures: {} done ({} earlier), {} failed, {:.0f} s\n",
         s.captures.size(), s.done, s.skipped, s.failed, s.wall_s);

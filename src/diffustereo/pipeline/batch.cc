@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cctype>
 #include <chrono>
+#include <cstdio>
 #include <deque>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -28,6 +29,9 @@ void BatchOptions::Check() const {
     Fail("reconstruct-batch: --retries must be within 0..20, got {}", retries);
   if (threads_per_job < 0)
     Fail("reconstruct-batch: --threads-per-job must be >= 0");
+  if (slurm.enabled &&
+      (slurm.cpus_per_task < 1 || slurm.throttle < 0 || !(slurm.poll_s > 0)))
+    Fail("reconstruct-batch: --cpus-per-task must be >= 1, --throttle >= 0");
   std::error_code ec;
   if (!fs::is_directory(source, ec))
     Fail("{}: source directory not found", source.string());
@@ -117,6 +121,7 @@ void ReadMetrics(BatchCapture& c) {
 nlohmann::json SummaryJson(const BatchSummary& s) {
   nlohmann::json j;
   j["jobs"] = s.jobs;
+  if (!s.slurm_job.empty()) j["slurm_job"] = s.slurm_job;
   j["done"] = s.done;
   j["failed"] = s.failed;
   j["skipped"] = s.skipped;
@@ -303,6 +308,242 @@ class LocalRunner {
   Clock::time_point last_progress_ = Clock::now();
 };
 
+// Output of a shell command (stdout), and its exit status.
+std::pair<int, std::string> RunShell(const std::string& command) {
+  std::string out;
+  FILE* pipe = ::popen(command.c_str(), "r");
+  if (!pipe) return {-1, out};
+  char buffer[4096];
+  size_t n;
+  while ((n = std::fread(buffer, 1, sizeof buffer, pipe)) > 0)
+    out.append(buffer, n);
+  const int status = ::pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+std::string ShellQuote(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
+// Submits the captures `todo` as one array job and follows it to the end.
+class SlurmRunner {
+ public:
+  SlurmRunner(const BatchOptions& options, BatchSummary& summary)
+      : options_(options),
+        summary_(summary),
+        exe_(options.executable.empty() ? SelfExecutable()
+                                        : options.executable),
+        dir_(options.output / "slurm") {}
+
+  void Run() {
+    const auto start = Clock::now();
+    std::string job = JobToCollect();
+    for (int round = 0;; ++round) {
+      if (job.empty()) {
+        std::vector<size_t> todo;
+        for (size_t i = 0; i < summary_.captures.size(); ++i)
+          if (summary_.captures[i].status != "done") todo.push_back(i);
+        if (todo.empty()) break;
+        job = Submit(todo);
+        if (options_.slurm.no_wait) {
+          for (size_t i : todo) summary_.captures[i].status = "submitted";
+          summary_.slurm_job = job;
+          Save(start);
+          return;
+        }
+      }
+      summary_.slurm_job = job;
+      Follow(job, start);
+      Collect();
+      job.clear();
+      const bool retry = std::any_of(
+          summary_.captures.begin(), summary_.captures.end(),
+          [&](const BatchCapture& c) {
+            return c.status == "failed" && c.attempts <= options_.retries;
+          });
+      if (!retry) break;
+      for (BatchCapture& c : summary_.captures)
+        if (c.status == "failed") {
+          LogWarning("{}: failed (attempt {}): {}; resubmitting", c.name,
+                     c.attempts, c.error);
+          c.status = "pending";
+          --summary_.failed;
+        }
+    }
+    Save(start);
+  }
+
+  void Save(Clock::time_point start) {
+    summary_.wall_s =
+        std::chrono::duration<double>(Clock::now() - start).count();
+    WriteFileAtomic(options_.output / "summary.json",
+                    SummaryJson(summary_).dump(2) + "\n");
+  }
+
+ private:
+  // A job an earlier run submitted that is still queued or running.
+  std::string JobToCollect() const {
+    if (!fs::exists(dir_ / "job.json")) return {};
+    const auto j =
+        nlohmann::json::parse(ReadFile(dir_ / "job.json"), nullptr, false);
+    if (j.is_discarded() || !j.contains("job_id")) return {};
+    const std::string id = j["job_id"].get<std::string>();
+    if (TaskStates(id).empty()) return {};
+    LogInfo("collecting Slurm job {} submitted earlier", id);
+    return id;
+  }
+
+  // squeue's state letter(s) of each task still in the queue.
+  std::vector<std::string> TaskStates(const std::string& job) const {
+    const auto [rc, out] =
+        RunShell("squeue -h -r -j " + ShellQuote(job) + " -o %t 2>/dev/null");
+    std::vector<std::string> states;
+    if (rc != 0) return states;
+    size_t start = 0;
+    while (start < out.size()) {
+      size_t end = out.find('\n', start);
+      if (end == std::string::npos) end = out.size();
+      const std::string st = out.substr(start, end - start);
+      if (!st.empty()) states.push_back(st);
+      start = end + 1;
+    }
+    return states;
+  }
+
+  std::string Script(const fs::path& list, int count) const {
+    const SlurmOptions& so = options_.slurm;
+    std::string s = "#!/bin/bash\n#SBATCH --job-name=diffustereo\n";
+    s += fmt::format("#SBATCH --array=0-{}{}\n", count - 1,
+                     so.throttle > 0 ? fmt::format("%{}", so.throttle) : "");
+    s += fmt::format("#SBATCH --cpus-per-task={}\n", so.cpus_per_task);
+    s += "#SBATCH --output=/dev/null\n";
+    if (!so.partition.empty())
+      s += fmt::format("#SBATCH --partition={}\n", so.partition);
+    if (!so.time.empty()) s += fmt::format("#SBATCH --time={}\n", so.time);
+    if (!so.mem.empty()) s += fmt::format("#SBATCH --mem={}\n", so.mem);
+    std::string args;
+    for (const std::string& a : options_.reconstruct_args)
+      args += " " + ShellQuote(a);
+    s += fmt::format(
+        "# One capture per array task: line TASK+1 of {list}.\n"
+        "set -u\n"
+        "IFS=$'\\t' read -r capture out log < <(sed -n "
+        "\"$((SLURM_ARRAY_TASK_ID + 1))p\" {list})\n"
+        "mkdir -p \"$(dirname \"$log\")\" \"$out\"\n"
+        "echo \"== slurm job ${{SLURM_ARRAY_JOB_ID}}_${{SLURM_ARRAY_TASK_ID}} "
+        "on $(hostname)\" >>\"$log\"\n"
+        "export OMP_NUM_THREADS=${{SLURM_CPUS_PER_TASK:-1}}\n"
+        "start=$(date +%s)\n"
+        "{exe} reconstruct \"$capture\" -o \"$out\"{args} >>\"$log\" 2>&1\n"
+        "rc=$?\n"
+        "if [ $rc -eq 0 ]; then\n"
+        "  printf '{{\"status\": \"done\", \"seconds\": %s, \"slurm_task\": "
+        "\"%s\"}}\\n' $(( $(date +%s) - start )) "
+        "\"${{SLURM_ARRAY_JOB_ID}}_${{SLURM_ARRAY_TASK_ID}}\" "
+        ">\"$out/batch.json.tmp\" && mv \"$out/batch.json.tmp\" "
+        "\"$out/batch.json\"\n"
+        "fi\n"
+        "exit $rc\n",
+        fmt::arg("list", ShellQuote(list.string())),
+        fmt::arg("exe", ShellQuote(exe_.string())), fmt::arg("args", args));
+    return s;
+  }
+
+  std::string Submit(const std::vector<size_t>& todo) {
+    ++round_;
+    fs::create_directories(dir_);
+    const fs::path list = dir_ / fmt::format("captures_{}.tsv", round_);
+    std::string lines;
+    for (size_t i : todo) {
+      BatchCapture& c = summary_.captures[i];
+      ++c.attempts;
+      c.status = "pending";
+      lines += c.capture.string() + "\t" + c.output.string() + "\t" +
+               c.log.string() + "\n";
+    }
+    WriteFileAtomic(list, lines);
+    const fs::path script = dir_ / fmt::format("batch_{}.sh", round_);
+    WriteFileAtomic(script, Script(list, static_cast<int>(todo.size())));
+    const auto [rc, out] =
+        RunShell("sbatch --parsable " + ShellQuote(script.string()) + " 2>&1");
+    if (rc != 0)
+      Fail("sbatch {}: {}", script.string(),
+           out.empty() ? "failed" : out.substr(0, out.find('\n')));
+    const std::string job = out.substr(0, out.find_first_of(";\n"));
+    WriteFileAtomic(dir_ / "job.json",
+                    nlohmann::json({{"job_id", job},
+                                    {"script", script.string()},
+                                    {"captures", list.string()}})
+                            .dump(2) +
+                        "\n");
+    LogInfo("submitted Slurm array job {} ({} captures, {})", job, todo.size(),
+            script.string());
+    return job;
+  }
+
+  // Polls squeue until the job has left the queue, with a progress line.
+  void Follow(const std::string& job, Clock::time_point start) {
+    auto last = Clock::now() - std::chrono::hours(1);
+    for (;;) {
+      if (InterruptRequested()) {
+        Save(start);
+        LogWarning(
+            "stopped following Slurm job {}: it keeps running; the same "
+            "command collects it",
+            job);
+        throw Interrupted(InterruptSignal());
+      }
+      const std::vector<std::string> states = TaskStates(job);
+      if (states.empty()) return;
+      if (std::chrono::duration<double>(Clock::now() - last).count() >= 5) {
+        last = Clock::now();
+        const int running = static_cast<int>(
+            std::count(states.begin(), states.end(), std::string("R")));
+        int done = 0;
+        for (const BatchCapture& c : summary_.captures)
+          done += DoneEarlier(c) ? 1 : 0;
+        const double elapsed =
+            std::chrono::duration<double>(Clock::now() - start).count();
+        const int ran = done - summary_.skipped;
+        const int left = static_cast<int>(summary_.captures.size()) - done;
+        LogInfo(
+            "slurm job {}: {} done, {} running, {} pending{}", job, done,
+            running, static_cast<int>(states.size()) - running,
+            ran > 0 ? fmt::format(", ETA {:.0f} s", elapsed / ran * left) : "");
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(
+          static_cast<int>(1000 * options_.slurm.poll_s)));
+    }
+  }
+
+  // After the job: done where the task left its marker, else failed.
+  void Collect() {
+    for (BatchCapture& c : summary_.captures) {
+      if (c.status == "done") continue;
+      if (DoneEarlier(c)) {
+        c.status = "done";
+        c.error.clear();
+        const auto j = nlohmann::json::parse(ReadFile(c.output / "batch.json"),
+                                             nullptr, false);
+        if (!j.is_discarded()) c.seconds = j.value("seconds", 0.0);
+        ReadMetrics(c);
+        ++summary_.done;
+      } else {
+        c.status = "failed";
+        c.error = LastError(c.log);
+        ++summary_.failed;
+      }
+    }
+  }
+
+  const BatchOptions& options_;
+  BatchSummary& summary_;
+  const fs::path exe_, dir_;
+  int round_ = 0;
+};
+
 }  // namespace
 
 std::vector<fs::path> FindCaptures(const fs::path& source) {
@@ -339,6 +580,12 @@ BatchSummary RunBatch(const BatchOptions& options) {
       ++summary.skipped;
     }
     summary.captures.push_back(c);
+  }
+  if (options.slurm.enabled) {
+    LogInfo("reconstruct-batch: {} captures, {} done earlier, on Slurm",
+            summary.captures.size(), summary.skipped);
+    SlurmRunner(options, summary).Run();
+    return summary;
   }
   LogInfo("reconstruct-batch: {} captures, {} done earlier, {} at a time",
           summary.captures.size(), summary.skipped, options.jobs);

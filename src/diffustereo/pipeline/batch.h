@@ -12,6 +12,16 @@
 
 namespace diffustereo {
 
+// Slurm: one sbatch array over the captures still to do.
+struct SlurmOptions {
+  bool enabled = false;
+  std::string partition, time, mem;  // --partition, --time, --mem ("": none)
+  int cpus_per_task = 2;             // --cpus-per-task, OMP_NUM_THREADS
+  int throttle = 0;                  // --array=...%throttle (0: none)
+  bool no_wait = false;              // submit, print the job id, return
+  double poll_s = 2;                 // squeue interval
+};
+
 struct BatchOptions {
   std::filesystem::path source;  // holds one capture per subfolder
   std::filesystem::path output;  // OUT/<capture>/ is that reconstruct's OUT
@@ -22,6 +32,7 @@ struct BatchOptions {
   // arguments (e.g. --steps 5 --no-report).
   std::vector<std::string> reconstruct_args;
   std::filesystem::path executable;  // the CLI; "" = this process's binary
+  SlurmOptions slurm;                // instead of --local
   void Check() const;
 };
 
@@ -41,6 +52,7 @@ struct BatchSummary {
   int done = 0, failed = 0, skipped = 0;
   double wall_s = 0;
   int jobs = 1;
+  std::string slurm_job;  // the array's job id (Slurm)
 };
 
 // The subfolders of `source` with a cameras.json, in natural order (frame
@@ -48,7 +60,9 @@ struct BatchSummary {
 std::vector<std::filesystem::path> FindCaptures(
     const std::filesystem::path& source);
 
-// Runs the batch; writes OUT/summary.json after every finished capture and
+// Runs the batch (locally, or as a Slurm array that it submits and follows
+// with squeue, collecting a job submitted earlier with --no-wait); writes
+// OUT/summary.json after every finished capture and
 // at the end, OUT/logs/<capture>.log per capture. On SIGINT / SIGTERM the
 // running reconstructs are asked to stop (they keep what they finished),
 // the summary is written and Interrupted is thrown.
