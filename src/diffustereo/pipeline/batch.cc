@@ -167,7 +167,14 @@ pid_t Spawn(const fs::path& exe, const BatchCapture& c,
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
-  const std::string omp = std::to_string(threads);
+  // The environment with the job's thread count, built before fork: the
+  // child only dup2s and execs.
+  std::vector<std::string> env = {"OMP_NUM_THREADS=" + std::to_string(threads)};
+  for (char** e = environ; *e; ++e)
+    if (std::string(*e).rfind("OMP_NUM_THREADS=", 0) != 0) env.push_back(*e);
+  std::vector<char*> envp;
+  for (std::string& e : env) envp.push_back(e.data());
+  envp.push_back(nullptr);
   const pid_t pid = ::fork();
   if (pid < 0) {
     ::close(fd);
@@ -177,9 +184,7 @@ pid_t Spawn(const fs::path& exe, const BatchCapture& c,
     ::dup2(fd, STDOUT_FILENO);
     ::dup2(fd, STDERR_FILENO);
     ::close(fd);
-    ::setenv("OMP_NUM_THREADS", omp.c_str(), 1);
-    // A batch is not interactive: no terminal progress rewriting.
-    ::execv(argv[0], argv.data());
+    ::execve(argv[0], argv.data(), envp.data());
     _exit(127);
   }
   ::close(fd);
