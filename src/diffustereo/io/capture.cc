@@ -172,12 +172,16 @@ void WriteCamerasJson(const Rig& rig, const fs::path& path) {
   WriteFileAtomic(path, root.dump(2) + "\n");
 }
 
+fs::path FindImageFile(const fs::path& dir, const std::string& name) {
+  return FindWithExtension(dir, name, {".png", ".jpg", ".jpeg"});
+}
+
 fs::path Capture::FindImage(const std::string& name) const {
-  return FindWithExtension(dir / "images", name, {".png", ".jpg", ".jpeg"});
+  return FindImageFile(dir / "images", name);
 }
 
 fs::path Capture::FindMask(const std::string& name) const {
-  return FindWithExtension(dir / "masks", name, {".png", ".jpg", ".jpeg"});
+  return FindImageFile(dir / "masks", name);
 }
 
 fs::path Capture::FindGtDepth(const std::string& name) const {

@@ -49,6 +49,10 @@ struct Capture {
 // Reads DIR/cameras.json; images and masks are found on demand.
 Capture ReadCapture(const std::filesystem::path& dir);
 
+// DIR/<name>.png|.jpg|.jpeg, the first that exists, or "".
+std::filesystem::path FindImageFile(const std::filesystem::path& dir,
+                                    const std::string& name);
+
 // Paths where a writer puts camera `name`'s files.
 std::filesystem::path ImageWritePath(const std::filesystem::path& dir,
                                      const std::string& name);

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
-#include <Eigen/Cholesky>
 #include <opencv2/core.hpp>
 #include <vector>
 
@@ -216,16 +215,8 @@ RowConvention ParseRowConvention(const std::string& name) {
 
 double SilhouetteAgreement(const Rig& rig, const std::vector<cv::Mat>& masks) {
   DS_CHECK(masks.size() == rig.cameras.size());
-  // The point nearest all optical axes, in the least-squares sense.
-  Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d b = Eigen::Vector3d::Zero();
-  for (const Camera& c : rig.cameras) {
-    const Eigen::Vector3d d = c.ViewDirection();
-    const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - d * d.transpose();
-    a += p;
-    b += p * c.Center();
-  }
-  const Eigen::Vector3d center = a.ldlt().solve(b);
+  // The point nearest all optical axes.
+  const Eigen::Vector3d center = ComputeRingLayout(rig).subject_center;
   double nearest = 1e30;
   for (const Camera& c : rig.cameras)
     nearest = std::min(nearest, (c.Center() - center).norm());

@@ -146,6 +146,10 @@ nlohmann::json SummaryJson(const BatchSummary& s) {
   return j;
 }
 
+void SaveSummary(const BatchSummary& s, const fs::path& out) {
+  WriteFileAtomic(out / "summary.json", SummaryJson(s).dump(2) + "\n");
+}
+
 // One child process: `exe reconstruct CAPTURE -o OUT args...`, output to
 // the log, OMP_NUM_THREADS set to its share of the cores.
 pid_t Spawn(const fs::path& exe, const BatchCapture& c,
@@ -233,10 +237,7 @@ class LocalRunner {
         std::chrono::duration<double>(Clock::now() - start).count();
   }
 
-  void Save() const {
-    WriteFileAtomic(options_.output / "summary.json",
-                    SummaryJson(summary_).dump(2) + "\n");
-  }
+  void Save() const { SaveSummary(summary_, options_.output); }
 
  private:
   void Finished(pid_t pid, int status) {
@@ -383,8 +384,7 @@ class SlurmRunner {
   void Save(Clock::time_point start) {
     summary_.wall_s =
         std::chrono::duration<double>(Clock::now() - start).count();
-    WriteFileAtomic(options_.output / "summary.json",
-                    SummaryJson(summary_).dump(2) + "\n");
+    SaveSummary(summary_, options_.output);
   }
 
  private:

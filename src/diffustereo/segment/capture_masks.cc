@@ -23,16 +23,6 @@ void CaptureMasksOptions::Check() const {
 
 namespace {
 
-// The file of camera `name` in `dir`, any image extension, or "".
-fs::path FindImageFile(const fs::path& dir, const std::string& name) {
-  std::error_code ec;
-  for (const char* ext : {".png", ".jpg", ".jpeg"}) {
-    const fs::path p = dir / (name + ext);
-    if (fs::is_regular_file(p, ec)) return p;
-  }
-  return {};
-}
-
 cv::Mat MaskOfView(const Capture& capture, const Camera& camera,
                    const CaptureMasksOptions& options, PersonMaskStats* stats) {
   const fs::path image_path = capture.FindImage(camera.name);

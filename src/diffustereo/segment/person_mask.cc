@@ -65,11 +65,17 @@ double NoiseSigma(const cv::Mat& diff) {
   return std::max(0.3, 1.4826 * static_cast<double>(*mid));
 }
 
-cv::Mat Float3(const cv::Mat& bgr, double blur_sigma) {
+cv::Mat Float3(const cv::Mat& bgr) {
   cv::Mat f;
   bgr.convertTo(f, CV_32FC3);
-  if (blur_sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), blur_sigma);
   return f;
+}
+
+// The classification works on lightly blurred colours (less noise).
+cv::Mat Blurred(const cv::Mat& f) {
+  cv::Mat out;
+  cv::GaussianBlur(f, out, cv::Size(0, 0), 0.8);
+  return out;
 }
 
 // Weighted local mean of `values` (any channels) over the pixels where
@@ -268,13 +274,14 @@ cv::Mat PersonMaskFromPlate(const cv::Mat& image, const cv::Mat& plate,
         "recorded without the person");
   PersonMaskStats local;
   PersonMaskStats& s = stats ? *stats : local;
-  const cv::Mat ib = Float3(image, 0.8), bb = Float3(plate, 0.8);
+  const cv::Mat image_f = Float3(image), plate_f = Float3(plate);
+  const cv::Mat ib = Blurred(image_f), bb = Blurred(plate_f);
   const double sigma = NoiseSigma(ib - bb);
-  s.noise_sigma = NoiseSigma(Float3(image, 0) - Float3(plate, 0));
+  s.noise_sigma = NoiseSigma(image_f - plate_f);
 
   // Brightness ratio and colour distortion against the plate.
   cv::Mat alpha(image.size(), CV_32F), classes(image.size(), CV_8U);
-  cv::Mat distortion(image.size(), CV_32F), along(image.size(), CV_32F);
+  cv::Mat distortion(image.size(), CV_32F), plate_norm(image.size(), CV_32F);
   for (int y = 0; y < image.rows; ++y)
     for (int x = 0; x < image.cols; ++x) {
       const cv::Vec3f i = ib.at<cv::Vec3f>(y, x) + cv::Vec3f(1, 1, 1);
@@ -282,7 +289,7 @@ cv::Mat PersonMaskFromPlate(const cv::Mat& image, const cv::Mat& plate,
       const float a = i.dot(b) / b.dot(b);
       alpha.at<float>(y, x) = a;
       distortion.at<float>(y, x) = cv::norm(i - a * b);
-      along.at<float>(y, x) = (a - 1) * cv::norm(b);
+      plate_norm.at<float>(y, x) = static_cast<float>(cv::norm(b));
     }
   // A shadow is smooth in the ratio; cloth has texture the plate lacks.
   cv::Mat smooth, detail, texture;
@@ -294,8 +301,8 @@ cv::Mat PersonMaskFromPlate(const cv::Mat& image, const cv::Mat& plate,
   for (int y = 0; y < image.rows; ++y)
     for (int x = 0; x < image.cols; ++x) {
       const float a = alpha.at<float>(y, x), cd = distortion.at<float>(y, x);
-      const float up = along.at<float>(y, x);
-      const double b_norm = up / std::min(-1e-6f, a - 1);  // |b|
+      const float b_norm = plate_norm.at<float>(y, x);
+      const float up = (a - 1) * b_norm;  // brighter than the plate, levels
       uint8_t c = kBackground;
       if (cd > 2 * tc || up > 2 * tb ||
           a < 0.7 * options.min_shadow_brightness) {
@@ -303,8 +310,7 @@ cv::Mat PersonMaskFromPlate(const cv::Mat& image, const cv::Mat& plate,
       } else if (cd > tc || up > tb || a < options.min_shadow_brightness) {
         c = kMaybePerson;
       } else if (-up > tb) {
-        const double rms =
-            std::sqrt(texture.at<float>(y, x)) * std::abs(b_norm);
+        const double rms = std::sqrt(texture.at<float>(y, x)) * b_norm;
         c = rms > options.shadow_texture_sigmas * sigma ? kMaybePerson
                                                         : kShadow;
       }
@@ -316,11 +322,11 @@ cv::Mat PersonMaskFromPlate(const cv::Mat& image, const cv::Mat& plate,
   cv::Mat(classes <= kShadow).convertTo(bg_weight, CV_32F, 1.0 / 255);
   cv::Mat ratio = LocalMean(alpha, bg_weight, 6.0, &support);
   ratio.setTo(1.f, support < 0.02f);
-  cv::Mat plate_f = Float3(plate, 0), ratio3;
+  cv::Mat ratio3;
   cv::merge(std::vector<cv::Mat>{ratio, ratio, ratio}, ratio3);
   const cv::Mat background_f = plate_f.mul(ratio3);
-  return FinishMask(image, classes, Float3(image, 0), background_f,
-                    s.noise_sigma, options, s);
+  return FinishMask(image, classes, image_f, background_f, s.noise_sigma,
+                    options, s);
 }
 
 cv::Mat PersonMaskFromChroma(const cv::Mat& image,
@@ -364,7 +370,7 @@ cv::Mat PersonMaskFromChroma(const cv::Mat& image,
         (*key_bgr)[0], (*key_bgr)[1], (*key_bgr)[2]);
   PersonMaskStats local;
   PersonMaskStats& s = stats ? *stats : local;
-  const cv::Mat ib = Float3(image, 0.8);
+  const cv::Mat raw = Float3(image), ib = Blurred(raw);
   cv::Mat classes(image.size(), CV_8U);
   const double tau = options.key_angle_rad;
   for (int y = 0; y < image.rows; ++y)
@@ -384,7 +390,6 @@ cv::Mat PersonMaskFromChroma(const cv::Mat& image,
       classes.at<uint8_t>(y, x) = c;
     }
   // Noise from the screen's own pixel-to-pixel variation.
-  const cv::Mat raw = Float3(image, 0);
   cv::Mat smooth;
   cv::GaussianBlur(raw, smooth, cv::Size(0, 0), 2.0);
   cv::Mat screen_diff = raw - smooth;
