@@ -12,7 +12,7 @@ PACKAGES=(
   libembree-dev
   libopen3d-dev
   libassimp-dev
-  libtorch-dev libopenblas0-pthread
+  libtorch-dev libopenblas0-pthread libgloo-dev
   libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev chromium
   python3-numpy python3-tifffile

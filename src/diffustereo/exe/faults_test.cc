@@ -156,6 +156,67 @@ TEST_F(Faults, SigintDuringTrainingSavesACheckpointThatResumes) {
       << resumed.output;
 }
 
+// Two ranks of `train` on localhost (Gloo over TCP), as srun would start them.
+TEST_F(Faults, TwoRankTrainingResumesAndADeadRankStopsTheOther) {
+  const fs::path data = Root() / "dist_capture";
+  const CliResult t =
+      RunCli("synth -q -o " + data.string() +
+             " --resolution 160 --views 8 --supersample 1 --subdivisions 1");
+  ASSERT_EQ(t.exit_code, 0) << t.output;
+  const fs::path model = Root() / "dist" / "m.dsm";
+  const int port = 23000 + getpid() % 9000;
+  auto rank = [&](int r, int steps, const std::string& extra) {
+    return "train --data " + data.string() + " -o " + model.string() +
+           " --steps " + std::to_string(steps) +
+           " --pool 1 --batch 1 --patch 32 --base-channels 4 --coarse hull"
+           " --checkpoint-every 10 --threads 1 --world-size 2 --rank " +
+           std::to_string(r) + " --master-port " + std::to_string(port) +
+           " --dist-timeout 30 " + extra;
+  };
+  {
+    CliProcess r0(rank(0, 20, "")), r1(rank(1, 20, ""));
+    const CliResult a = r0.Wait(), b = r1.Wait();
+    ASSERT_EQ(a.exit_code, 0) << a.output;
+    ASSERT_EQ(b.exit_code, 0) << b.output;
+    EXPECT_TRUE(Contains(a.output, "step 20/20")) << a.output;
+    EXPECT_FALSE(Contains(b.output, "step 20/20"))
+        << b.output;  // rank 0 reports
+  }
+  ASSERT_TRUE(fs::exists(model));
+  {
+    CliProcess r0(rank(0, 30, "--resume")), r1(rank(1, 30, "--resume"));
+    const CliResult a = r0.Wait(), b = r1.Wait();
+    ASSERT_EQ(a.exit_code, 0) << a.output;
+    ASSERT_EQ(b.exit_code, 0) << b.output;
+    EXPECT_TRUE(
+        Contains(a.output, "resuming " + model.string() + " at step 20"))
+        << a.output;
+    EXPECT_TRUE(Contains(a.output, model.string() + ": 30 steps")) << a.output;
+  }
+  // Rank 1 dies mid-run: rank 0 stops with the reason, not a hang.
+  CliProcess r0(rank(0, 100000, "--resume")), r1(rank(1, 100000, "--resume"));
+  ASSERT_TRUE(
+      r0.WaitFor([&] { return Contains(r0.Output(), "step 40/"); }, 120))
+      << r0.Output();
+  r1.Signal(SIGKILL);
+  r1.Wait();
+  const auto start = std::chrono::steady_clock::now();
+  const CliResult a = r0.Wait();
+  EXPECT_EQ(a.exit_code, 1) << a.output;
+  EXPECT_TRUE(Contains(a.output, "another rank died")) << a.output;
+  EXPECT_LT(
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+          .count(),
+      60);
+  // Its checkpoints stay usable.
+  const CliResult resumed =
+      RunCli("train --data " + data.string() + " -o " + model.string() +
+             " --steps 45 --pool 1 --batch 1 --patch 32 --base-channels 4"
+             " --coarse hull --threads 1 --resume");
+  EXPECT_EQ(resumed.exit_code, 0) << resumed.output;
+  EXPECT_TRUE(Contains(resumed.output, "resuming")) << resumed.output;
+}
+
 TEST_F(Faults, UnwritableOutputFailsBeforeAnyWork) {
   // A file where the output directory should be.
   const fs::path file = Root() / "a_file";

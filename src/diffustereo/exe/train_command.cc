@@ -96,6 +96,24 @@ void RegisterTrainCommand(CLI::App& app) {
   cmd->add_option("--ema", o->training.train.ema_decay,
                   "Decay of the weights' moving average")
       ->capture_default_str();
+  cmd->add_option("--accumulate", o->training.train.accumulate,
+                  "Micro-batches of --batch patches per step (gradients "
+                  "averaged)")
+      ->capture_default_str();
+  cmd->add_option("--world-size", o->training.distributed.world_size,
+                  "Data-parallel ranks (default: $WORLD_SIZE, else "
+                  "$SLURM_NTASKS under srun, else 1)");
+  cmd->add_option("--rank", o->training.distributed.rank,
+                  "This process's rank (default: $RANK or $SLURM_PROCID)");
+  cmd->add_option("--master-addr", o->training.distributed.master_addr,
+                  "Address of rank 0 (default: $MASTER_ADDR, else "
+                  "$SLURM_LAUNCH_NODE_IPADDR, else 127.0.0.1)");
+  cmd->add_option("--master-port", o->training.distributed.master_port,
+                  "Port of rank 0 (default: $MASTER_PORT, else 20000 + "
+                  "$SLURM_JOB_ID % 20000, else 29500)");
+  cmd->add_option("--dist-timeout", o->training.distributed.timeout_s,
+                  "Seconds to wait for the other ranks before stopping")
+      ->capture_default_str();
   cmd->add_option("--threads", o->training.train.num_threads,
                   "Threads (0: all cores)")
       ->capture_default_str();
@@ -103,6 +121,8 @@ void RegisterTrainCommand(CLI::App& app) {
     for (const auto& d : o->data) o->training.data.push_back(d);
     for (const auto& d : o->validation) o->training.validation.push_back(d);
     o->training.model_path = o->out;
+    o->training.distributed =
+        DistributedFromEnvironment(o->training.distributed);
     o->training.progress = [](const std::string& s) { LogInfo("{}", s); };
     const int64_t steps = TrainStereoModel(o->training);
     std::cout << fmt::format("{}: {} steps\n", o->out, steps);

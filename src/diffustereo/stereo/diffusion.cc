@@ -5,6 +5,7 @@
 #include <opencv2/imgproc.hpp>
 #include <unordered_map>
 
+#include "diffustereo/stereo/distributed.h"
 #include "diffustereo/stereo/model_impl.h"
 #include "diffustereo/synth/random.h"
 #include "diffustereo/util/error.h"
@@ -309,15 +310,19 @@ void CopyWeights(const StereoModel& from, StereoModel* to) {
   for (size_t i = 0; i < a.size(); ++i) b[i].second.copy_(a[i].second);
 }
 
-double WeightDistance(const StereoModel& a, const StereoModel& b) {
+double WeightDistance(const StereoModel& a, const StereoModel& b,
+                      bool largest) {
   torch::NoGradGuard no_grad;
   const auto pa = a.impl()->NamedParameters();
   const auto pb = b.impl()->NamedParameters();
   DS_CHECK(pa.size() == pb.size());
-  double sum = 0;
-  for (size_t i = 0; i < pa.size(); ++i)
-    sum += (pa[i].second - pb[i].second).abs().sum().item<double>();
-  return sum;
+  double sum = 0, max = 0;
+  for (size_t i = 0; i < pa.size(); ++i) {
+    const torch::Tensor d = (pa[i].second - pb[i].second).abs();
+    sum += d.sum().item<double>();
+    max = std::max(max, d.max().item<double>());
+  }
+  return largest ? max : sum;
 }
 
 std::vector<double> CorrelationOffsetsPx(const StereoModelConfig& config) {
@@ -524,31 +529,97 @@ void StereoTrainer::SetEma(const StereoModel& weights) {
   impl_->ema_updates = 1000000;  // resumed: the full decay
 }
 
+namespace {
+
+// The seed of micro-batch `shard` of a step: shard 0 keeps the step's seed.
+uint64_t ShardSeed(uint64_t seed, int shard) {
+  return shard == 0 ? seed : seed ^ (0x9E3779B97F4A7C15ull * (shard + 1));
+}
+
+}  // namespace
+
+// Sums the gradients (and the step's statistics in `stats`) over the ranks
+// and divides the gradients by the number of ranks.
+void StereoTrainer::AverageOverRanks(std::vector<float>* stats, int64_t step) {
+  const auto params = impl_->model->impl()->NamedParameters();
+  std::vector<float> buffer;
+  for (const auto& [name, p] : params)
+    buffer.insert(buffer.end(), p.numel(), 0.0f);
+  int64_t at = 0;
+  for (auto& [name, p] : params) {
+    if (p.grad().defined())
+      std::memcpy(buffer.data() + at, p.grad().contiguous().data_ptr<float>(),
+                  sizeof(float) * p.numel());
+    at += p.numel();
+  }
+  buffer.insert(buffer.end(), stats->begin(), stats->end());
+  impl_->options.group->AllReduceSum(&buffer, step);
+  const float world = static_cast<float>(impl_->options.group->world_size());
+  at = 0;
+  torch::NoGradGuard no_grad;
+  for (auto& [name, p] : params) {
+    const torch::Tensor sum =
+        torch::from_blob(buffer.data() + at, p.sizes(), torch::kFloat) / world;
+    if (p.grad().defined())
+      p.mutable_grad().copy_(sum);
+    else
+      p.mutable_grad() = sum.clone();
+    at += p.numel();
+  }
+  std::copy(buffer.begin() + at, buffer.end(), stats->begin());
+}
+
 TrainStepResult StereoTrainer::Step(const std::vector<const PairData*>& pairs,
                                     uint64_t seed, int64_t step) {
   DS_CHECK(!pairs.empty());
-  torch::set_num_threads(NumThreads(impl_->options.num_threads));
+  const TrainOptions& o = impl_->options;
+  torch::set_num_threads(NumThreads(o.num_threads));
   const double lr = LearningRate(step);
   for (auto& group : impl_->adam->param_groups())
     static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
-  Impl::Batch batch = impl_->Forward(*impl_->model->impl(), pairs, seed,
-                                     impl_->options.batch, -1);
+  const int rank = o.group ? o.group->rank() : 0;
+  const int world = o.group ? o.group->world_size() : 1;
+  const int accumulate = std::max(1, o.accumulate);
   impl_->adam->zero_grad();
-  batch.loss.backward();
+  // Loss, then per time band the patch-loss sum and count, then the stop flag.
+  std::vector<float> stats(2 + 2 * kTimeBands, 0.0f);
+  const int T = impl_->model->config().T;
+  for (int i = 0; i < accumulate; ++i) {
+    Impl::Batch batch =
+        impl_->Forward(*impl_->model->impl(), pairs,
+                       ShardSeed(seed, rank * accumulate + i), o.batch, -1);
+    (batch.loss / accumulate).backward();
+    stats[0] += batch.loss.item<float>() / accumulate;
+    for (size_t b = 0; b < batch.times.size(); ++b) {
+      const int k = TimeBand(batch.times[b], T);
+      stats[1 + 2 * k] += batch.patch_loss[b].item<float>();
+      stats[2 + 2 * k] += 1;
+    }
+  }
+  stats.back() = InterruptRequested() ? 1.0f : 0.0f;
+  if (world > 1) {
+    AverageOverRanks(&stats, step);
+    stats[0] /= world;
+  }
   impl_->adam->step();
   impl_->UpdateEma();
   TrainStepResult r;
-  r.loss = batch.loss.item<double>();
-  double sum[kTimeBands] = {};
-  const int T = impl_->model->config().T;
-  for (size_t b = 0; b < batch.times.size(); ++b) {
-    const int k = TimeBand(batch.times[b], T);
-    sum[k] += batch.patch_loss[b].item<double>();
-    ++r.band_count[k];
+  r.loss = stats[0];
+  for (int k = 0; k < kTimeBands; ++k) {
+    r.band_count[k] = static_cast<int>(stats[2 + 2 * k]);
+    r.band_loss[k] = r.band_count[k] ? stats[1 + 2 * k] / r.band_count[k] : NAN;
   }
-  for (int k = 0; k < kTimeBands; ++k)
-    r.band_loss[k] = r.band_count[k] ? sum[k] / r.band_count[k] : NAN;
+  r.stop_requested = stats.back() > 0;
   return r;
+}
+
+double StereoTrainer::WeightChecksum() const {
+  torch::NoGradGuard no_grad;
+  double sum = 0;
+  int64_t i = 0;
+  for (const auto& [name, p] : impl_->model->impl()->NamedParameters())
+    sum += (p.to(torch::kDouble).abs().sum().item<double>()) * (++i % 7 + 1);
+  return sum;
 }
 
 std::vector<double> StereoTrainer::ValidationLoss(

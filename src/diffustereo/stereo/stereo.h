@@ -21,6 +21,8 @@
 
 namespace diffustereo {
 
+class DistributedGroup;  // distributed.h
+
 enum class StereoMethod { kCoarse, kClassical, kNoDiff, kDiffusion };
 StereoMethod ParseStereoMethod(const std::string& name);  // throws Error
 const char* StereoMethodName(StereoMethod method);
@@ -143,6 +145,11 @@ struct TrainOptions {
   double ema_decay = 0.999;
   double global_weight = 0.5;  // lambda of L_g
   int num_threads = 0;
+  // Micro-batches of `batch` patches per step, their gradients averaged: one
+  // process with accumulate = N steps exactly like N ranks with 1.
+  int accumulate = 1;
+  // Ranks to average the gradients with (not owned); null: this process alone.
+  DistributedGroup* group = nullptr;
 };
 
 // Diffusion times are reported in three bands: t <= T/3, <= 2T/3, above.
@@ -155,6 +162,9 @@ struct TrainStepResult {
   // where no patch fell into it).
   double band_loss[kTimeBands] = {};
   int band_count[kTimeBands] = {};
+  // Some rank was asked to stop (Ctrl-C, SIGTERM): every rank stops after
+  // this same step.
+  bool stop_requested = false;
 };
 
 class StereoTrainer {
@@ -176,16 +186,21 @@ class StereoTrainer {
   // Optimiser state for resuming.
   void SaveState(const std::filesystem::path& path) const;
   void LoadState(const std::filesystem::path& path);
+  // A weighted sum of |w| over the weights: equal on ranks that start alike.
+  double WeightChecksum() const;
 
  private:
+  void AverageOverRanks(std::vector<float>* stats, int64_t step);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
 
 // Copies every weight of `from` into `to` (same architecture).
 void CopyWeights(const StereoModel& from, StereoModel* to);
-// Sum of |a - b| over all weights (same architecture).
-double WeightDistance(const StereoModel& a, const StereoModel& b);
+// Sum of |a - b| over all weights (same architecture); with `largest`, the
+// largest |a - b| of one weight instead.
+double WeightDistance(const StereoModel& a, const StereoModel& b,
+                      bool largest = false);
 
 // The matching evidence the denoiser sees with n sampled at residual
 // `residual_px` (CV_32F): one CV_32F map per correlation offset (config

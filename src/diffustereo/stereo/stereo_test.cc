@@ -1,16 +1,21 @@
 #include "diffustereo/stereo/stereo.h"
 
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <Eigen/Geometry>
 #include <chrono>
 #include <fstream>
 #include <iostream>
 #include <opencv2/imgproc.hpp>
+#include <thread>
 
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/render/ray_caster.h"
+#include "diffustereo/stereo/distributed.h"
 #include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/stereo/training.h"
 #include "diffustereo/synth/noise.h"
@@ -349,6 +354,110 @@ TEST(Training, EmaTrailsTheWeightsAndValidationIsDeterministic) {
   EXPECT_LT(moved_ema, moved_w);
   EXPECT_GT(WeightDistance(trainer.ema(), model), 0);
   EXPECT_NE(v0, trainer.ValidationLoss({&pair}, 9, 4));  // EMA changed
+}
+
+// A TCP port nobody listens on now (the kernel's pick).
+int FreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  socklen_t len = sizeof(a);
+  if (bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) != 0 ||
+      getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0)
+    return 29500;
+  close(fd);
+  return ntohs(a.sin_port);
+}
+
+TEST(Distributed, TwoRanksStepLikeOneProcessWithTheCombinedBatch) {
+  const PairData pair_a = PlanePair(0.02, 0.1, 128, 96);
+  const PairData pair_b = PlanePair(-0.015, -0.05, 128, 96);
+  const std::vector<const PairData*> pairs = {&pair_a, &pair_b};
+  const int steps = 3;
+  // One process, two micro-batches a step.
+  StereoModel alone = StereoModel::Create(TinyConfig(), 5);
+  {
+    TrainOptions o = QuickTrainOptions();
+    o.accumulate = 2;
+    StereoTrainer trainer(&alone, o);
+    for (int i = 0; i < steps; ++i) trainer.Step(pairs, 40 + i, i);
+  }
+  // Two ranks (threads here; processes in the CLI test), one each.
+  std::vector<StereoModel> ranks;
+  for (int r = 0; r < 2; ++r)
+    ranks.push_back(StereoModel::Create(TinyConfig(), 5));
+  std::vector<double> losses(2);
+  std::vector<std::string> errors(2);
+  DistributedOptions d;
+  d.world_size = 2;
+  d.master_port = FreePort();
+  d.timeout_s = 60;
+  std::vector<std::thread> threads;
+  for (int r = 0; r < 2; ++r)
+    threads.emplace_back([&, r] {
+      try {
+        DistributedOptions mine = d;
+        mine.rank = r;
+        DistributedGroup group(mine);
+        TrainOptions o = QuickTrainOptions();
+        o.group = &group;
+        StereoTrainer trainer(&ranks[r], o);
+        for (int i = 0; i < steps; ++i)
+          losses[r] = trainer.Step(pairs, 40 + i, i).loss;
+      } catch (const std::exception& e) {
+        errors[r] = e.what();
+      }
+    });
+  for (std::thread& t : threads) t.join();
+  ASSERT_EQ(errors, std::vector<std::string>(2)) << errors[0] << errors[1];
+  const StereoModel start = StereoModel::Create(TinyConfig(), 5);
+  const double moved = WeightDistance(alone, start);
+  ASSERT_GT(moved, 1e-2);  // the steps changed the weights
+  // Same weights on both ranks, and within 1e-5 of the combined batch's.
+  EXPECT_EQ(WeightDistance(ranks[0], ranks[1]), 0);
+  EXPECT_EQ(losses[0], losses[1]);  // the loss is averaged over the ranks
+  EXPECT_LT(WeightDistance(alone, ranks[0], /*largest=*/true), 1e-5);
+  // A single rank of the two alone takes different steps (its own batch).
+  StereoModel half = StereoModel::Create(TinyConfig(), 5);
+  StereoTrainer trainer(&half, QuickTrainOptions());
+  for (int i = 0; i < steps; ++i) trainer.Step(pairs, 40 + i, i);
+  EXPECT_GT(WeightDistance(half, ranks[0]), 1e-3);
+}
+
+TEST(Distributed, ARankThatNeverJoinsIsAClearError) {
+  DistributedOptions d;
+  d.world_size = 2;
+  d.rank = 0;
+  d.master_port = FreePort();
+  d.timeout_s = 1.5;
+  try {
+    DistributedGroup group(d);
+    FAIL() << "joined without rank 1";
+  } catch (const Error& e) {
+    EXPECT_TRUE(std::string(e.what()).find("could not join") !=
+                std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(Distributed, OptionsComeFromTheSlurmEnvironment) {
+  setenv("SLURM_NTASKS", "4", 1);
+  setenv("SLURM_PROCID", "3", 1);
+  setenv("SLURM_LAUNCH_NODE_IPADDR", "10.1.2.3", 1);
+  setenv("SLURM_JOB_ID", "123456", 1);
+  const DistributedOptions o = DistributedFromEnvironment({});
+  for (const char* v : {"SLURM_NTASKS", "SLURM_PROCID",
+                        "SLURM_LAUNCH_NODE_IPADDR", "SLURM_JOB_ID"})
+    unsetenv(v);
+  EXPECT_EQ(o.world_size, 4);
+  EXPECT_EQ(o.rank, 3);
+  EXPECT_EQ(o.master_addr, "10.1.2.3");
+  EXPECT_EQ(o.master_port, 20000 + 123456 % 20000);
+  DistributedOptions bad = o;
+  bad.rank = 4;
+  EXPECT_THROW(bad.Check(), Error);
 }
 
 TEST(Training, AugmentationIsDeterministicPerSeedAndKeepsTheImage) {

@@ -34,6 +34,10 @@ void TrainingOptions::Check() const {
     Fail("train: --coarse must be mvs or hull, got '{}'", coarse);
   if (validate_every < 1 || validation_pairs < 0 || validation_patches < 1)
     Fail("train: validation intervals and counts must be positive");
+  if (train.accumulate < 1) Fail("train: --accumulate must be positive");
+  distributed.Check();
+  if (distributed.Enabled() && prepare_only)
+    Fail("train: --prepare runs in one process, not with --world-size > 1");
   config.Check();
 }
 
@@ -268,6 +272,21 @@ ValidationScore ScoreValidation(const StereoModel* model,
   return s;
 }
 
+// Ranks must start from the same weights (the same --resume checkpoint).
+void CheckRanksAgree(DistributedGroup* group, double checksum, int64_t step) {
+  std::vector<float> v = {static_cast<float>(checksum),
+                          static_cast<float>(step)};
+  group->AllReduceSum(&v, step);
+  const float n = static_cast<float>(group->world_size());
+  if (std::abs(v[0] - n * static_cast<float>(checksum)) >
+          1e-4f * std::abs(v[0]) ||
+      v[1] != n * static_cast<float>(step))
+    Fail(
+        "train: rank {} starts at step {} from weights that differ from the "
+        "other ranks' (all ranks must see the same --output and --resume)",
+        group->rank(), step);
+}
+
 fs::path BestModelPath(const fs::path& model_path) {
   return model_path.parent_path() / (model_path.stem().string() + ".best" +
                                      model_path.extension().string());
@@ -277,9 +296,20 @@ fs::path BestModelPath(const fs::path& model_path) {
 
 int64_t TrainStereoModel(const TrainingOptions& options) {
   options.Check();
+  const int rank = options.distributed.rank;
+  const bool lead = rank == 0;  // writes checkpoints, validates, reports
   const auto say = [&](const std::string& s) {
-    if (options.progress) options.progress(s);
+    if (options.progress && lead) options.progress(s);
   };
+  std::unique_ptr<DistributedGroup> group;
+  if (options.distributed.Enabled()) {
+    if (options.progress)
+      options.progress(fmt::format("rank {} of {}: joining at {}:{}", rank,
+                                   options.distributed.world_size,
+                                   options.distributed.master_addr,
+                                   options.distributed.master_port));
+    group = std::make_unique<DistributedGroup>(options.distributed);
+  }
   PairSource source{FindTrainingCaptures(options.data),
                     fs::path(options.model_path.string() + ".cache"), &options};
   const fs::path state_path = options.model_path.string() + ".adam";
@@ -298,6 +328,7 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
   }();
   TrainOptions train = options.train;
   train.total_steps = options.steps;
+  train.group = group.get();
   StereoTrainer trainer(&model, train);
   int64_t step = 0;
   nlohmann::json log = {{"losses", nlohmann::json::array()},
@@ -325,6 +356,7 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
     say(fmt::format("resuming {} at step {}", options.model_path.string(),
                     step));
   }
+  if (group) CheckRanksAgree(group.get(), trainer.WeightChecksum(), step);
   model.mutable_config().trained_on = {
       {"captures", source.captures.size()},
       {"data",
@@ -352,11 +384,14 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
       {"learning_rate", options.train.learning_rate},
       {"warmup_steps", options.train.warmup_steps},
       {"final_lr_fraction", options.train.final_lr_fraction},
-      {"ema_decay", options.train.ema_decay}};
+      {"ema_decay", options.train.ema_decay},
+      {"ranks", options.distributed.world_size},
+      {"accumulate", options.train.accumulate}};
   say(fmt::format("{} captures; {} parameters; filling a pool of {} pairs",
                   source.captures.size(), model.NumParameters(), options.pool));
   const std::vector<ValidationPair> validation =
-      MakeValidationPairs(options, source.cache);
+      lead ? MakeValidationPairs(options, source.cache)
+           : std::vector<ValidationPair>();
   std::vector<const PairData*> validation_pointers;
   for (const ValidationPair& v : validation)
     validation_pointers.push_back(&v.pair);
@@ -380,7 +415,8 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
     }
     return step;
   }
-  Random rng(options.seed * 7777 + step);
+  // Every rank draws its own pairs.
+  Random rng(options.seed * 7777 + step + 104729 * rank);
   std::vector<PairData> pool;
   for (int i = 0; i < options.pool; ++i) {
     ThrowIfInterrupted();
@@ -394,6 +430,7 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
     ema_out.Save(path);
   };
   auto checkpoint = [&] {
+    if (!lead) return;
     model.mutable_config().train_steps = step;
     model.Save(raw_path);
     save_ema(options.model_path);
@@ -429,13 +466,16 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
   const int64_t first = step;
   double window = 0, band_sum[kTimeBands] = {};
   int window_n = 0, band_n[kTimeBands] = {};
-  while (step < options.steps) {
-    if (InterruptRequested()) break;
+  bool stopped = false;  // some rank was asked to stop
+  while (step < options.steps && !stopped) {
+    // Alone: stop at once. With ranks: all stop after the same step.
+    if (!group && InterruptRequested()) break;
     std::vector<const PairData*> pointers;
     for (const PairData& p : pool) pointers.push_back(&p);
     const TrainStepResult r =
         trainer.Step(pointers, options.seed * 1000003 + step, step);
     ++step;
+    stopped = group && r.stop_requested;
     window += r.loss;
     ++window_n;
     for (int k = 0; k < kTimeBands; ++k)
@@ -464,17 +504,21 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
       window_n = 0;
       for (int k = 0; k < kTimeBands; ++k) band_sum[k] = band_n[k] = 0;
     }
-    if (step % options.validate_every == 0) {
+    if (step % options.validate_every == 0 && !stopped) {
       // A stop during the validation still saves the checkpoint below.
       try {
         validate();
       } catch (const Interrupted&) {
         break;
       }
+      if (group) group->Barrier(step);  // the others wait for rank 0
     }
     if (step % options.checkpoint_every == 0) checkpoint();
   }
   checkpoint();
+  if (group) group->Barrier(step);  // rank 0's files are complete
+  if (stopped && !InterruptRequested())
+    say(fmt::format("stopped at step {}: another rank was interrupted", step));
   if (InterruptRequested()) {
     say(fmt::format("checkpoint saved at step {}; --resume continues", step));
     ThrowIfInterrupted();

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "diffustereo/stereo/distributed.h"
 #include "diffustereo/stereo/stereo.h"
 
 namespace diffustereo {
@@ -46,6 +47,9 @@ struct TrainingOptions {
   // Only fill the coarse cache (MODEL.dsm.cache) of every capture and exit.
   bool prepare_only = false;
   TrainOptions train;
+  // Data-parallel ranks (world_size 1: this process alone). Every rank runs
+  // TrainStereoModel with the same options but its own rank.
+  DistributedOptions distributed;
   StereoModelConfig config;  // for a new model
   std::function<void(const std::string&)> progress;
   void Check() const;
