@@ -120,5 +120,35 @@ TEST_F(Slurm, ArrayJobResumesAfterACancelledTaskAndABadFrameFailsAlone) {
             ReadFile(out / "0001" / "mesh.ply"));
 }
 
+// `train` under srun: the ranks find each other from Slurm's environment.
+TEST_F(Slurm, SrunStartsTwoTrainingRanksFromItsEnvironment) {
+  const fs::path data = dir_ / "train_capture", model = dir_ / "m.dsm";
+  ASSERT_EQ(RunCli("synth -q -o " + data.string() +
+                   " --resolution 160 --views 8 --supersample 1 "
+                   "--subdivisions 1")
+                .exit_code,
+            0);
+  const std::string command =
+      "srun --ntasks 2 --cpus-per-task 1 --kill-on-bad-exit=1 --time 5 " +
+      std::string(DIFFUSTEREO_CLI) + " train --data " + data.string() + " -o " +
+      model.string() +
+      " --steps 20 --pool 1 --batch 1 --patch 32 --base-channels 4"
+      " --coarse hull --threads 1 --dist-timeout 60 2>&1";
+  std::string output;
+  FILE* pipe = ::popen(command.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  char buffer[4096];
+  while (size_t n = std::fread(buffer, 1, sizeof(buffer), pipe))
+    output.append(buffer, n);
+  const int status = ::pclose(pipe);
+  ASSERT_EQ(status, 0) << output;
+  EXPECT_NE(output.find("rank 0 of 2: joining"), std::string::npos) << output;
+  EXPECT_NE(output.find("rank 1 of 2: joining"), std::string::npos) << output;
+  EXPECT_NE(output.find("step 20/20"), std::string::npos) << output;
+  const nlohmann::json log =
+      nlohmann::json::parse(ReadFile(model.string() + ".train.json"));
+  EXPECT_EQ(log["steps"], 20);
+}
+
 }  // namespace
 }  // namespace diffustereo
