@@ -46,7 +46,10 @@ if [ ! -f "$BUILD_DIR/build.ninja" ]; then
     ${CMAKE_ARGS:-} >"$BUILD_DIR/configure.log" 2>&1 ||
     { cat "$BUILD_DIR/configure.log" >&2; exit 1; }
 fi
-if ! cmake --build "$BUILD_DIR" -j "$jobs" >"$BUILD_DIR/build.log" 2>&1; then
+# BUILD_TARGETS (space-separated) builds only those targets.
+# shellcheck disable=SC2086
+if ! cmake --build "$BUILD_DIR" -j "$jobs" ${BUILD_TARGETS:+--target $BUILD_TARGETS} \
+  >"$BUILD_DIR/build.log" 2>&1; then
   grep -E "error|Error|FAILED" -A3 "$BUILD_DIR/build.log" | head -60 >&2
   echo "setup: build failed (full log: $BUILD_DIR/build.log)" >&2
   exit 1

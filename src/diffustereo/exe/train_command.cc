@@ -96,6 +96,13 @@ void RegisterTrainCommand(CLI::App& app) {
   cmd->add_option("--ema", o->training.train.ema_decay,
                   "Decay of the weights' moving average")
       ->capture_default_str();
+  cmd->add_option("--hard-weight", o->training.train.hard_weight,
+                  "Extra loss weight of pixels whose coarse error exceeds "
+                  "--hard-threshold")
+      ->capture_default_str();
+  cmd->add_option("--hard-threshold", o->training.train.hard_threshold_px,
+                  "Coarse error (px) above which a pixel is hard")
+      ->capture_default_str();
   cmd->add_option("--accumulate", o->training.train.accumulate,
                   "Micro-batches of --batch patches per step (gradients "
                   "averaged)")

@@ -402,6 +402,11 @@ struct StereoTrainer::Impl {
                    .clamp(-limit, limit);
     cv::Mat w;
     pair->gt_weight.convertTo(w, CV_32F, 1.0 / 255);
+    if (options.hard_weight > 0) {
+      cv::Mat hard = cv::abs(pair->gt_residual) > options.hard_threshold_px;
+      hard.convertTo(hard, CV_32F, options.hard_weight / 255.0);
+      w = w.mul(1 + hard);
+    }
     c.weight = MatTensor(w);
     cv::findNonZero(pair->gt_weight, c.samples);
     if (c.samples.empty()) Fail("train: a pair has no supervised pixels");

@@ -144,6 +144,11 @@ struct TrainOptions {
   // decay ramps up as (1 + n) / (10 + n) over the first steps.
   double ema_decay = 0.999;
   double global_weight = 0.5;  // lambda of L_g
+  // Pixels whose ground-truth residual (the coarse error) exceeds
+  // hard_threshold_px weigh 1 + hard_weight in the loss: most pixels start
+  // right, and an unweighted L1 is least by predicting no correction.
+  double hard_weight = 0;
+  double hard_threshold_px = 1.0;
   int num_threads = 0;
   // Micro-batches of `batch` patches per step, their gradients averaged: one
   // process with accumulate = N steps exactly like N ranks with 1.

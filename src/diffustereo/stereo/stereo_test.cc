@@ -460,6 +460,35 @@ TEST(Distributed, OptionsComeFromTheSlurmEnvironment) {
   EXPECT_THROW(bad.Check(), Error);
 }
 
+TEST(Training, HardPixelsWeighMoreInTheLoss) {
+  // The coarse plane is 2 cm off and tilted: residuals vary over the image.
+  // With the median residual as the threshold, the larger half weighs 5x
+  // and the loss (normalised by the weights) grows; with a threshold above
+  // every residual nothing is hard and the loss is the plain one.
+  const PairData pair = PlanePair(0.02, 0.1, 128, 96);
+  std::vector<float> residuals;
+  for (int y = 0; y < pair.gt_residual.rows; ++y)
+    for (int x = 0; x < pair.gt_residual.cols; ++x)
+      if (pair.gt_weight.at<uint8_t>(y, x))
+        residuals.push_back(std::abs(pair.gt_residual.at<float>(y, x)));
+  ASSERT_GT(residuals.size(), 1000u);
+  std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2,
+                   residuals.end());
+  const double median = residuals[residuals.size() / 2];
+  auto first_loss = [&](double weight, double threshold) {
+    StereoModel model = StereoModel::Create(TinyConfig(), 6);
+    TrainOptions o = QuickTrainOptions();
+    o.batch = 8;
+    o.hard_weight = weight;
+    o.hard_threshold_px = threshold;
+    StereoTrainer trainer(&model, o);
+    return trainer.Step({&pair}, 3, 0).loss;
+  };
+  const double plain = first_loss(0, 1);
+  EXPECT_DOUBLE_EQ(first_loss(4, 1e6), plain);  // no pixel is hard
+  EXPECT_GT(first_loss(4, median), plain * 1.01);
+}
+
 TEST(Training, AugmentationIsDeterministicPerSeedAndKeepsTheImage) {
   cv::Mat image(64, 80, CV_8UC3);
   cv::randu(image, 40, 200);

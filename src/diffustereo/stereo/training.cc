@@ -385,6 +385,8 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
       {"warmup_steps", options.train.warmup_steps},
       {"final_lr_fraction", options.train.final_lr_fraction},
       {"ema_decay", options.train.ema_decay},
+      {"hard_weight", options.train.hard_weight},
+      {"hard_threshold_px", options.train.hard_threshold_px},
       {"ranks", options.distributed.world_size},
       {"accumulate", options.train.accumulate}};
   say(fmt::format("{} captures; {} parameters; filling a pool of {} pairs",
