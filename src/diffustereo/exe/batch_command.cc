@@ -68,6 +68,9 @@ void RegisterReconstructBatchCommand(CLI::App& app) {
                   "At most this many captures at once (--array=...%N)");
   cmd->add_flag("--no-wait", o->slurm.no_wait,
                 "Submit, print the job id and return; run again to collect");
+  cmd->add_flag("!--no-batch-report", o->report,
+                "No OUT/report.html (per-frame table, charts, a 3D view that "
+                "plays the meshes)");
   cmd->allow_extras();
   cmd->fallthrough(false);  // unknown options are reconstruct's, not the app's
   cmd->callback([o, cmd] {

@@ -307,6 +307,13 @@ TEST(Cli, ReconstructBatchResumesAndABadCaptureFailsAlone) {
       EXPECT_TRUE(c.contains("chamfer_mm")) << c.dump();
     }
   }
+  // The batch's page: every capture, the failure's reason, the done
+  // frames' meshes for the player.
+  const std::string page = ReadFile(dir / "out" / "report.html");
+  EXPECT_NE(page.find("person_00008"), std::string::npos);
+  EXPECT_NE(page.find("cam02.png"), std::string::npos);
+  EXPECT_NE(page.find("report/frame_00000.js"), std::string::npos);
+  EXPECT_EQ(page.find("report/frame_00001.js"), std::string::npos);  // failed
   // Each job is the reconstruct one runs alone: the same mesh, byte for
   // byte.
   ASSERT_EQ(RunCli("-q reconstruct " + (set / "person_00009").string() +

@@ -1,4 +1,4 @@
-add_library(ds_pipeline reconstruct.cc report.cc batch.cc)
+add_library(ds_pipeline reconstruct.cc report.cc sequence_report.cc batch.cc)
 target_link_libraries(ds_pipeline
   PUBLIC ds_fusion ds_coarse ds_eval ds_io ds_segment nlohmann_json::nlohmann_json
   PRIVATE ds_stereo ds_render opencv_imgproc)

@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "diffustereo/pipeline/sequence_report.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
 #include "diffustereo/util/interrupt.h"
@@ -566,6 +567,51 @@ std::vector<fs::path> FindCaptures(const fs::path& source) {
   return out;
 }
 
+namespace {
+
+// OUT/report.html over the batch (frame rate from SRC/sequence.json).
+void WriteBatchReport(const BatchOptions& options,
+                      const BatchSummary& summary) {
+  SequenceReportInputs in;
+  const fs::path source = options.source.filename().empty()
+                              ? options.source.parent_path()
+                              : options.source;  // SRC/ or SRC
+  in.title = "reconstruct-batch: " + source.filename().string();
+  in.out = options.output;
+  in.wall_s = summary.wall_s;
+  in.jobs = summary.jobs;
+  in.slurm_job = summary.slurm_job;
+  const fs::path sequence = options.source / "sequence.json";
+  if (fs::exists(sequence)) {
+    const auto info = nlohmann::json::parse(ReadFile(sequence), nullptr, false);
+    if (info.is_object() && info.contains("fps") && info["fps"].is_number() &&
+        info["fps"].get<double>() > 0)
+      in.fps = info["fps"].get<double>();
+  }
+  for (const BatchCapture& c : summary.captures) {
+    SequenceFrame f;
+    f.name = c.name;
+    f.status = c.status;
+    f.attempts = c.attempts;
+    f.seconds = c.seconds;
+    f.chamfer_mm = c.chamfer_mm;
+    f.coarse_chamfer_mm = c.coarse_chamfer_mm;
+    f.error = c.error;
+    if (c.status == "done") f.mesh = c.output / "mesh.ply";
+    f.cameras = c.capture / "cameras.json";
+    in.frames.push_back(f);
+  }
+  try {
+    const fs::path page = WriteSequenceReport(in);
+    LogInfo("report: {}", page.string());
+  } catch (const Error& e) {
+    // The meshes and summary.json are the results; the page is a view.
+    LogWarning("report not written: {}", e.what());
+  }
+}
+
+}  // namespace
+
 BatchSummary RunBatch(const BatchOptions& options) {
   options.Check();
   RequireWritableDirectory(options.output);
@@ -590,6 +636,8 @@ BatchSummary RunBatch(const BatchOptions& options) {
     LogInfo("reconstruct-batch: {} captures, {} done earlier, on Slurm",
             summary.captures.size(), summary.skipped);
     SlurmRunner(options, summary).Run();
+    if (options.report && !options.slurm.no_wait)
+      WriteBatchReport(options, summary);
     return summary;
   }
   LogInfo("reconstruct-batch: {} captures, {} done earlier, {} at a time",
@@ -597,6 +645,7 @@ BatchSummary RunBatch(const BatchOptions& options) {
   LocalRunner runner(options, summary);
   runner.Run();
   runner.Save();
+  if (options.report) WriteBatchReport(options, summary);
   return summary;
 }
 

@@ -33,6 +33,7 @@ struct BatchOptions {
   std::vector<std::string> reconstruct_args;
   std::filesystem::path executable;  // the CLI; "" = this process's binary
   SlurmOptions slurm;                // instead of --local
+  bool report = true;  // OUT/report.html: table, charts, playing 3D view
   void Check() const;
 };
 

@@ -22,6 +22,29 @@ namespace diffustereo {
 
 namespace fs = std::filesystem;
 
+std::string HtmlEscape(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    switch (c) {
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '&':
+        out += "&amp;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
+    }
+  }
+  return out;
+}
+
 cv::Mat ColorizeDepth(const cv::Mat& depth, double near_m, double far_m) {
   DS_CHECK(depth.type() == CV_32F);
   const double span = std::max(far_m - near_m, 1e-6);
@@ -129,29 +152,6 @@ std::string Base64(const void* data, size_t bytes) {
 
 namespace {
 
-std::string Escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '&':
-        out += "&amp;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      default:
-        out += c;
-    }
-  }
-  return out;
-}
-
 cv::Mat Thumb(const cv::Mat& image, int width) {
   const double s = static_cast<double>(width) / image.cols;
   cv::Mat out;
@@ -210,18 +210,20 @@ std::string MetricsRow(const std::string& name, const MeshMetrics& m) {
       m.within_5mm);
 }
 
-// The simplified mesh as a script that sets window.DS_MESH (a <script src>
-// loads from file://, where fetch() is refused).
-std::string MeshScript(const TriangleMesh& mesh, const Rig& rig,
-                       int max_faces) {
+}  // namespace
+
+TriangleMesh SimplifyTo(const TriangleMesh& mesh, int max_faces) {
   TriangleMesh m = mesh;
   if (m.NumFaces() > max_faces) {
     double cell = std::sqrt(2.0 * mesh.SurfaceArea() / max_faces);
     for (int i = 0; i < 8 && m.NumFaces() > max_faces; ++i, cell *= 1.25)
       m = SimplifyByClustering(mesh, cell);
   }
-  const RingLayout layout = ComputeRingLayout(rig);
-  const Eigen::Vector3d center = 0.5 * (m.MinCorner() + m.MaxCorner());
+  return m;
+}
+
+std::string MeshArraysJson(const TriangleMesh& m,
+                           const Eigen::Vector3d& center) {
   std::vector<float> positions(3 * m.NumVertices());
   for (int v = 0; v < m.NumVertices(); ++v)
     for (int k = 0; k < 3; ++k)
@@ -238,22 +240,41 @@ std::string MeshScript(const TriangleMesh& mesh, const Rig& rig,
             std::clamp(m.vertex_colors(v, k), 0.0, 1.0) * 255 + 0.5);
     colors = "\"" + Base64(c.data(), c.size()) + "\"";
   }
+  return fmt::format(
+      "\"vertices\": {}, \"faces\": {}, \"positions\": \"{}\", "
+      "\"indices\": \"{}\", \"colors\": {}",
+      m.NumVertices(), m.NumFaces(),
+      Base64(positions.data(), positions.size() * 4),
+      Base64(indices.data(), indices.size() * 4), colors);
+}
+
+std::string ViewFramingJson(const Rig& rig, const Eigen::Vector3d& center,
+                            double radius) {
+  const RingLayout layout = ComputeRingLayout(rig);
   Eigen::Vector3d front = rig.cameras[0].Center() - center;
   front -= front.dot(layout.up) * layout.up;
   if (front.norm() < 1e-9) front = Eigen::Vector3d::UnitZ();
   front.normalize();
-  const double radius = 0.5 * (m.MaxCorner() - m.MinCorner()).norm();
   return fmt::format(
-      "window.DS_MESH = {{\"vertices\": {}, \"faces\": {}, \"positions\": "
-      "\"{}\", \"indices\": \"{}\", \"colors\": {}, \"up\": [{}, {}, {}], "
-      "\"front\": [{}, {}, {}], \"radius\": {}}};\n",
-      m.NumVertices(), m.NumFaces(),
-      Base64(positions.data(), positions.size() * 4),
-      Base64(indices.data(), indices.size() * 4), colors, layout.up.x(),
-      layout.up.y(), layout.up.z(), front.x(), front.y(), front.z(), radius);
+      "\"up\": [{}, {}, {}], \"front\": [{}, {}, {}], \"radius\": {}",
+      layout.up.x(), layout.up.y(), layout.up.z(), front.x(), front.y(),
+      front.z(), radius);
 }
 
-constexpr const char* kHead = R"(<!DOCTYPE html>
+namespace {
+
+// The simplified mesh as a script that sets window.DS_MESH (a <script src>
+// loads from file://, where fetch() is refused).
+std::string MeshScript(const TriangleMesh& mesh, const Rig& rig,
+                       int max_faces) {
+  const TriangleMesh m = SimplifyTo(mesh, max_faces);
+  const Eigen::Vector3d center = 0.5 * (m.MinCorner() + m.MaxCorner());
+  const double radius = 0.5 * (m.MaxCorner() - m.MinCorner()).norm();
+  return "window.DS_MESH = {" + MeshArraysJson(m, center) + ", " +
+         ViewFramingJson(rig, center, radius) + "};\n";
+}
+
+constexpr const char* kHeadTemplate = R"(<!DOCTYPE html>
 <html lang="en" data-errors="0">
 <head>
 <meta charset="utf-8">
@@ -294,64 +315,68 @@ img {{ display: block; border: 1px solid #ddd; }}
 <body>
 )";
 
-constexpr const char* kViewerScript = R"(<script>
-(function () {
-  var status = document.getElementById('viewer-status');
-  try {
-    var M = window.DS_MESH;
-    if (!M) throw new Error('report/mesh.js did not load');
-    function decode(b64, Type) {
-      var s = atob(b64), u = new Uint8Array(s.length);
-      for (var i = 0; i < s.length; ++i) u[i] = s.charCodeAt(i);
-      return new Type(u.buffer);
-    }
-    var geometry = new THREE.BufferGeometry();
-    geometry.setAttribute('position',
-        new THREE.BufferAttribute(decode(M.positions, Float32Array), 3));
-    if (M.colors)
-      geometry.setAttribute('color',
-          new THREE.BufferAttribute(decode(M.colors, Uint8Array), 3, true));
-    geometry.setIndex(new THREE.BufferAttribute(decode(M.indices, Uint32Array), 1));
-    geometry.computeVertexNormals();
-    var material = new THREE.MeshStandardMaterial({
-      color: M.colors ? 0xffffff : 0xbbbbbb, vertexColors: !!M.colors,
-      roughness: 0.85, metalness: 0.0});
-    var el = document.getElementById('viewer');
-    var renderer = new THREE.WebGLRenderer({antialias: true});
-    renderer.setPixelRatio(window.devicePixelRatio || 1);
+// dsViewer(M): a three.js view of the mesh M (DS_MESH's fields) in
+// #viewer, framed on M's bounding sphere; returns {draw, setGeometry,
+// drawnPixels}. Shared by the capture and the sequence reports.
+constexpr const char* kViewerLibrary = R"(<script>
+function dsDecode(b64, Type) {
+  var s = atob(b64), u = new Uint8Array(s.length);
+  for (var i = 0; i < s.length; ++i) u[i] = s.charCodeAt(i);
+  return new Type(u.buffer);
+}
+function dsGeometry(M) {
+  var geometry = new THREE.BufferGeometry();
+  geometry.setAttribute('position',
+      new THREE.BufferAttribute(dsDecode(M.positions, Float32Array), 3));
+  if (M.colors)
+    geometry.setAttribute('color',
+        new THREE.BufferAttribute(dsDecode(M.colors, Uint8Array), 3, true));
+  geometry.setIndex(new THREE.BufferAttribute(dsDecode(M.indices, Uint32Array), 1));
+  geometry.computeVertexNormals();
+  return geometry;
+}
+function dsViewer(M) {
+  var material = new THREE.MeshStandardMaterial({
+    color: M.colors ? 0xffffff : 0xbbbbbb, vertexColors: !!M.colors,
+    roughness: 0.85, metalness: 0.0});
+  var el = document.getElementById('viewer');
+  var renderer = new THREE.WebGLRenderer({antialias: true});
+  renderer.setPixelRatio(window.devicePixelRatio || 1);
+  renderer.setSize(el.clientWidth, el.clientHeight);
+  el.appendChild(renderer.domElement);
+  var scene = new THREE.Scene();
+  scene.background = new THREE.Color(0xf4f4f4);
+  var mesh = new THREE.Mesh(dsGeometry(M), material);
+  scene.add(mesh);
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x555555, 0.8));
+  var camera = new THREE.PerspectiveCamera(
+      35, el.clientWidth / el.clientHeight, 0.01, 100);
+  var light = new THREE.DirectionalLight(0xffffff, 0.7);
+  light.position.set(0.3, 1, 1);
+  camera.add(light);
+  scene.add(camera);
+  camera.up.set(M.up[0], M.up[1], M.up[2]);
+  // Far enough that the mesh's whole bounding sphere is in view, in the
+  // narrower of the two fields of view (a blob from a wide rig too).
+  var half = Math.PI / 360 * camera.fov;
+  var narrow = Math.min(half, Math.atan(Math.tan(half) * camera.aspect));
+  var d = 1.05 * M.radius / Math.sin(narrow);
+  camera.far = d + 4 * M.radius;
+  camera.updateProjectionMatrix();
+  camera.position.set(M.front[0] * d, M.front[1] * d, M.front[2] * d);
+  camera.lookAt(0, 0, 0);
+  var controls = new THREE.OrbitControls(camera, renderer.domElement);
+  function draw() { renderer.render(scene, camera); }
+  controls.addEventListener('change', draw);
+  window.addEventListener('resize', function () {
     renderer.setSize(el.clientWidth, el.clientHeight);
-    el.appendChild(renderer.domElement);
-    var scene = new THREE.Scene();
-    scene.background = new THREE.Color(0xf4f4f4);
-    scene.add(new THREE.Mesh(geometry, material));
-    scene.add(new THREE.HemisphereLight(0xffffff, 0x555555, 0.8));
-    var camera = new THREE.PerspectiveCamera(
-        35, el.clientWidth / el.clientHeight, 0.01, 100);
-    var light = new THREE.DirectionalLight(0xffffff, 0.7);
-    light.position.set(0.3, 1, 1);
-    camera.add(light);
-    scene.add(camera);
-    camera.up.set(M.up[0], M.up[1], M.up[2]);
-    // Far enough that the mesh's whole bounding sphere is in view, in the
-    // narrower of the two fields of view (a blob from a wide rig too).
-    var half = Math.PI / 360 * camera.fov;
-    var narrow = Math.min(half, Math.atan(Math.tan(half) * camera.aspect));
-    var d = 1.05 * M.radius / Math.sin(narrow);
-    camera.far = d + 4 * M.radius;
+    camera.aspect = el.clientWidth / el.clientHeight;
     camera.updateProjectionMatrix();
-    camera.position.set(M.front[0] * d, M.front[1] * d, M.front[2] * d);
-    camera.lookAt(0, 0, 0);
-    var controls = new THREE.OrbitControls(camera, renderer.domElement);
-    function draw() { renderer.render(scene, camera); }
-    controls.addEventListener('change', draw);
-    window.addEventListener('resize', function () {
-      renderer.setSize(el.clientWidth, el.clientHeight);
-      camera.aspect = el.clientWidth / el.clientHeight;
-      camera.updateProjectionMatrix();
-      draw();
-    });
     draw();
-    // Pixels that differ from the background: proof that the mesh drew.
+  });
+  // Pixels that differ from the background: proof that the mesh drew.
+  function drawnPixels() {
+    draw();
     var gl = renderer.getContext();
     var w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
     var px = new Uint8Array(w * h * 4);
@@ -360,7 +385,27 @@ constexpr const char* kViewerScript = R"(<script>
     for (var i = 0; i < px.length; i += 4)
       if (Math.abs(px[i] - 244) + Math.abs(px[i + 1] - 244) +
           Math.abs(px[i + 2] - 244) > 24) ++drawn;
-    status.setAttribute('data-drawn-pixels', drawn);
+    return drawn;
+  }
+  function setGeometry(geometry) {
+    mesh.geometry.dispose();
+    mesh.geometry = geometry;
+    draw();
+  }
+  draw();
+  return {draw: draw, setGeometry: setGeometry, drawnPixels: drawnPixels};
+}
+</script>
+)";
+
+constexpr const char* kViewerScript = R"(<script>
+(function () {
+  var status = document.getElementById('viewer-status');
+  try {
+    var M = window.DS_MESH;
+    if (!M) throw new Error('report/mesh.js did not load');
+    var view = dsViewer(M);
+    status.setAttribute('data-drawn-pixels', view.drawnPixels());
     status.textContent = M.faces + ' faces (simplified for the browser); ' +
         'drag to rotate, scroll to zoom, right-drag to pan.';
   } catch (e) {
@@ -373,6 +418,23 @@ constexpr const char* kViewerScript = R"(<script>
 
 }  // namespace
 
+std::string ReportHead(const std::string& title) {
+  return fmt::format(fmt::runtime(kHeadTemplate),
+                     fmt::arg("title", HtmlEscape(title)));
+}
+
+std::string ViewerLibrary() { return kViewerLibrary; }
+
+void CopyViewerAssets(const fs::path& assets) {
+  for (const char* file : {"three.min.js", "OrbitControls.js", "LICENSE"}) {
+    const fs::path from = DataDir() / "three" / file;
+    WriteFileAtomic(
+        assets / (std::string(file) == "LICENSE" ? "three-LICENSE.txt"
+                                                 : std::string(file)),
+        ReadFile(from));
+  }
+}
+
 fs::path WriteReport(const ReportInputs& in) {
   DS_CHECK(in.capture && in.mesh && in.coarse);
   const Capture& capture = *in.capture;
@@ -382,15 +444,15 @@ fs::path WriteReport(const ReportInputs& in) {
   fs::create_directories(assets);
   std::ostringstream html;
   const std::string title = capture.dir.filename().string();
-  html << fmt::format(fmt::runtime(kHead), fmt::arg("title", Escape(title)));
+  html << ReportHead(title);
   const std::time_t now = std::time(nullptr);
   char date[64];
   std::strftime(date, sizeof(date), "%Y-%m-%d %H:%M", std::localtime(&now));
   html << fmt::format(
       "<h1>diffustereo report: {}</h1>\n<p class=\"note\">Capture {} — {} "
       "cameras, {}×{} px. Written {}.</p>\n",
-      Escape(title), Escape(capture.dir.string()), n, rig.cameras[0].width,
-      rig.cameras[0].height, date);
+      HtmlEscape(title), HtmlEscape(capture.dir.string()), n,
+      rig.cameras[0].width, rig.cameras[0].height, date);
 
   // Metrics.
   html << "<h2>Accuracy against the ground truth</h2>\n";
@@ -419,7 +481,7 @@ fs::path WriteReport(const ReportInputs& in) {
     for (const auto& s : in.timings.value("stages", nlohmann::json::array()))
       html << fmt::format(
           "<tr><td>{}</td><td>{:.1f}</td><td>{}</td></tr>\n",
-          Escape(s.value("name", "")), s.value("seconds", 0.0),
+          HtmlEscape(s.value("name", "")), s.value("seconds", 0.0),
           s.value("skipped", false)
               ? "skipped this time (already done): the time when it ran"
               : "");
@@ -446,7 +508,7 @@ fs::path WriteReport(const ReportInputs& in) {
       for (const auto& p : in.stereo.value(key, nlohmann::json::array()))
         html << fmt::format(
             "<tr><td>{}</td><td>{}</td><td>{:.1f}°</td><td>{}</td></tr>\n",
-            Escape(p.value("m", "")), Escape(p.value("n", "")),
+            HtmlEscape(p.value("m", "")), HtmlEscape(p.value("n", "")),
             p.value("angle_deg", 0.0), what);
     };
     rows("pairs", "used");
@@ -461,7 +523,7 @@ fs::path WriteReport(const ReportInputs& in) {
       html << fmt::format(
           "<p class=\"warn\">No partner in range for {}: their coarse depth "
           "was kept.</p>\n",
-          Escape(names));
+          HtmlEscape(names));
     }
   }
 
@@ -521,7 +583,7 @@ fs::path WriteReport(const ReportInputs& in) {
       tiles << fmt::format(
           "<figure><img src=\"report/{}\" width=\"{}\" alt=\"{}\">"
           "<figcaption>{}</figcaption></figure>\n",
-          file, tw, Escape(caption), Escape(caption));
+          file, tw, HtmlEscape(caption), HtmlEscape(caption));
     };
     tile(capture.LoadImage(i), "view_" + name + ".jpg", name + ": input");
     const fs::path coarse_path = in.work / "depth" / (name + ".tiff");
@@ -553,26 +615,20 @@ fs::path WriteReport(const ReportInputs& in) {
       return std::isnan(v) ? std::string("–") : fmt::format("{:.2f}", v);
     };
     html << fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td></tr>\n",
-                        Escape(name), cell(coarse_err), cell(refined_err));
+                        HtmlEscape(name), cell(coarse_err), cell(refined_err));
   }
   html << "</table>\n<p class=\"note\">Errors are |depth − ground truth| "
           "where both exist (grey: only one has depth).</p>\n"
        << tiles.str();
 
   // Scripts: three.js and the mesh, copied next to the page.
-  for (const char* file : {"three.min.js", "OrbitControls.js", "LICENSE"}) {
-    const fs::path from = DataDir() / "three" / file;
-    WriteFileAtomic(
-        assets / (std::string(file) == "LICENSE" ? "three-LICENSE.txt"
-                                                 : std::string(file)),
-        ReadFile(from));
-  }
+  CopyViewerAssets(assets);
   WriteFileAtomic(assets / "mesh.js",
                   MeshScript(*in.mesh, rig, in.viewer_max_faces));
   html << "<script src=\"report/three.min.js\"></script>\n"
           "<script src=\"report/OrbitControls.js\"></script>\n"
           "<script src=\"report/mesh.js\"></script>\n"
-       << kViewerScript
+       << kViewerLibrary << kViewerScript
        << "<p class=\"note\">3D view: three.js r147 (MIT, "
           "report/three-LICENSE.txt).</p>\n</body>\n</html>\n";
   const fs::path page = in.out / "report.html";

@@ -49,4 +49,24 @@ TriangleMesh SimplifyByClustering(const TriangleMesh& mesh, double cell_m);
 // Standard base64 (RFC 4648, with padding).
 std::string Base64(const void* data, size_t bytes);
 
+// Shared by the capture and the sequence reports:
+// `s` with & < > " as HTML entities.
+std::string HtmlEscape(const std::string& s);
+// `mesh` simplified by clustering until it has at most `max_faces` faces.
+TriangleMesh SimplifyTo(const TriangleMesh& mesh, int max_faces);
+// JSON fields (no braces) of a mesh for the 3D view: base64 positions
+// relative to `center` (float32), indices (uint32), colours (uint8 or null).
+std::string MeshArraysJson(const TriangleMesh& mesh,
+                           const Eigen::Vector3d& center);
+// JSON fields "up", "front" (towards the rig's first camera), "radius".
+std::string ViewFramingJson(const Rig& rig, const Eigen::Vector3d& center,
+                            double radius);
+// The page's <head> (style, error counting on <html data-errors>), <body>.
+std::string ReportHead(const std::string& title);
+// The script defining dsViewer(M) (needs report/three.min.js and
+// OrbitControls.js loaded before it).
+std::string ViewerLibrary();
+// three.js r147, OrbitControls and their licence into `assets`.
+void CopyViewerAssets(const std::filesystem::path& assets);
+
 }  // namespace diffustereo

@@ -14,6 +14,7 @@
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/pipeline/reconstruct.h"
+#include "diffustereo/pipeline/sequence_report.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/file.h"
@@ -127,13 +128,11 @@ void CheckMeshIsClosed(const fs::path& root_) {
   EXPECT_NE(html.find("No partner in range for cam00"), std::string::npos);
 }
 
-// The page loads in headless Chromium without errors and the 3D view draws.
-void CheckReportInChromium(const fs::path& root_) {
-  if (!fs::exists("/usr/bin/chromium")) {
-    GTEST_SKIP() << "chromium is not installed (scripts/setup.sh installs it)";
-  }
-  const fs::path profile = root_ / "chromium-profile";
-  const fs::path dom = root_ / "dom.html";
+// The page as headless Chromium leaves it after its scripts ran ("" and a
+// skip when there is no Chromium).
+std::string DomInChromium(const fs::path& page, const fs::path& scratch) {
+  const fs::path profile = scratch / "chromium-profile";
+  const fs::path dom = scratch / "dom.html";
   const std::string command = fmt::format(
       "/usr/bin/chromium --headless --no-sandbox --disable-gpu "
       "--use-angle=swiftshader --enable-unsafe-swiftshader --no-first-run "
@@ -141,17 +140,26 @@ void CheckReportInChromium(const fs::path& root_) {
       "--disable-sync --disable-quic --user-data-dir='{}' "
       "--window-size=1200,900 --virtual-time-budget=15000 --dump-dom "
       "'file://{}' > '{}' 2>/dev/null",
-      profile.string(), fs::absolute(root_ / "out" / "report.html").string(),
-      dom.string());
-  ASSERT_EQ(std::system(command.c_str()), 0) << command;
-  const std::string page = ReadFile(dom);
+      profile.string(), fs::absolute(page).string(), dom.string());
+  EXPECT_EQ(std::system(command.c_str()), 0) << command;
+  return ReadFile(dom);
+}
+
+int Attribute(const std::string& page, const std::string& name) {
   std::smatch m;
-  ASSERT_TRUE(std::regex_search(page, m, std::regex("data-errors=\"(\\d+)\"")))
-      << page.substr(0, 500);
-  EXPECT_EQ(m[1], "0");
-  ASSERT_TRUE(
-      std::regex_search(page, m, std::regex("data-drawn-pixels=\"(\\d+)\"")));
-  EXPECT_GT(std::stoi(m[1]), 1000) << "the 3D view drew nothing";
+  if (!std::regex_search(page, m, std::regex(name + "=\"(\\d+)\""))) return -1;
+  return std::stoi(m[1]);
+}
+
+// The page loads in headless Chromium without errors and the 3D view draws.
+void CheckReportInChromium(const fs::path& root_) {
+  if (!fs::exists("/usr/bin/chromium")) {
+    GTEST_SKIP() << "chromium is not installed (scripts/setup.sh installs it)";
+  }
+  const std::string page = DomInChromium(root_ / "out" / "report.html", root_);
+  EXPECT_EQ(Attribute(page, "data-errors"), 0) << page.substr(0, 500);
+  EXPECT_GT(Attribute(page, "data-drawn-pixels"), 1000)
+      << "the 3D view drew nothing";
 }
 
 TEST_F(Reconstructed, WritesOutputsSkipsStagesIsClosedAndTheReportLoads) {
@@ -167,6 +175,71 @@ TEST_F(Reconstructed, WritesOutputsSkipsStagesIsClosedAndTheReportLoads) {
     SCOPED_TRACE("report in Chromium");
     CheckReportInChromium(root_);
   }
+}
+
+}  // namespace
+}  // namespace diffustereo
+
+namespace diffustereo {
+namespace {
+
+// Three frames: a sphere moving sideways, with a failed frame between.
+TEST(SequenceReport, TableChartsAndAPlayerThatDrawsEveryFrame) {
+  const fs::path root = fs::temp_directory_path() /
+                        ("ds_sequence_report_" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  RingRigOptions ring;
+  ring.num_cameras = 8;
+  const Rig rig = MakeRingRig(ring);
+  fs::create_directories(root);
+  WriteCamerasJson(rig, root / "cameras.json");
+  SequenceReportInputs in;
+  in.title = "walk <1>";
+  in.out = root / "out";
+  for (int i = 0; i < 3; ++i) {
+    SequenceFrame f;
+    f.name = fmt::format("{:04d}", i);
+    f.cameras = root / "cameras.json";
+    f.attempts = 1;
+    f.seconds = 10 + i;
+    if (i == 1) {
+      f.status = "failed";
+      f.error = "cam01.png: not an image";
+    } else {
+      f.status = "done";
+      f.chamfer_mm = 2.0 + i;
+      f.mesh = root / (f.name + ".ply");
+      WriteMesh(
+          f.mesh,
+          MakeIcosphere(4, 0.3, ring.target + Eigen::Vector3d(0.2 * i, 0, 0)));
+    }
+    in.frames.push_back(f);
+  }
+  const fs::path page = WriteSequenceReport(in);
+  const std::string html = ReadFile(page);
+  EXPECT_NE(html.find("walk &lt;1&gt;"), std::string::npos);
+  EXPECT_NE(html.find("cam01.png: not an image"), std::string::npos);
+  EXPECT_NE(html.find("2 done, 1 failed"), std::string::npos) << html;
+  EXPECT_NE(html.find("<svg"), std::string::npos);  // the charts
+  EXPECT_NE(html.find("Chamfer per frame"), std::string::npos);
+  EXPECT_TRUE(fs::exists(in.out / "report" / "frame_00000.js"));
+  EXPECT_FALSE(fs::exists(in.out / "report" / "frame_00001.js"));
+  EXPECT_TRUE(fs::exists(in.out / "report" / "frame_00002.js"));
+  // Frames share one centre: the second sphere's positions are shifted.
+  const std::string first = ReadFile(in.out / "report" / "frame_00000.js");
+  const std::string last = ReadFile(in.out / "report" / "frame_00002.js");
+  EXPECT_NE(first.substr(first.find("positions"), 200),
+            last.substr(last.find("positions"), 200));
+  if (!fs::exists("/usr/bin/chromium")) {
+    fs::remove_all(root);
+    GTEST_SKIP() << "chromium is not installed (scripts/setup.sh installs it)";
+  }
+  const std::string dom = DomInChromium(page, root);
+  EXPECT_EQ(Attribute(dom, "data-errors"), 0) << dom.substr(0, 800);
+  EXPECT_EQ(Attribute(dom, "data-frames"), 2);
+  EXPECT_GT(Attribute(dom, "data-drawn-pixels"), 1000);
+  EXPECT_GT(Attribute(dom, "data-drawn-last"), 1000);
+  if (!HasFailure()) fs::remove_all(root);
 }
 
 }  // namespace
