@@ -43,8 +43,11 @@ struct MvsOptions {
   double max_match_cost = 0.6;  // 1 - ZNCC at the winner above: rejected
   SgmOptions sgm;
   // Connected regions of depth (neighbours within speckle_range_m) smaller
-  // than speckle_px pixels are dropped; 0 keeps them.
-  int speckle_px = 200;
+  // than speckle_px pixels are dropped; 0 keeps them. Small: slanted and
+  // grazing surfaces (inner thighs, arms beside the torso) break into small
+  // regions, and the consistency check rejects stray matches anyway (200
+  // px: validation Chamfer 2.89 mm, 50 px: 2.38 mm).
+  int speckle_px = 50;
   double speckle_range_m = 0.008;
   int neighbours = 1;  // ring neighbours per side matched against
   // Geometric consistency: the depth of a neighbour (up to

@@ -11,6 +11,7 @@
 #include "diffustereo/io/colmap.h"
 #include "diffustereo/io/diffustereo_layout.h"
 #include "diffustereo/io/image.h"
+#include "diffustereo/pipeline/batch.h"
 #include "diffustereo/segment/capture_masks.h"
 #include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/util/error.h"
@@ -27,10 +28,15 @@ struct ImportCommandOptions {
   std::string out;
   std::string subject;
   std::string rows = "auto";
+  bool sequence = false;  // OUT/<frame>/ per frame + OUT/sequence.json
+  double fps = 30;
   void Check() const {
     if (format != "colmap" && format != "diffustereo")
       Fail("import: --format must be 'colmap' or 'diffustereo', got '{}'",
            format);
+    if (sequence && !subject.empty())
+      Fail("import: --sequence imports every subject; drop --subject");
+    if (!(fps > 0)) Fail("import: --fps must be positive");
     std::error_code ec;
     if (!fs::is_directory(src, ec)) Fail("{}: source directory not found", src);
   }
@@ -96,8 +102,27 @@ void RegisterImportCommand(CLI::App& app) {
                   "bottom-up (rows-up: taichi / DeepMultiCap renders), or "
                   "auto: whichever the masks agree with")
       ->capture_default_str();
+  cmd->add_flag("--sequence", options->sequence,
+                "A sequence: one calibration, many frames (COLMAP: "
+                "SRC/frames/<frame>/images/; DiffuStereo: every subject is "
+                "a frame) into OUT/<frame>/ and OUT/sequence.json");
+  cmd->add_option("--fps", options->fps, "--sequence: frame rate")
+      ->capture_default_str();
   cmd->callback([options] {
     options->Check();
+    if (options->sequence) {
+      ImportOptions import;
+      import.rows = ParseRowConvention(options->rows);
+      if (options->format == "colmap")
+        ImportColmapSequence(options->src, options->out, options->fps);
+      else
+        ImportDiffuStereoSequence(options->src, options->out, import,
+                                  options->fps);
+      const std::vector<fs::path> frames = FindCaptures(options->out);
+      std::cout << fmt::format("{}: {} frames\n", options->out, frames.size());
+      std::cout << FormatCaptureInfo(DescribeCapture(ReadCapture(frames[0])));
+      return;
+    }
     if (options->format == "colmap") {
       ImportColmap(options->src, options->out);
     } else {

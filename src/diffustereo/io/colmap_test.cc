@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 #include <cmath>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <string>
@@ -343,6 +344,55 @@ TEST(ColmapImport, BuildsReadableCapture) {
     EXPECT_EQ(cv::countNonZero((m != 0) & (m != 255)), 0) << i;
   }
   EXPECT_TRUE(capture.FindMask("cam_c").empty());
+}
+
+TEST(ColmapImport, SequenceOfFramesSharesOneCalibrationAndResumes) {
+  const fs::path root = TestDir();
+  const fs::path src = root / "take";
+  const fs::path out = root / "seq";
+  Rig rig = ThreeCameraRig(16, 12);
+  rig.cameras[1].dist.setZero();  // compare pixels exactly
+  rig.cameras[2].dist.setZero();
+  WriteColmapText(rig, src / "sparse");
+  for (const std::string frame : {"10", "2", "1"})
+    for (int i = 0; i < 3; ++i) {
+      const fs::path dir = src / "frames" / frame / "images";
+      fs::create_directories(dir);
+      ASSERT_TRUE(cv::imwrite((dir / (rig.cameras[i].name + ".png")).string(),
+                              TestImage(16, 12, i + std::stoi(frame))));
+    }
+  fs::create_directories(src / "frames" / "notes");  // no images/: ignored
+  ImportColmapSequence(src, out, 25);
+  const auto info = nlohmann::json::parse(ReadFile(out / "sequence.json"));
+  EXPECT_EQ(info["frames"], nlohmann::json({"1", "2", "10"}));
+  EXPECT_EQ(info["fps"], 25);
+  for (const std::string frame : {"1", "2", "10"}) {
+    const Capture capture = ReadCapture(out / frame);
+    ASSERT_EQ(capture.rig.cameras.size(), 3u);
+    EXPECT_EQ(ReadFile(out / frame / "cameras.json"),
+              ReadFile(out / "1" / "cameras.json"));
+    EXPECT_EQ(cv::norm(capture.LoadImage(2),
+                       TestImage(16, 12, 2 + std::stoi(frame)), cv::NORM_INF),
+              0)
+        << frame;
+  }
+  // A second run imports only what is missing.
+  fs::remove_all(out / "2");
+  const auto before = fs::last_write_time(out / "1" / "cameras.json");
+  ImportColmapSequence(src, out, 25);
+  EXPECT_TRUE(fs::exists(out / "2" / "cameras.json"));
+  EXPECT_EQ(fs::last_write_time(out / "1" / "cameras.json"), before);
+  // A broken frame names its file.
+  fs::remove(src / "frames" / "10" / "images" / "cam_b.png");
+  fs::remove_all(out / "10");
+  try {
+    ImportColmapSequence(src, out, 25);
+    FAIL() << "a missing image was not noticed";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("frames/10/images/cam_b.png"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(ColmapImport, ModelInRootAndImagesInSubfolders) {

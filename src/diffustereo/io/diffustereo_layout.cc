@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <functional>
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <vector>
 
@@ -128,9 +130,11 @@ Camera FromRowsUp(const Camera& c) {
 // Picks the row convention: asked for, or the one whose cameras the masks
 // agree with (clearly better, else OpenCV's).
 Rig ResolveRows(const Rig& as_stored, const std::vector<cv::Mat>& masks,
-                RowConvention rows) {
+                RowConvention rows, RowConvention* used) {
   Rig rows_up = as_stored;
   for (Camera& c : rows_up.cameras) c = FromRowsUp(c);
+  *used = rows == RowConvention::kRowsUp ? RowConvention::kRowsUp
+                                         : RowConvention::kOpenCv;
   if (rows == RowConvention::kOpenCv) return as_stored;
   if (rows == RowConvention::kRowsUp) return rows_up;
   const bool all_masks = std::all_of(
@@ -158,6 +162,7 @@ Rig ResolveRows(const Rig& as_stored, const std::vector<cv::Mat>& masks,
         "the masks agree with neither reading of the cameras (best {:.0f} % "
         "covered): check the calibration and the masks",
         100 * std::max(opencv, up));
+  if (choose_up) *used = RowConvention::kRowsUp;
   return choose_up ? rows_up : as_stored;
 }
 
@@ -273,24 +278,24 @@ double SilhouetteAgreement(const Rig& rig, const std::vector<cv::Mat>& masks) {
   return worst;
 }
 
-void ImportColmap(const fs::path& src, const fs::path& out_dir) {
-  const fs::path model_dir = FindColmapModel(src);
-  const ColmapModel model = ReadColmapText(model_dir);
-  const fs::path cameras_txt = model_dir / "cameras.txt";
-  const std::string size_from = cameras_txt.string();
-  PrepareOutput(out_dir);
+namespace {
 
+// The images (and masks) of one frame of a COLMAP model into `out_dir`.
+void ImportColmapFrame(const ColmapModel& model, const fs::path& model_dir,
+                       const fs::path& image_dir, const fs::path& mask_dir,
+                       const fs::path& out_dir) {
+  const std::string size_from = (model_dir / "cameras.txt").string();
+  PrepareOutput(out_dir);
   int masks = 0;
   for (size_t i = 0; i < model.rig.cameras.size(); ++i) {
     const Camera& camera = model.rig.cameras[i];
     const std::string& name = model.image_names[i];
-    const fs::path image_path = src / "images" / name;
+    const fs::path image_path = image_dir / name;
     if (!IsFile(image_path))
       Fail("{}: image '{}' of {} not found (camera '{}')", image_path.string(),
            name, (model_dir / "images.txt").string(), camera.name);
     ImportImage(image_path, camera, size_from.c_str(), out_dir);
 
-    const fs::path mask_dir = src / "masks";
     const fs::path name_path(name);
     const std::string without_ext =
         (name_path.parent_path() / name_path.stem()).string();
@@ -314,12 +319,72 @@ void ImportColmap(const fs::path& src, const fs::path& out_dir) {
   }
   WriteCamerasJson(model.rig, out_dir / "cameras.json");
   LogInfo("imported {} cameras ({} with masks) from {} into {}",
-          model.rig.cameras.size(), masks, model_dir.string(),
+          model.rig.cameras.size(), masks, image_dir.string(),
           out_dir.string());
 }
 
-void ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
-                       const ImportOptions& options) {
+// SEQ/sequence.json, as synth-sequence writes it (frames, fps, source).
+void WriteSequenceJson(const fs::path& out,
+                       const std::vector<std::string>& frames, double fps,
+                       const fs::path& source) {
+  nlohmann::json info;
+  info["frames"] = frames;
+  info["fps"] = fps;
+  info["source"] = source.string();
+  WriteFileAtomic(out / "sequence.json", info.dump(2) + "\n");
+}
+
+// Subfolders of `dir` that `usable` accepts, in natural order.
+std::vector<std::string> FrameFolders(
+    const fs::path& dir, const std::function<bool(const fs::path&)>& usable) {
+  std::vector<std::string> frames;
+  for (const auto& entry : fs::directory_iterator(dir))
+    if (entry.is_directory() && usable(entry.path()))
+      frames.push_back(entry.path().filename().string());
+  std::sort(frames.begin(), frames.end(), NaturalLess);
+  return frames;
+}
+
+}  // namespace
+
+void ImportColmap(const fs::path& src, const fs::path& out_dir) {
+  const fs::path model_dir = FindColmapModel(src);
+  ImportColmapFrame(ReadColmapText(model_dir), model_dir, src / "images",
+                    src / "masks", out_dir);
+}
+
+void ImportColmapSequence(const fs::path& src, const fs::path& out,
+                          double fps) {
+  const fs::path model_dir = FindColmapModel(src);
+  const ColmapModel model = ReadColmapText(model_dir);
+  const fs::path frames_dir = src / "frames";
+  if (!IsDirectory(frames_dir))
+    Fail(
+        "{}: not found; a COLMAP sequence has one model and the images of "
+        "every frame in frames/<frame>/images/ (masks in "
+        "frames/<frame>/masks/)",
+        frames_dir.string());
+  const std::vector<std::string> frames = FrameFolders(
+      frames_dir, [](const fs::path& p) { return IsDirectory(p / "images"); });
+  if (frames.empty())
+    Fail("{}: no frame folder with an images/ folder", frames_dir.string());
+  fs::create_directories(out);
+  int skipped = 0;
+  for (const std::string& frame : frames) {
+    if (IsFile(out / frame / "cameras.json")) {
+      ++skipped;  // imported by an earlier run
+      continue;
+    }
+    ImportColmapFrame(model, model_dir, frames_dir / frame / "images",
+                      frames_dir / frame / "masks", out / frame);
+  }
+  WriteSequenceJson(out, frames, fps, src);
+  LogInfo("imported a sequence of {} frames ({} done earlier) into {}",
+          frames.size(), skipped, out.string());
+}
+
+RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
+                                const ImportOptions& options) {
   const fs::path img_root = src / "img";
   if (!IsDirectory(img_root))
     Fail(
@@ -457,13 +522,45 @@ void ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
   }
 
   rig.Check();
-  rig = ResolveRows(rig, mask_images, options.rows);
+  RowConvention used = RowConvention::kOpenCv;
+  rig = ResolveRows(rig, mask_images, options.rows, &used);
   rig.Check();
   WriteCamerasJson(rig, out_dir / "cameras.json");
   LogInfo(
       "imported {} cameras ({} with masks) of subject '{}' from {} into "
       "{}",
       rig.cameras.size(), masks, subject, src.string(), out_dir.string());
+  return used;
+}
+
+void ImportDiffuStereoSequence(const fs::path& src, const fs::path& out,
+                               const ImportOptions& options, double fps) {
+  const fs::path img_root = src / "img";
+  if (!IsDirectory(img_root))
+    Fail("{}: not found; expected the DiffuStereo layout img/<frame>/...",
+         img_root.string());
+  const std::vector<std::string> frames =
+      FrameFolders(img_root, [](const fs::path&) { return true; });
+  if (frames.empty())
+    Fail("{}: no frame folders (expected img/<frame>/<view>.jpg|png)",
+         img_root.string());
+  fs::create_directories(out);
+  ImportOptions frame_options = options;
+  int skipped = 0;
+  for (const std::string& frame : frames) {
+    if (IsFile(out / frame / "cameras.json")) {
+      ++skipped;
+      continue;
+    }
+    frame_options.subject = frame;
+    const RowConvention used =
+        ImportDiffuStereo(src, out / frame, frame_options);
+    // One rig: the first frame's reading of K holds for all.
+    frame_options.rows = used;
+  }
+  WriteSequenceJson(out, frames, fps, src);
+  LogInfo("imported a sequence of {} frames ({} done earlier) into {}",
+          frames.size(), skipped, out.string());
 }
 
 }  // namespace diffustereo

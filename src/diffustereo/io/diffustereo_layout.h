@@ -64,9 +64,23 @@ void ImportColmap(const std::filesystem::path& src,
 // integers, else lexicographically; width and height come from the image.
 // Throws Error naming the file for a view without image or extrinsic, a
 // parameter of the wrong shape, or a mask of the wrong size; a missing mask
-// only warns.
-void ImportDiffuStereo(const std::filesystem::path& src,
-                       const std::filesystem::path& out_dir,
-                       const ImportOptions& options);
+// only warns. Returns the reading of K used (kOpenCv or kRowsUp).
+RowConvention ImportDiffuStereo(const std::filesystem::path& src,
+                                const std::filesystem::path& out_dir,
+                                const ImportOptions& options);
+
+// Sequences: one capture per frame, OUT/<frame>/, and OUT/sequence.json
+// (frames in natural order, fps, source), as synth-sequence writes them.
+// Frames already imported (OUT/<frame>/cameras.json) are skipped.
+//
+// COLMAP: one model (as ImportColmap finds it) for every frame of
+// SRC/frames/<frame>/images/<NAME> (masks in SRC/frames/<frame>/masks/).
+void ImportColmapSequence(const std::filesystem::path& src,
+                          const std::filesystem::path& out, double fps);
+// DiffuStereo layout: every subject folder of SRC/img is a frame; the first
+// frame decides the reading of K (--rows auto) for all of them.
+void ImportDiffuStereoSequence(const std::filesystem::path& src,
+                               const std::filesystem::path& out,
+                               const ImportOptions& options, double fps);
 
 }  // namespace diffustereo

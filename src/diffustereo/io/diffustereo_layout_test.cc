@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 #include <cmath>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
@@ -202,6 +203,19 @@ TEST(DiffuStereoLayout, ImportsChosenSubject) {
     EXPECT_EQ(mask.at<uint8_t>(5, 10), 255) << c.name;
     EXPECT_EQ(mask.at<uint8_t>(0, 0), 0) << c.name;
   }
+}
+
+TEST(DiffuStereoLayout, EverySubjectIsAFrameOfASequence) {
+  const fs::path root = TestDir();
+  const fs::path src = TwoSubjectFixture(root);
+  ImportOptions options;
+  options.rows = RowConvention::kOpenCv;
+  ImportDiffuStereoSequence(src, root / "seq", options, 30);
+  const auto info =
+      nlohmann::json::parse(ReadFile(root / "seq" / "sequence.json"));
+  EXPECT_EQ(info["frames"], nlohmann::json({"0042", "0517"}));
+  EXPECT_EQ(ReadCapture(root / "seq" / "0042").rig.cameras[0].width, 16);
+  EXPECT_EQ(ReadCapture(root / "seq" / "0517").rig.cameras[0].width, 20);
 }
 
 TEST(DiffuStereoLayout, SeveralSubjectsNeedChoice) {

@@ -39,4 +39,8 @@ void RequireFile(const fs::path& path, const std::string& what);
 // Lower-case extension with the dot (".png"), "" if none.
 std::string LowerExtension(const fs::path& path);
 
+// Natural order of names: runs of digits compare as numbers ("2" < "10",
+// "frame9" < "frame10"), the rest character by character.
+bool NaturalLess(const std::string& a, const std::string& b);
+
 }  // namespace diffustereo

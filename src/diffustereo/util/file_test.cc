@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <vector>
+
 #include "diffustereo/util/error.h"
 
 namespace diffustereo {
@@ -52,7 +55,7 @@ TEST(File, StaleTempFilesOfDeadWritersAreRemoved) {
   const fs::path dir = TempDir("stale");
   // pid 4194999 is above Linux's largest pid: its writer cannot be alive.
   const fs::path dead = dir / "a" / ".mesh.tmp.4194999.3.ply";
-  const fs::path live = dir / ".mesh.tmp.1.0.ply";  // pid 1 is alive
+  const fs::path live = dir / ".mesh.tmp.1.0.ply";            // pid 1 is alive
   const fs::path other = dir / "a" / "mesh.tmp.4194999.ply";  // not ours
   for (const fs::path& p : {dead, live, other})
     WriteFileAtomic(p, std::string("x"));
@@ -98,6 +101,14 @@ TEST(File, MissingFileNamesPath) {
 TEST(File, LowerExtension) {
   EXPECT_EQ(LowerExtension("a/b.PNG"), ".png");
   EXPECT_EQ(LowerExtension("a/b"), "");
+}
+
+TEST(File, NaturalOrderComparesDigitRunsAsNumbers) {
+  std::vector<std::string> names = {"frame10", "frame9", "0003", "10",
+                                    "2",       "b",      "a1",   "a01x"};
+  std::sort(names.begin(), names.end(), NaturalLess);
+  EXPECT_EQ(names, (std::vector<std::string>{"2", "0003", "10", "a1", "a01x",
+                                             "b", "frame9", "frame10"}));
 }
 
 }  // namespace
