@@ -60,13 +60,19 @@ function(ds_add_test name)
   if(DIFFUSTEREO_FUZZ)
     return()  # the fuzz build has fuzzers, not tests
   endif()
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  # LOCK: tests sharing a resource (e.g. the local Slurm's ports) run one at
+  # a time under ctest -j.
+  cmake_parse_arguments(ARG "" "LOCK" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     DIFFUSTEREO_TEST_DATA_DIR="${DIFFUSTEREO_DATA_DIR}")
+  set(lock)
+  if(ARG_LOCK)
+    set(lock RESOURCE_LOCK ${ARG_LOCK})
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE")
+    PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=PASSIVE" ${lock})
 endfunction()
 
 add_subdirectory(src/diffustereo)

@@ -16,7 +16,8 @@ target_compile_definitions(faults_test PRIVATE
   DIFFUSTEREO_TEST_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
 add_dependencies(faults_test diffustereo)
 
-ds_add_test(slurm_test SOURCES slurm_test.cc LIBS ds_util nlohmann_json::nlohmann_json)
+ds_add_test(slurm_test SOURCES slurm_test.cc LIBS ds_util nlohmann_json::nlohmann_json
+            LOCK slurm_local_cluster)  # one cluster on ports 6917/6918
 target_compile_definitions(slurm_test PRIVATE
   DIFFUSTEREO_CLI="$<TARGET_FILE:diffustereo>"
   DIFFUSTEREO_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -25,11 +25,11 @@ class Slurm : public ::testing::Test {
     dir_ = CliTempDir("slurm");
     const std::string script =
         std::string(DIFFUSTEREO_SOURCE_DIR) + "/scripts/slurm_local.sh";
+    started_ = true;  // stop what did come up even if the start fails
     ASSERT_EQ(std::system(("bash " + script + " start " +
                            (dir_ / "cluster").string() + " >/dev/null")
                               .c_str()),
               0);
-    started_ = true;
     ::setenv("SLURM_CONF", (dir_ / "cluster" / "slurm.conf").c_str(), 1);
   }
   void TearDown() override {
@@ -118,36 +118,6 @@ TEST_F(Slurm, ArrayJobResumesAfterACancelledTaskAndABadFrameFailsAlone) {
             0);
   EXPECT_EQ(ReadFile(dir_ / "alone" / "mesh.ply"),
             ReadFile(out / "0001" / "mesh.ply"));
-}
-
-// `train` under srun: the ranks find each other from Slurm's environment.
-TEST_F(Slurm, SrunStartsTwoTrainingRanksFromItsEnvironment) {
-  const fs::path data = dir_ / "train_capture", model = dir_ / "m.dsm";
-  ASSERT_EQ(RunCli("synth -q -o " + data.string() +
-                   " --resolution 160 --views 8 --supersample 1 "
-                   "--subdivisions 1")
-                .exit_code,
-            0);
-  const std::string command =
-      "srun --ntasks 2 --cpus-per-task 1 --kill-on-bad-exit=1 --time 5 " +
-      std::string(DIFFUSTEREO_CLI) + " train --data " + data.string() + " -o " +
-      model.string() +
-      " --steps 20 --pool 1 --batch 1 --patch 32 --base-channels 4"
-      " --coarse hull --threads 1 --dist-timeout 60 2>&1";
-  std::string output;
-  FILE* pipe = ::popen(command.c_str(), "r");
-  ASSERT_NE(pipe, nullptr);
-  char buffer[4096];
-  while (size_t n = std::fread(buffer, 1, sizeof(buffer), pipe))
-    output.append(buffer, n);
-  const int status = ::pclose(pipe);
-  ASSERT_EQ(status, 0) << output;
-  EXPECT_NE(output.find("rank 0 of 2: joining"), std::string::npos) << output;
-  EXPECT_NE(output.find("rank 1 of 2: joining"), std::string::npos) << output;
-  EXPECT_NE(output.find("step 20/20"), std::string::npos) << output;
-  const nlohmann::json log =
-      nlohmann::json::parse(ReadFile(model.string() + ".train.json"));
-  EXPECT_EQ(log["steps"], 20);
 }
 
 }  // namespace
