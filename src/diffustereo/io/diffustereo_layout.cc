@@ -345,6 +345,25 @@ std::vector<std::string> FrameFolders(
   return frames;
 }
 
+// Imports every frame not imported by an earlier run (no
+// OUT/<frame>/cameras.json yet), then writes OUT/sequence.json.
+void ImportFrames(const std::vector<std::string>& frames, const fs::path& src,
+                  const fs::path& out, double fps,
+                  const std::function<void(const std::string&)>& import) {
+  fs::create_directories(out);
+  int skipped = 0;
+  for (const std::string& frame : frames) {
+    if (IsFile(out / frame / "cameras.json")) {
+      ++skipped;
+      continue;
+    }
+    import(frame);
+  }
+  WriteSequenceJson(out, frames, fps, src);
+  LogInfo("imported a sequence of {} frames ({} done earlier) into {}",
+          frames.size(), skipped, out.string());
+}
+
 }  // namespace
 
 void ImportColmap(const fs::path& src, const fs::path& out_dir) {
@@ -368,19 +387,10 @@ void ImportColmapSequence(const fs::path& src, const fs::path& out,
       frames_dir, [](const fs::path& p) { return IsDirectory(p / "images"); });
   if (frames.empty())
     Fail("{}: no frame folder with an images/ folder", frames_dir.string());
-  fs::create_directories(out);
-  int skipped = 0;
-  for (const std::string& frame : frames) {
-    if (IsFile(out / frame / "cameras.json")) {
-      ++skipped;  // imported by an earlier run
-      continue;
-    }
+  ImportFrames(frames, src, out, fps, [&](const std::string& frame) {
     ImportColmapFrame(model, model_dir, frames_dir / frame / "images",
                       frames_dir / frame / "masks", out / frame);
-  }
-  WriteSequenceJson(out, frames, fps, src);
-  LogInfo("imported a sequence of {} frames ({} done earlier) into {}",
-          frames.size(), skipped, out.string());
+  });
 }
 
 RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
@@ -544,23 +554,12 @@ void ImportDiffuStereoSequence(const fs::path& src, const fs::path& out,
   if (frames.empty())
     Fail("{}: no frame folders (expected img/<frame>/<view>.jpg|png)",
          img_root.string());
-  fs::create_directories(out);
   ImportOptions frame_options = options;
-  int skipped = 0;
-  for (const std::string& frame : frames) {
-    if (IsFile(out / frame / "cameras.json")) {
-      ++skipped;
-      continue;
-    }
+  ImportFrames(frames, src, out, fps, [&](const std::string& frame) {
     frame_options.subject = frame;
-    const RowConvention used =
-        ImportDiffuStereo(src, out / frame, frame_options);
     // One rig: the first frame's reading of K holds for all.
-    frame_options.rows = used;
-  }
-  WriteSequenceJson(out, frames, fps, src);
-  LogInfo("imported a sequence of {} frames ({} done earlier) into {}",
-          frames.size(), skipped, out.string());
+    frame_options.rows = ImportDiffuStereo(src, out / frame, frame_options);
+  });
 }
 
 }  // namespace diffustereo
