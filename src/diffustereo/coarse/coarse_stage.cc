@@ -81,13 +81,13 @@ TriangleMesh BuildHull(const Capture& capture, const Rig& rig,
                        const CoarseOptions& options, nlohmann::json* info) {
   const int n = static_cast<int>(rig.cameras.size());
   if (options.progress)
-    options.progress(fmt::format("visual hull of {} views at {} mm", n,
-                                 1000 * options.hull.voxel_m));
+    options.progress(fmt::format("visual hull of {} views at {:.1f} mm", n,
+                                 1000 * HullVoxel(rig, options.hull)));
   std::vector<cv::Mat> masks;
   for (int i = 0; i < n; ++i) masks.push_back(capture.LoadMask(i));
   VisualHullStats stats;
   TriangleMesh hull = VisualHull(rig, masks, options.hull, &stats);
-  (*info)["voxel_m"] = options.hull.voxel_m;
+  (*info)["voxel_m"] = stats.voxel_m;
   (*info)["grid"] = {stats.nx, stats.ny, stats.nz};
   (*info)["tolerance_px"] = options.hull.tolerance_px;
   (*info)["allowed_disagreeing_views"] = options.hull.allowed_disagreeing_views;
@@ -218,8 +218,8 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   auto run = [&](const Rig& r, HullMatches* h) {
     h->rig = r;
     auto start = std::chrono::steady_clock::now();
-    say(fmt::format("visual hull of {} views at {} mm", r.cameras.size(),
-                    1000 * options.hull.voxel_m));
+    say(fmt::format("visual hull of {} views at {:.1f} mm", r.cameras.size(),
+                    1000 * HullVoxel(r, options.hull)));
     h->hull = VisualHull(r, masks, options.hull, &h->hull_stats);
     out.hull_s += Seconds(start);
     start = std::chrono::steady_clock::now();
@@ -399,7 +399,7 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
       masks.push_back(capture.LoadMask(i));
     }
     const HullMatches hm = MatchInHull(rig, images, masks, options);
-    info["voxel_m"] = options.hull.voxel_m;
+    info["voxel_m"] = hm.hull_stats.voxel_m;
     info["grid"] = {hm.hull_stats.nx, hm.hull_stats.ny, hm.hull_stats.nz};
     info["tolerance_px"] = options.hull.tolerance_px;
     info["allowed_disagreeing_views"] = options.hull.allowed_disagreeing_views;

@@ -18,6 +18,9 @@ namespace diffustereo {
 void VisualHullOptions::Check() const {
   if (!(voxel_m >= 0.0005 && voxel_m <= 0.1))
     Fail("visual hull: voxel {} m must be within [0.0005, 0.1]", voxel_m);
+  if (!(voxel_footprints >= 0 && voxel_footprints <= 4))
+    Fail("visual hull: voxel footprints {} must be within [0, 4]",
+         voxel_footprints);
   if (!(tolerance_px >= 0 && tolerance_px <= 50))
     Fail("visual hull: tolerance {} px must be within [0, 50]", tolerance_px);
   if (allowed_disagreeing_views < 0)
@@ -93,6 +96,20 @@ inline double HullValue(const std::vector<View>& views,
 
 }  // namespace
 
+double HullVoxel(const Rig& rig, const VisualHullOptions& options) {
+  const RingLayout layout = ComputeRingLayout(rig);
+  std::vector<double> footprints;
+  for (const Camera& c : rig.cameras)
+    footprints.push_back((c.Center() - layout.subject_center).norm() /
+                         std::max(c.K(0, 0), c.K(1, 1)));
+  if (footprints.empty()) return options.voxel_m;
+  std::nth_element(footprints.begin(),
+                   footprints.begin() + footprints.size() / 2,
+                   footprints.end());
+  return std::max(options.voxel_m,
+                  options.voxel_footprints * footprints[footprints.size() / 2]);
+}
+
 TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
                         const VisualHullOptions& options,
                         VisualHullStats* stats) {
@@ -165,7 +182,7 @@ TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
 
   // 2. Fine grid: the hull value at every node, exact near the surface.
   ScalarGrid grid;
-  grid.voxel_m = options.voxel_m;
+  grid.voxel_m = HullVoxel(rig, options);
   grid.origin = lo;
   const Eigen::Vector3d size = hi - lo;
   grid.nx = static_cast<int>(std::ceil(size.x() / grid.voxel_m)) + 1;
@@ -212,6 +229,7 @@ TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
     stats->nx = grid.nx;
     stats->ny = grid.ny;
     stats->nz = grid.nz;
+    stats->voxel_m = grid.voxel_m;
     stats->seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
             .count();

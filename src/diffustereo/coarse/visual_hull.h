@@ -11,7 +11,12 @@
 namespace diffustereo {
 
 struct VisualHullOptions {
-  double voxel_m = 0.004;  // grid spacing
+  // Grid spacing: voxel_m, or a share of the cameras' median pixel
+  // footprint at the subject when that is coarser (a 128-pixel capture's
+  // hull is no more accurate at 4 mm than at half its 19 mm pixels, and 20x
+  // slower; from about 400 pixels on, 4 mm is the finer).
+  double voxel_m = 0.004;
+  double voxel_footprints = 0.5;
   // Masks are trusted to within this many pixels: the hull grows by it, so
   // a slightly eroded mask does not cut into the body.
   double tolerance_px = 1.0;
@@ -23,8 +28,12 @@ struct VisualHullOptions {
   void Check() const;
 };
 
+// The grid spacing VisualHull uses on `rig` (see voxel_footprints).
+double HullVoxel(const Rig& rig, const VisualHullOptions& options);
+
 struct VisualHullStats {
   int nx = 0, ny = 0, nz = 0;  // fine grid
+  double voxel_m = 0;
   double seconds = 0;
 };
 

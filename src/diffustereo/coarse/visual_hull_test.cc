@@ -103,6 +103,20 @@ TEST(VisualHull, GeneratedPersonIsContained) {
   EXPECT_GE(Contained(hull, SampleSurface(person.mesh, 5000, 2), 0.002), 0.99);
 }
 
+TEST(VisualHull, LowResolutionRigsGetCoarserVoxels) {
+  // 2.5 m away with a 50 degree field of view: a pixel covers 2.3 mm at
+  // 1024 pixels, 4.6 mm at 512 and 18.2 mm at 128.
+  VisualHullOptions options;
+  const Eigen::Vector3d target(0, 1, 0);
+  EXPECT_EQ(HullVoxel(RingRig(8, 1024, target), options), options.voxel_m);
+  EXPECT_EQ(HullVoxel(RingRig(8, 512, target), options), options.voxel_m);
+  const double footprint = 2.5 * 2 * std::tan(25 * M_PI / 180) / 128;
+  EXPECT_NEAR(HullVoxel(RingRig(8, 128, target), options), 0.5 * footprint,
+              0.1 * footprint);
+  options.voxel_footprints = 0;  // the fixed spacing
+  EXPECT_EQ(HullVoxel(RingRig(8, 128, target), options), options.voxel_m);
+}
+
 TEST(VisualHull, BadMasksAreRefused) {
   RayCaster sphere;
   sphere.AddSphere({0, 1, 0}, 0.3);

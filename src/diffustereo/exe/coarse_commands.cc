@@ -124,7 +124,9 @@ void RegisterCoarseCommands(CLI::App& app) {
                   "mvs: Poisson depth of the coarse mesh (0 = from the "
                   "matching resolution)")
       ->capture_default_str();
-  cmd->add_option("--voxel", o->coarse.hull.voxel_m, "Voxel size (metres)")
+  cmd->add_option("--voxel", o->coarse.hull.voxel_m,
+                  "Voxel size (metres; coarser, at half a pixel footprint, "
+                  "on captures under about 400 pixels)")
       ->capture_default_str();
   cmd->add_option("--tolerance-px", o->coarse.hull.tolerance_px,
                   "Silhouette tolerance (pixels)")

@@ -33,6 +33,10 @@ struct ReconstructCliOptions {
 };
 void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& options);
 
+struct PhotoGateOptions;
+// --no-photo-gate and the --gate-* options.
+void AddPhotoGateOptions(CLI::App* cmd, bool* enabled, PhotoGateOptions* gate);
+
 struct ReconstructResult;
 // The stage timings, metrics and paths of a reconstruct, on stdout.
 void PrintReconstructSummary(const ReconstructResult& result);

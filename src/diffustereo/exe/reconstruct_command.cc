@@ -43,6 +43,7 @@ void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& o) {
                   "Stereo model (default: the bundled models/<method>.dsm)");
   cmd->add_option("--steps", o.reconstruct.steps, "Reverse diffusion steps")
       ->capture_default_str();
+  AddPhotoGateOptions(cmd, &o.reconstruct.photo_gate, &o.reconstruct.gate);
   cmd->add_option("--coarse", o.reconstruct.coarse_mesh,
                   "Coarse mesh to start from instead of the coarse stage's");
   cmd->add_option("--coarse-method", o.coarse_method,

@@ -24,6 +24,23 @@ struct StereoCommandOptions {
 };
 }  // namespace
 
+void AddPhotoGateOptions(CLI::App* cmd, bool* enabled, PhotoGateOptions* gate) {
+  cmd->add_flag(
+      "!--no-photo-gate", *enabled,
+      "Take every refined pixel as it is (default: a pixel keeps its coarse "
+      "depth unless the images agree better at the refined match)");
+  cmd->add_option("--gate-margin", gate->margin,
+                  "Photo gate: ZNCC gain the refined match needs")
+      ->capture_default_str();
+  cmd->add_option("--gate-min-zncc", gate->min_zncc,
+                  "Photo gate: ZNCC the refined match must reach")
+      ->capture_default_str();
+  cmd->add_option("--gate-min-texture", gate->min_texture,
+                  "Photo gate: grey standard deviation (0..1) below which a "
+                  "window decides nothing and the coarse depth stays")
+      ->capture_default_str();
+}
+
 void RegisterStereoCommand(CLI::App& app) {
   auto o = std::make_shared<StereoCommandOptions>();
   CLI::App* cmd = app.add_subcommand(
@@ -47,6 +64,7 @@ void RegisterStereoCommand(CLI::App& app) {
   cmd->add_option("--seed", o->stage.inference.seed, "Noise seed")
       ->capture_default_str();
   cmd->add_option("--views", o->views, "Only these views, e.g. cam00,cam03");
+  AddPhotoGateOptions(cmd, &o->stage.photo_gate, &o->stage.gate);
   cmd->callback([o] {
     o->stage.method = ParseStereoMethod(o->method);
     if (o->stage.method == StereoMethod::kDiffusion ||

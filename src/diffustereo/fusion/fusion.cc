@@ -201,9 +201,8 @@ void ColorFromViews(TriangleMesh& mesh, const std::vector<Camera>& cameras,
       sum += mesh.vertex_colors.row(v);
       ++total;
     }
-  const Eigen::RowVector3d mean =
-      total > 0 ? Eigen::RowVector3d(sum / total)
-                : Eigen::RowVector3d::Constant(0.5);
+  const Eigen::RowVector3d mean = total > 0 ? Eigen::RowVector3d(sum / total)
+                                            : Eigen::RowVector3d::Constant(0.5);
   for (int v = 0; v < nv; ++v)
     if (weight[v] == 0) mesh.vertex_colors.row(v) = mean;
 }
@@ -445,7 +444,20 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
     if (view_points[i].Size() > 0) ++used_views;
   }
   rep.points_s = seconds(t0, now());
-  if (used_views == 0) Fail("fusion: no depth points (all depth maps empty)");
+  if (used_views == 0) {
+    if (coarse.NumFaces() == 0)
+      Fail("fusion: no depth points (all depth maps empty)");
+    // Nothing refined the coarse surface: re-meshing it could only lose.
+    say("no view point refines the coarse mesh: the final mesh is the coarse "
+        "mesh, coloured from the images");
+    TriangleMesh mesh = coarse;
+    std::vector<cv::Mat> colour_images(cameras.size());
+    for (size_t i = 0; i < images.size() && i < cameras.size(); ++i)
+      colour_images[i] = images[i];
+    ColorFromViews(mesh, cameras, depths, colour_images);
+    if (report) *report = rep;
+    return mesh;
+  }
   const double footprint_m = MedianFootprint(cameras, view_points);
   if (options.icp && used_views > 1) {
     t0 = now();

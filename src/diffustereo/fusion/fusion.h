@@ -76,6 +76,9 @@ struct FuseReport {
 };
 
 // Views' depth maps (+ confidence, images) and the coarse mesh -> mesh.
+// Pixels below the minimum confidence (e.g. 0: not refined) become no
+// points; the coarse mesh fills them. With no point at all, the result is the
+// coarse mesh itself, coloured.
 // `free_space_depths` (optional, one per camera, may be empty mats): depth
 // maps that only carve, in the completion's free-space test, instead of
 // `depths` (e.g. matches too uncertain to become points).

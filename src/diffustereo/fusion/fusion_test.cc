@@ -134,6 +134,30 @@ TEST(Fusion, MissingViewsAreSkipped) {
             2.0);
 }
 
+TEST(Fusion, NothingRefinedGivesTheCoarseMeshItself) {
+  // Confidence 0 everywhere (the stereo stage's "not refined"): no view
+  // point, so re-meshing could only lose detail; the coarse mesh comes back.
+  const Eigen::Vector3d center(0, 1, 0);
+  const SphereViews views = Render(center, 0.3, 64);
+  std::vector<cv::Mat> confidences, images;
+  for (const cv::Mat& d : views.depths) {
+    confidences.push_back(cv::Mat::zeros(d.size(), CV_32F));
+    images.push_back(cv::Mat(d.size(), CV_8UC3, cv::Scalar(20, 120, 220)));
+  }
+  const TriangleMesh coarse = MakeIcosphere(3, 0.3, center);
+  FuseReport report;
+  const TriangleMesh fused =
+      FuseViews(views.cameras, views.depths, confidences, images, coarse,
+                FuseOptions{}, {}, &report);
+  EXPECT_EQ(report.view_points, 0);
+  ASSERT_EQ(fused.NumFaces(), coarse.NumFaces());
+  EXPECT_EQ((fused.vertices - coarse.vertices).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(fused.faces, coarse.faces);
+  // Coloured from the views (RGB of BGR 20, 120, 220).
+  ASSERT_EQ(fused.vertex_colors.rows(), fused.NumVertices());
+  EXPECT_NEAR(fused.vertex_colors(0, 0), 220 / 255.0, 1e-6);
+}
+
 TEST(Fusion, EmptyDepthsAreRefused) {
   const SphereViews views = Render({0, 1, 0}, 0.3, 64);
   std::vector<cv::Mat> empty;

@@ -28,6 +28,7 @@ void ReconstructOptions::Check() const {
   if (steps < 1 || steps > 1000)
     Fail("reconstruct: --steps must be within 1..1000, got {}", steps);
   fuse.Check();
+  gate.Check();
   hull.Check();
   eval.Check();
   if (!coarse_mesh.empty()) RequireFile(coarse_mesh, "coarse mesh");
@@ -263,7 +264,10 @@ class ReconstructRun {
     const auto info = nlohmann::json::parse(
         ReadFile(stereo_dir_ / "stereo.json"), nullptr, false);
     return !info.is_discarded() && info.value("steps", -1) == options_.steps &&
-           info.value("model", "") == model_path_;
+           info.value("model", "") == model_path_ &&
+           info.value("photo_gate", nlohmann::json()) ==
+               PhotoGateSettings(options_.photo_gate, options_.method,
+                                 options_.gate);
   }
 
   // The stage's progress (views, each with up to two pairs of `steps`) on
@@ -308,6 +312,8 @@ class ReconstructRun {
       stage.model_path = model_path_;
       stage.inference.steps = options_.steps;
       stage.inference.num_threads = options_.num_threads;
+      stage.photo_gate = options_.photo_gate;
+      stage.gate = options_.gate;
       // Inputs unchanged since the views on disk were made: keep them.
       stage.resume = !dirty_;
       ReportStereoProgress(stage);

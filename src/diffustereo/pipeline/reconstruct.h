@@ -25,6 +25,7 @@
 #include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/fusion/fusion.h"
 #include "diffustereo/segment/capture_masks.h"
+#include "diffustereo/stereo/photo_gate.h"
 #include "diffustereo/stereo/stereo.h"
 
 namespace diffustereo {
@@ -32,8 +33,10 @@ namespace diffustereo {
 struct ReconstructOptions {
   // diffusion (the method); nodiff, classical or coarse for comparison.
   StereoMethod method = StereoMethod::kDiffusion;
-  std::string model_path;   // "" = the bundled models/<method>.dsm
-  int steps = 10;           // reverse diffusion steps
+  std::string model_path;  // "" = the bundled models/<method>.dsm
+  int steps = 10;          // reverse diffusion steps
+  bool photo_gate = true;  // see StereoStageOptions
+  PhotoGateOptions gate;
   std::string coarse_mesh;  // use this coarse mesh instead of the hull
   CoarseMethod coarse_method = CoarseMethod::kMvs;
   bool force = false;  // re-run finished stages

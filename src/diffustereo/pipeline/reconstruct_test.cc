@@ -134,9 +134,9 @@ TEST_F(ReconstructRigs, ExtraCamerasTenDegreesApartPairFurther) {
   }
   EXPECT_EQ(with_extra30, 1);  // only cam00 is 20-50 degrees from it
   EXPECT_FALSE(stereo["rejected_pairs"].empty());
-  // Re-fusing refined depths of a 128-pixel capture costs up to 10 % by
-  // itself (Poisson at depth 7): the margin.
-  ExpectNoWorseThanCoarse(1.15);
+  // Pixels the stereo stage did not refine, or that the images do not
+  // confirm, keep the coarse mesh itself in the fusion: no worse.
+  ExpectNoWorseThanCoarse();
 }
 
 TEST_F(ReconstructRigs, TwelveCameras) {

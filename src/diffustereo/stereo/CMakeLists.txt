@@ -9,7 +9,8 @@ endif()
 # The only module that includes torch; the rest sees stereo.h.
 find_package(Torch REQUIRED)
 add_library(ds_stereo schedule.cc pair_data.cc classical.cc model.cc diffusion.cc
-            stereo_stage.cc training.cc distributed.cc)
+            stereo_stage.cc training.cc distributed.cc
+            photo_gate.cc)
 target_link_libraries(ds_stereo
   PUBLIC ds_geometry ds_io ds_model_file ds_coarse nlohmann_json::nlohmann_json opencv_core
   PRIVATE ds_synth ds_render ${TORCH_LIBRARIES} opencv_imgproc)

@@ -24,11 +24,20 @@ void StereoStageOptions::Check() const {
   if (!(agreement_m > 0 && agreement_scale_m > 0))
     Fail("stereo: agreement thresholds must be positive");
   classical.Check();
+  gate.Check();
 }
 
 fs::path StereoDir(const fs::path& workdir, StereoMethod method) {
   return workdir / "stereo" / StereoMethodName(method);
 }
+
+namespace {
+// Whether estimate `r` moved pixel (x, y) off the coarse flow (a refinement
+// without residuals, e.g. from a test, counts as moved everywhere).
+bool Moved(const PairRefinement& r, int x, int y) {
+  return r.residual_px.empty() || r.residual_px.at<float>(y, x) != 0;
+}
+}  // namespace
 
 FusedDepth FuseNeighbours(const std::vector<PairRefinement>& refined,
                           const std::vector<cv::Mat>& seen,
@@ -40,39 +49,46 @@ FusedDepth FuseNeighbours(const std::vector<PairRefinement>& refined,
   out.confidence = cv::Mat::zeros(size, CV_32F);
   for (int y = 0; y < size.height; ++y)
     for (int x = 0; x < size.width; ++x) {
-      double sum = 0;
-      int count = 0;
       float values[8];
+      int count = 0;
+      bool any_moved = false;
       for (size_t k = 0; k < refined.size() && count < 8; ++k) {
         const float d = refined[k].depth.at<float>(y, x);
-        if (d > 0 && seen[k].at<uint8_t>(y, x)) values[count++] = d;
+        if (d > 0 && seen[k].at<uint8_t>(y, x) && Moved(refined[k], x, y)) {
+          values[count++] = d;
+        }
+        any_moved |= d > 0 && Moved(refined[k], x, y);
       }
+      float& depth = out.depth.at<float>(y, x);
+      float& confidence = out.confidence.at<float>(y, x);
       if (count == 0) {
-        // No neighbour sees it: fall back to any estimate, low confidence.
+        // No neighbour that sees it refined it: the coarse depth, marked as
+        // unrefined (0), or an unconfirmed refinement, barely (0.1).
         for (const PairRefinement& r : refined)
           if (r.depth.at<float>(y, x) > 0) {
-            out.depth.at<float>(y, x) = r.depth.at<float>(y, x);
-            out.confidence.at<float>(y, x) = 0.1f;
-            break;
+            depth = r.depth.at<float>(y, x);
+            confidence = any_moved ? 0.1f : 0.0f;
+            if (!any_moved || Moved(r, x, y)) break;
           }
         continue;
       }
       if (count == 1) {
-        out.depth.at<float>(y, x) = values[0];
-        out.confidence.at<float>(y, x) = 0.5f;
+        depth = values[0];
+        confidence = 0.5f;
         continue;
       }
       const float spread = *std::max_element(values, values + count) -
                            *std::min_element(values, values + count);
+      double sum = 0;
       for (int k = 0; k < count; ++k) sum += values[k];
       if (spread < options.agreement_m) {
-        out.depth.at<float>(y, x) = static_cast<float>(sum / count);
-        out.confidence.at<float>(y, x) =
+        depth = static_cast<float>(sum / count);
+        confidence =
             static_cast<float>(std::exp(-spread / options.agreement_scale_m));
       } else {
         // Disagreement: the nearer surface (occluders are in front), barely.
-        out.depth.at<float>(y, x) = *std::min_element(values, values + count);
-        out.confidence.at<float>(y, x) = 0.05f;
+        depth = *std::min_element(values, values + count);
+        confidence = 0.05f;
       }
     }
   return out;
@@ -167,7 +183,9 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
       {"steps", options.inference.steps},
       {"deterministic", options.inference.deterministic},
       {"seed", options.inference.seed},
-      {"model", options.model_path}};
+      {"model", options.model_path},
+      {"photo_gate",
+       PhotoGateSettings(options.photo_gate, options.method, options.gate)}};
   nlohmann::json info;
   info["method"] = StereoMethodName(options.method);
   info["steps"] = options.inference.steps;
@@ -175,6 +193,7 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
   info["fusion"] =
       "both partners; averaged where they agree within agreement_m";
   info["pair_angles_deg"] = {min_deg, max_deg};
+  info["photo_gate"] = settings["photo_gate"];
   info["pairs"] = PairsJson(rig, partners.used);
   info["rejected_pairs"] = PairsJson(rig, partners.rejected);
   info["without_partner"] = nlohmann::json::array();
@@ -208,6 +227,7 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
     const cv::Mat mask = capture.LoadMask(m);
     std::vector<PairRefinement> refined;
     std::vector<cv::Mat> seen;
+    int64_t moved = 0, kept = 0;
     for (const CameraPair& pair : pairs) {
       if (pair.m != m) continue;
       ThrowIfInterrupted();
@@ -229,16 +249,21 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
         default:
           refined.push_back(RefineWithModel(*model, data, options.inference));
       }
+      if (PhotoGateApplies(options.photo_gate, options.method)) {
+        const PhotoGateReport g =
+            GateByPhotoConsistency(data, options.gate, &refined.back());
+        moved += g.moved;
+        kept += g.kept;
+      }
       seen.push_back(VisibilityMask(rig.cameras[m], coarse[m],
                                     rig.cameras[pair.n], coarse[pair.n], 0.02));
     }
     FusedDepth fused;
     if (refined.empty()) {
-      // No partner in range: the coarse depth, as one estimate.
+      // No partner in range: the coarse depth, unrefined.
       fused.depth = cv::Mat::zeros(coarse[m].size(), CV_32F);
       coarse[m].copyTo(fused.depth, mask);
       fused.confidence = cv::Mat::zeros(coarse[m].size(), CV_32F);
-      fused.confidence.setTo(0.5f, fused.depth > 0);
     } else {
       fused = FuseNeighbours(refined, seen, options);
     }
@@ -253,6 +278,11 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
         nlohmann::json({{"settings", settings}, {"seconds", seconds}}).dump(2) +
             "\n");
     info["views"][name] = {{"seconds", seconds}};
+    if (PhotoGateApplies(options.photo_gate, options.method) && moved > 0) {
+      info["views"][name]["gate_kept"] = static_cast<double>(kept) / moved;
+      LogInfo("stereo: {}: the images confirm {:.0f} % of the refined pixels",
+              name, 100.0 * kept / moved);
+    }
   }
   WriteFileAtomic(out_dir / "stereo.json", info.dump(2) + "\n");
 }

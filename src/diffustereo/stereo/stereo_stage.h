@@ -3,7 +3,8 @@
 // was trained for), the estimates fused into one depth and a confidence.
 //
 // WORKDIR/stereo/<method>/depth/<view>.tiff       refined depth (m, 0 = none)
-// WORKDIR/stereo/<method>/confidence/<view>.tiff  in [0, 1]
+// WORKDIR/stereo/<method>/confidence/<view>.tiff  in [0, 1]; 0 = not
+//                                                 refined (the coarse depth)
 // WORKDIR/stereo/<method>/views/<view>.json       one per finished view
 // WORKDIR/stereo/<method>/stereo.json             method, steps, timings
 //                                                 (written last: all done)
@@ -18,6 +19,7 @@
 
 #include "diffustereo/geometry/rig.h"
 #include "diffustereo/io/capture.h"
+#include "diffustereo/stereo/photo_gate.h"
 #include "diffustereo/stereo/stereo.h"
 
 namespace diffustereo {
@@ -27,6 +29,10 @@ struct StereoStageOptions {
   std::string model_path;  // required for diffusion / nodiff
   InferenceOptions inference;
   ClassicalOptions classical;
+  // Refined pixels that the images do not confirm keep the coarse flow
+  // (photo_gate.h); off: every refinement is taken as it is.
+  bool photo_gate = true;
+  PhotoGateOptions gate;
   // Two estimates closer than this are averaged; confidence falls off as
   // exp(-|d1 - d2| / agreement_scale_m).
   double agreement_m = 0.01;
@@ -46,7 +52,10 @@ struct FusedDepth {
 };
 
 // Fuses the refinements of one view against its neighbours. `seen[k]`
-// (CV_8U) marks where neighbour k sees the view's coarse surface.
+// (CV_8U) marks where neighbour k sees the view's coarse surface. Only
+// estimates that moved a pixel off the coarse flow count; a pixel no seeing
+// neighbour moved keeps the coarse depth with confidence 0, so that fusion
+// takes the coarse mesh itself there rather than points re-made from it.
 FusedDepth FuseNeighbours(const std::vector<PairRefinement>& refined,
                           const std::vector<cv::Mat>& seen,
                           const StereoStageOptions& options);

@@ -16,6 +16,7 @@
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/stereo/distributed.h"
+#include "diffustereo/stereo/photo_gate.h"
 #include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/stereo/training.h"
 #include "diffustereo/synth/noise.h"
@@ -532,6 +533,17 @@ TEST(StereoStage, FusionAveragesAgreementAndFlagsConflict) {
   const FusedDepth g = FuseNeighbours({a, b}, {seen, unseen}, options);
   EXPECT_NEAR(g.depth.at<float>(0, 1), 2.0f, 1e-6);
   EXPECT_NEAR(g.confidence.at<float>(0, 1), 0.5f, 1e-6);
+  // Only estimates off the coarse flow count: b left pixel 1 at the coarse
+  // depth, so a's refinement stands alone; where neither moved, the coarse
+  // depth is kept, marked unrefined (confidence 0).
+  a.residual_px = (cv::Mat_<float>(1, 4) << 0.5f, 0.3f, 0.0f, 0.0f);
+  b.residual_px = (cv::Mat_<float>(1, 4) << 0.4f, 0.0f, 0.0f, 0.0f);
+  const FusedDepth h = FuseNeighbours({a, b}, {seen, seen}, options);
+  EXPECT_NEAR(h.depth.at<float>(0, 0), 2.001f, 1e-6);
+  EXPECT_NEAR(h.depth.at<float>(0, 1), 2.0f, 1e-6);
+  EXPECT_NEAR(h.confidence.at<float>(0, 1), 0.5f, 1e-6);
+  EXPECT_NEAR(h.depth.at<float>(0, 2), 2.0f, 1e-6);
+  EXPECT_EQ(h.confidence.at<float>(0, 2), 0.0f);
 }
 
 TEST(StereoMethod, NamesRoundTrip) {
@@ -539,6 +551,36 @@ TEST(StereoMethod, NamesRoundTrip) {
                  StereoMethod::kNoDiff, StereoMethod::kDiffusion})
     EXPECT_EQ(ParseStereoMethod(StereoMethodName(m)), m);
   EXPECT_THROW(ParseStereoMethod("raft"), Error);
+}
+
+TEST(PhotoGate, KeepsTrueMatchesAndRejectsWrongOnesAndFlatImages) {
+  // Coarse 30 mm in front of the plane: the true residual is over a pixel.
+  const PairData pair = PlanePair(0.03, 0.0);
+  const cv::Mat weight = pair.gt_weight > 0;
+  const double pixels = cv::countNonZero(weight);
+  ASSERT_GT(pixels, 5000);
+  ASSERT_GT(cv::mean(cv::abs(pair.gt_residual), weight)[0], 1.0);
+  auto kept_share = [&](const PairData& p, const cv::Mat& residual) {
+    PairRefinement r = FinishRefinement(p, residual);
+    const PhotoGateReport report =
+        GateByPhotoConsistency(p, PhotoGateOptions(), &r);
+    // Rejected pixels are back on the coarse flow; kept ones unchanged.
+    const cv::Mat back = (r.residual_px == 0) & weight;
+    const cv::Mat same = (cv::abs(r.residual_px - residual) < 1e-6) & weight;
+    EXPECT_EQ(cv::countNonZero(back | same), cv::countNonZero(weight));
+    return report.moved > 0 ? static_cast<double>(report.kept) / report.moved
+                            : 0.0;
+  };
+  cv::Mat truth = pair.gt_residual.clone();
+  truth.setTo(0, ~weight);
+  EXPECT_GT(kept_share(pair, truth), 0.9);
+  // The wrong way by as much: the coarse flow is better almost everywhere.
+  EXPECT_LT(kept_share(pair, -truth), 0.1);
+  // Images without texture confirm nothing.
+  PairData flat = pair;
+  flat.image_m = cv::Mat(pair.image_m.size(), CV_8UC3, cv::Scalar(90, 90, 90));
+  flat.image_n = cv::Mat(pair.image_n.size(), CV_8UC3, cv::Scalar(90, 90, 90));
+  EXPECT_EQ(kept_share(flat, truth), 0.0);
 }
 
 }  // namespace
