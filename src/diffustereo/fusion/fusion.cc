@@ -413,6 +413,21 @@ TriangleMesh MeshPoints(const OrientedPoints& all,
 
 }  // namespace
 
+namespace {
+// `mesh` with colours from the views (`images` may be shorter or empty).
+TriangleMesh ColouredCopy(const TriangleMesh& mesh,
+                          const std::vector<Camera>& cameras,
+                          const std::vector<cv::Mat>& depths,
+                          const std::vector<cv::Mat>& images) {
+  TriangleMesh out = mesh;
+  std::vector<cv::Mat> colour_images(cameras.size());
+  for (size_t i = 0; i < images.size() && i < cameras.size(); ++i)
+    colour_images[i] = images[i];
+  ColorFromViews(out, cameras, depths, colour_images);
+  return out;
+}
+}  // namespace
+
 TriangleMesh FuseViews(const std::vector<Camera>& cameras,
                        const std::vector<cv::Mat>& depths,
                        const std::vector<cv::Mat>& confidences,
@@ -450,13 +465,8 @@ TriangleMesh FuseViews(const std::vector<Camera>& cameras,
     // Nothing refined the coarse surface: re-meshing it could only lose.
     say("no view point refines the coarse mesh: the final mesh is the coarse "
         "mesh, coloured from the images");
-    TriangleMesh mesh = coarse;
-    std::vector<cv::Mat> colour_images(cameras.size());
-    for (size_t i = 0; i < images.size() && i < cameras.size(); ++i)
-      colour_images[i] = images[i];
-    ColorFromViews(mesh, cameras, depths, colour_images);
     if (report) *report = rep;
-    return mesh;
+    return ColouredCopy(coarse, cameras, depths, images);
   }
   const double footprint_m = MedianFootprint(cameras, view_points);
   if (options.icp && used_views > 1) {
