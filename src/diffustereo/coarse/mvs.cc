@@ -38,6 +38,16 @@ void MvsOptions::Check() const {
   sgm.Check();
 }
 
+cv::Mat Gray01(const cv::Mat& bgr) {
+  cv::Mat gray, out;
+  if (bgr.channels() == 3)
+    cv::cvtColor(bgr, gray, cv::COLOR_BGR2GRAY);
+  else
+    gray = bgr;
+  gray.convertTo(out, CV_32F, 1.0 / 255);
+  return out;
+}
+
 Camera ScaledCamera(const Camera& camera, double scale) {
   Camera c = camera;
   c.width = std::max(1, static_cast<int>(std::lround(camera.width * scale)));
@@ -112,16 +122,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
-}
-
-cv::Mat Gray01(const cv::Mat& bgr) {
-  cv::Mat gray, out;
-  if (bgr.channels() == 3)
-    cv::cvtColor(bgr, gray, cv::COLOR_BGR2GRAY);
-  else
-    gray = bgr;
-  gray.convertTo(out, CV_32F, 1.0 / 255);
-  return out;
 }
 
 cv::Mat Box(const cv::Mat& a, int r) {

@@ -60,6 +60,9 @@ struct MvsOptions {
   void Check() const;
 };
 
+// Grey in [0, 1] (CV_32F) of a BGR8 or grey image.
+cv::Mat Gray01(const cv::Mat& bgr);
+
 // A camera for an image resized by `scale` (pixel centres stay at integers).
 Camera ScaledCamera(const Camera& camera, double scale);
 

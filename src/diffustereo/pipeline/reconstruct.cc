@@ -340,20 +340,17 @@ class ReconstructRun {
       std::error_code ec;
       fs::remove(result_.mesh_path, ec);
       const ViewInputs in = LoadViewInputs(capture_, out_);
-      if (NoViewRefined(stereo_dir_)) {
-        // Re-fusing the coarse depths could only lose detail.
+      // With no partner every pixel is unrefined, and FuseViews returns the
+      // coarse mesh itself, coloured.
+      if (NoViewRefined(stereo_dir_))
         LogWarning(
             "no view has a stereo partner: the final mesh is the coarse mesh, "
             "coloured from the images");
-        mesh_ = coarse_mesh_;
-        ColorFromViews(mesh_, rig_.cameras, in.depths, in.images);
-      } else {
-        FuseReport report;
-        mesh_ = FuseViews(
-            rig_.cameras, in.depths, in.confidences, in.images, coarse_mesh_,
-            options_.fuse, [&](const std::string& s) { progress_.Show(s, -1); },
-            &report);
-      }
+      FuseReport report;
+      mesh_ = FuseViews(
+          rig_.cameras, in.depths, in.confidences, in.images, coarse_mesh_,
+          options_.fuse, [&](const std::string& s) { progress_.Show(s, -1); },
+          &report);
       WriteMesh(result_.mesh_path, mesh_);
       t.skipped = false;
     } else {

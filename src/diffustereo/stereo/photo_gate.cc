@@ -5,19 +5,13 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
+#include "diffustereo/coarse/mvs.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/threads.h"
 
 namespace diffustereo {
 
 namespace {
-
-cv::Mat Grey(const cv::Mat& bgr) {
-  cv::Mat grey, out;
-  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
-  grey.convertTo(out, CV_32F, 1.0 / 255);
-  return out;
-}
 
 // Bilinear sample; false outside the image.
 bool Sample(const cv::Mat& img, float x, float y, float* value) {
@@ -114,7 +108,7 @@ PhotoGateReport GateByPhotoConsistency(const PairData& pair,
                                        PairRefinement* refined) {
   options.Check();
   DS_CHECK(refined && refined->residual_px.size() == pair.valid.size());
-  const cv::Mat grey_m = Grey(pair.image_m), grey_n = Grey(pair.image_n);
+  const cv::Mat grey_m = Gray01(pair.image_m), grey_n = Gray01(pair.image_n);
   cv::Mat residual = refined->residual_px.clone();
   const int rows = residual.rows, cols = residual.cols;
   std::vector<int> moved(rows, 0), kept(rows, 0);
