@@ -1,4 +1,4 @@
-# Modules, low to high: util -> geometry -> io -> segment -> render -> synth -> eval
+# Modules, low to high: util -> geometry -> io -> segment -> render -> body -> synth -> eval
 # (mesh metrics) -> fusion -> coarse -> stereo -> eval (stereo table) ->
 # pipeline -> exe.
 include_directories(${CMAKE_SOURCE_DIR}/src)
@@ -13,6 +13,7 @@ if(DIFFUSTEREO_FUZZ)
 endif()
 add_subdirectory(segment)
 add_subdirectory(render)
+add_subdirectory(body)
 add_subdirectory(synth)
 add_subdirectory(coarse)
 add_subdirectory(stereo)

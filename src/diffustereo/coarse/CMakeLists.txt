@@ -1,7 +1,7 @@
 add_library(ds_coarse visual_hull.cc sgm.cc mvs.cc rig_refinement.cc
-  coarse_stage.cc)
+  coarse_stage.cc body_prior.cc)
 target_link_libraries(ds_coarse
-  PUBLIC ds_geometry ds_io ds_fusion
+  PUBLIC ds_geometry ds_io ds_fusion ds_body
   PRIVATE ds_render opencv_imgproc opencv_calib3d opencv_features2d Ceres::ceres
     nlohmann_json::nlohmann_json)
 

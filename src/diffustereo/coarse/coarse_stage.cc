@@ -8,6 +8,7 @@
 
 #include "diffustereo/geometry/manifold.h"
 #include "diffustereo/geometry/pair_geometry.h"
+#include "diffustereo/geometry/point_grid.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/render/ray_caster.h"
@@ -51,6 +52,7 @@ void CoarseOptions::Check() const {
     Fail("coarse: beta {} m must be within (0, 0.5)", beta_m);
   if (!(visibility_tolerance_m > 0))
     Fail("coarse: visibility tolerance must be positive");
+  body.Check();
 }
 
 fs::path CoarseDepthPath(const fs::path& workdir, const std::string& view) {
@@ -189,6 +191,35 @@ TriangleMesh CompletionPart(const TriangleMesh& hull, const Rig& rig,
   return RemoveUnreferencedVertices(part);
 }
 
+// The completion with a body prior: the clothed body where no view
+// matched, and the hull's completion only where it is far from the body too.
+TriangleMesh BodyCompletion(const TriangleMesh& hull_part,
+                            const BodyPrior& prior, const MvsResult& match,
+                            const BodyPriorOptions& options) {
+  const TriangleMesh body_part =
+      UnseenBodyPart(prior.clothed, match, options.gap_m);
+  const PointGrid grid(prior.clothed.mesh.vertices, options.hull_beyond_body_m);
+  TriangleMesh out = body_part;
+  const int base = out.NumVertices();
+  out.vertices.conservativeResize(base + hull_part.NumVertices(), 3);
+  out.vertices.bottomRows(hull_part.NumVertices()) = hull_part.vertices;
+  int kept = out.NumFaces();
+  out.faces.conservativeResize(kept + hull_part.NumFaces(), 3);
+  for (int f = 0; f < hull_part.NumFaces(); ++f) {
+    const Eigen::Vector3d c = (hull_part.vertices.row(hull_part.faces(f, 0)) +
+                               hull_part.vertices.row(hull_part.faces(f, 1)) +
+                               hull_part.vertices.row(hull_part.faces(f, 2)))
+                                  .transpose() /
+                              3.0;
+    if (!grid.AnyWithin(c, options.hull_beyond_body_m))
+      out.faces.row(kept++) = hull_part.faces.row(f).array() + base;
+  }
+  out.faces.conservativeResize(kept, 3);
+  out.vertex_normals.resize(0, 3);
+  out.vertex_colors.resize(0, 3);
+  return RemoveUnreferencedVertices(out);
+}
+
 // Depth search inside the hull in every view, then the consistent depths
 // fused with the hull (which fills what no view matched).
 double ConsistentShare(const MvsStats& s) {
@@ -263,8 +294,8 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
 
 // Writes the matched depths and status maps, fuses the coarse mesh.
 TriangleMesh FuseMatches(const HullMatches& hm, const fs::path& workdir,
-                         const CoarseOptions& options, CoarseResult* result,
-                         nlohmann::json* info) {
+                         const CoarseOptions& options, const BodyPrior* prior,
+                         CoarseResult* result, nlohmann::json* info) {
   const MvsResult& match = hm.match;
   for (size_t i = 0; i < hm.rig.cameras.size(); ++i) {
     const std::string& name = hm.rig.cameras[i].name;
@@ -290,7 +321,7 @@ TriangleMesh FuseMatches(const HullMatches& hm, const fs::path& workdir,
   const auto start = std::chrono::steady_clock::now();
   TriangleMesh completion;
   TriangleMesh mesh =
-      CoarseFromMatches(hm.rig, match, hm.hull, options, &completion);
+      CoarseFromMatches(hm.rig, match, hm.hull, options, &completion, prior);
   (*info)["mvs"]["completion_faces"] = completion.NumFaces();
   if (completion.NumFaces() > 0)
     WriteMesh(workdir / "mvs" / "completion.ply", completion);
@@ -303,7 +334,8 @@ TriangleMesh FuseMatches(const HullMatches& hm, const fs::path& workdir,
 TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
                                const TriangleMesh& hull,
                                const CoarseOptions& options,
-                               TriangleMesh* completion_part) {
+                               TriangleMesh* completion_part,
+                               const BodyPrior* prior) {
   // Too few matches to build on (an untextured subject): the hull.
   if (match.stats.consistent <
       options.min_consistent_share * std::max<int64_t>(1, match.stats.pixels)) {
@@ -318,7 +350,9 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
   std::vector<cv::Mat> confidence;
   for (const cv::Mat& d : match.depth_m)
     confidence.push_back(cv::Mat(d.size(), CV_32F, cv::Scalar(1)));
-  const TriangleMesh completion = CompletionPart(hull, rig, match, options);
+  TriangleMesh completion = CompletionPart(hull, rig, match, options);
+  if (prior && prior->fit.used)
+    completion = BodyCompletion(completion, *prior, match, options.body);
   FuseOptions fuse = options.fuse;
   if (fuse.poisson_depth == 0)  // 8 at 1024 px: 8 mm cells suffice here
     fuse.poisson_depth = std::clamp(8 + static_cast<int>(std::lround(std::log2(
@@ -363,7 +397,11 @@ TriangleMesh RingCoarseMesh(const Capture& capture,
   if (options.method != CoarseMethod::kMvs)
     return VisualHull(ring, masks, options.hull);
   const HullMatches hm = MatchInHull(ring, images, masks, options);
-  return CoarseFromMatches(hm.rig, hm.match, hm.hull, options);
+  if (!options.body.enabled)
+    return CoarseFromMatches(hm.rig, hm.match, hm.hull, options);
+  const BodyPrior prior = FitBodyPrior(hm.rig, masks, hm.match, hm.hull,
+                                       options.body, options.progress);
+  return CoarseFromMatches(hm.rig, hm.match, hm.hull, options, nullptr, &prior);
 }
 
 CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
@@ -412,7 +450,24 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
     result.hull_seconds = hm.hull_s;
     result.match_seconds = hm.match_s;
     WriteMesh(workdir / "hull.ply", hm.hull);
-    result.mesh = FuseMatches(hm, workdir, options, &result, &info);
+    if (options.body.enabled) {
+      const auto body_start = std::chrono::steady_clock::now();
+      result.body = FitBodyPrior(hm.rig, masks, hm.match, hm.hull, options.body,
+                                 options.progress);
+      WriteBodyPrior(workdir, result.body, options.body);
+      result.body_seconds = Seconds(body_start);
+      info["body_prior"] = {{"enabled", true},
+                            {"used", result.body.fit.used},
+                            {"seconds", result.body_seconds},
+                            {"file", "body.json"}};
+      if (!result.body.fit.used)
+        info["body_prior"]["reason"] = result.body.fit.reason;
+    } else {
+      info["body_prior"] = {
+          {"enabled", false}, {"used", false}, {"reason", "--no-body-prior"}};
+    }
+    result.mesh =
+        FuseMatches(hm, workdir, options, &result.body, &result, &info);
     info["source"] = "multi-view matching in the visual hull";
   }
 
@@ -491,11 +546,10 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
   result.maps_seconds = Seconds(start);
   info["beta_m"] = options.beta_m;
   info["visibility_tolerance_m"] = options.visibility_tolerance_m;
-  info["seconds"] = {{"rig", result.rig_seconds},
-                     {"hull", result.hull_seconds},
-                     {"matching", result.match_seconds},
-                     {"meshing", result.mesh_seconds},
-                     {"maps", result.maps_seconds}};
+  info["seconds"] = {
+      {"rig", result.rig_seconds},        {"hull", result.hull_seconds},
+      {"matching", result.match_seconds}, {"body", result.body_seconds},
+      {"meshing", result.mesh_seconds},   {"maps", result.maps_seconds}};
   info["faces"] = result.mesh.NumFaces();
   WriteFileAtomic(workdir / "coarse.json", info.dump(2) + "\n");
   return result;

@@ -22,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "diffustereo/coarse/body_prior.h"
 #include "diffustereo/coarse/mvs.h"
 #include "diffustereo/coarse/rig_refinement.h"
 #include "diffustereo/coarse/visual_hull.h"
@@ -54,6 +55,9 @@ struct CoarseOptions {
   bool refine_rig = true;
   double refine_below_share = 0.4;
   RigRefinementOptions refinement;
+  // kMvs: fit the body model to the matches and let the clothed body
+  // complete what no view matched (--no-body-prior: the hull does).
+  BodyPriorOptions body;
   FuseOptions fuse = DefaultCoarseFuseOptions();
   // Confident matches that no neighbour confirmed still carve the hull
   // (the free-space test of the fusion), they do not become points.
@@ -82,20 +86,24 @@ struct CoarseResult {
   TriangleMesh mesh;
   std::vector<CameraPair> pairs;
   double rig_seconds = 0, hull_seconds = 0, match_seconds = 0, mesh_seconds = 0,
-         maps_seconds = 0;
+         maps_seconds = 0, body_seconds = 0;
+  BodyPrior body;
   MvsStats mvs;
   RigRefinementReport rig_refinement;
 };
 
 // The coarse mesh from consistent matches (MatchViews in the hull's bands)
 // and the hull: screened Poisson of the matched points, completed with the
-// hull only where matches are absent (CoarseOptions::completion_*). With no
-// consistent match at all, the hull itself. `completion_part` (optional)
-// receives the hull faces used for completion.
+// hull only where matches are absent (CoarseOptions::completion_*), or, with
+// a used body prior, with the clothed body where no view matched and the
+// hull only where the body does not reach. With no consistent match at all,
+// the hull itself. `completion_part` (optional) receives the faces used for
+// completion.
 TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
                                const TriangleMesh& hull,
                                const CoarseOptions& options,
-                               TriangleMesh* completion_part = nullptr);
+                               TriangleMesh* completion_part = nullptr,
+                               const BodyPrior* prior = nullptr);
 
 // The coarse mesh an 8-view rig gives: the visual hull of the capture's
 // ring cameras (not those named extra*), refined by matching when

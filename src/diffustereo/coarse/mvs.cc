@@ -48,20 +48,6 @@ cv::Mat Gray01(const cv::Mat& bgr) {
   return out;
 }
 
-Camera ScaledCamera(const Camera& camera, double scale) {
-  Camera c = camera;
-  c.width = std::max(1, static_cast<int>(std::lround(camera.width * scale)));
-  c.height = std::max(1, static_cast<int>(std::lround(camera.height * scale)));
-  const double sx = static_cast<double>(c.width) / camera.width;
-  const double sy = static_cast<double>(c.height) / camera.height;
-  // Pixel centres at integers: u' + 0.5 = s (u + 0.5).
-  c.K.row(0) *= sx;
-  c.K.row(1) *= sy;
-  c.K(0, 2) = sx * (camera.K(0, 2) + 0.5) - 0.5;
-  c.K(1, 2) = sy * (camera.K(1, 2) + 0.5) - 0.5;
-  return c;
-}
-
 void HullBands(const std::vector<Camera>& cameras, const TriangleMesh& hull,
                const MvsOptions& options, std::vector<cv::Mat>* near_m,
                std::vector<cv::Mat>* far_m) {

@@ -63,9 +63,6 @@ struct MvsOptions {
 // Grey in [0, 1] (CV_32F) of a BGR8 or grey image.
 cv::Mat Gray01(const cv::Mat& bgr);
 
-// A camera for an image resized by `scale` (pixel centres stay at integers).
-Camera ScaledCamera(const Camera& camera, double scale);
-
 struct MvsStats {
   double band_s = 0, match_s = 0, check_s = 0;
   int64_t pixels = 0;      // pixels searched

@@ -91,6 +91,9 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_option("--completion-radius", o->coarse.fuse.completion_radius_m,
                   "mvs: hull points fill only holes wider than this (m)")
       ->capture_default_str();
+  cmd->add_flag("!--no-body-prior", o->coarse.body.enabled,
+                "mvs: no body model fit (the visual hull completes what no "
+                "view matched)");
   cmd->add_flag("!--no-refine-rig", o->coarse.refine_rig,
                 "mvs: never refine the camera poses from SIFT matches");
   cmd->add_option("--refine-below", o->coarse.refine_below_share,

@@ -16,6 +16,7 @@ void RegisterMasksCommand(CLI::App& app);
 void RegisterDemoCommand(CLI::App& app);
 void RegisterSynthCommands(CLI::App& app);
 void RegisterCoarseCommands(CLI::App& app);
+void RegisterBodyCommands(CLI::App& app);
 void RegisterStereoCommand(CLI::App& app);
 void RegisterEvalStereoCommand(CLI::App& app);
 void RegisterTrainCommand(CLI::App& app);

@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   RegisterMasksCommand(app);
   RegisterSynthCommands(app);
   RegisterCoarseCommands(app);
+  RegisterBodyCommands(app);
   RegisterStereoCommand(app);
   RegisterEvalStereoCommand(app);
   RegisterTrainCommand(app);

@@ -49,6 +49,9 @@ void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& o) {
   cmd->add_option("--coarse-method", o.coarse_method,
                   "Coarse stage: mvs (matching inside the visual hull) | hull")
       ->capture_default_str();
+  cmd->add_flag("!--no-body-prior", o.reconstruct.body_prior,
+                "Coarse stage: no body model fit (the visual hull completes "
+                "what no view matched)");
   cmd->add_flag("--force", o.reconstruct.force, "Re-run finished stages");
   cmd->add_option("--background", o.background,
                   "Clean plates (<camera>.png): make the masks first when the "

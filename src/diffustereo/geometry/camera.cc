@@ -1,6 +1,7 @@
 #include "diffustereo/geometry/camera.h"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 
 #include "diffustereo/util/error.h"
@@ -122,6 +123,20 @@ Eigen::Vector3d Camera::Unproject(const Eigen::Vector2d& pixel,
 Eigen::Vector3d Camera::PixelRay(const Eigen::Vector2d& pixel) const {
   const Eigen::Vector2d n = NormalizedFromPixel(pixel);
   return (R.transpose() * Eigen::Vector3d(n.x(), n.y(), 1.0)).normalized();
+}
+
+Camera ScaledCamera(const Camera& camera, double scale) {
+  Camera c = camera;
+  c.width = std::max(1, static_cast<int>(std::lround(camera.width * scale)));
+  c.height = std::max(1, static_cast<int>(std::lround(camera.height * scale)));
+  const double sx = static_cast<double>(c.width) / camera.width;
+  const double sy = static_cast<double>(c.height) / camera.height;
+  // Pixel centres at integers: u' + 0.5 = s (u + 0.5).
+  c.K.row(0) *= sx;
+  c.K.row(1) *= sy;
+  c.K(0, 2) = sx * (camera.K(0, 2) + 0.5) - 0.5;
+  c.K(1, 2) = sy * (camera.K(1, 2) + 0.5) - 0.5;
+  return c;
 }
 
 }  // namespace diffustereo

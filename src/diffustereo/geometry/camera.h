@@ -65,4 +65,7 @@ struct Camera {
   Eigen::Vector2d PrincipalPoint() const { return {K(0, 2), K(1, 2)}; }
 };
 
+// A camera for an image resized by `scale` (pixel centres stay at integers).
+Camera ScaledCamera(const Camera& camera, double scale);
+
 }  // namespace diffustereo

@@ -225,7 +225,10 @@ class ReconstructRun {
     const std::string want = options_.coarse_mesh.empty()
                                  ? CoarseMethodName(options_.coarse_method)
                                  : "given";
-    return !info.is_discarded() && info.value("method", "") == want;
+    if (info.is_discarded() || info.value("method", "") != want) return false;
+    const bool prior = info.contains("body_prior") &&
+                       info["body_prior"].value("enabled", false);
+    return want != "mvs" || prior == options_.body_prior;
   }
 
   void Coarse() {
@@ -244,6 +247,7 @@ class ReconstructRun {
       coarse.hull = options_.hull;
       coarse.method = options_.coarse_method;
       coarse.coarse_mesh = options_.coarse_mesh;
+      coarse.body.enabled = options_.body_prior;
       coarse.progress = [&](const std::string& s) { progress_.Show(s, -1); };
       RunCoarse(capture_, work_, coarse);
       fs::remove(out_ / "hull.ply", ec);
@@ -255,6 +259,13 @@ class ReconstructRun {
                           options_.coarse_method == CoarseMethod::kMvs &&
                           fs::exists(work_ / "hull.ply");
     if (has_hull) CopyAtomic(work_ / "hull.ply", out_ / "hull.ply");
+    for (const char* name : {"body.json", "body.ply", "body.bvh"}) {
+      std::error_code ec;
+      if (fs::exists(work_ / name))
+        CopyAtomic(work_ / name, out_ / name);
+      else
+        fs::remove(out_ / name, ec);
+    }
     Finish(t, start);
   }
 

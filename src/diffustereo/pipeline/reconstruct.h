@@ -39,6 +39,7 @@ struct ReconstructOptions {
   PhotoGateOptions gate;
   std::string coarse_mesh;  // use this coarse mesh instead of the hull
   CoarseMethod coarse_method = CoarseMethod::kMvs;
+  bool body_prior = true;  // CoarseOptions::body
   bool force = false;  // re-run finished stages
   bool report = true;
   FuseOptions fuse;

@@ -11,7 +11,7 @@
 #include "diffustereo/io/image.h"
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/segment/capture_masks.h"
-#include "diffustereo/synth/body_model.h"
+#include "diffustereo/body/body_model.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"

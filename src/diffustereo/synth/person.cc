@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "diffustereo/body/macros.h"
 #include "diffustereo/geometry/subdivision.h"
 #include "diffustereo/synth/noise.h"
 #include "diffustereo/synth/random.h"
@@ -156,36 +157,15 @@ Person GeneratePerson(const BodyModel& body, uint64_t seed,
                                                : shape_rng.Uniform(0.0, 0.25);
   double eth[3] = {shape_rng.Uniform(), shape_rng.Uniform(),
                    shape_rng.Uniform()};
-  const double eth_sum = eth[0] + eth[1] + eth[2] + 1e-9;
-  const char* kEthnic[3] = {"african", "asian", "caucasian"};
-  std::map<std::string, double> weights;
-  for (int e = 0; e < 3; ++e) {
-    weights[fmt::format("{}-male-young", kEthnic[e])] = male * eth[e] / eth_sum;
-    weights[fmt::format("{}-female-young", kEthnic[e])] =
-        (1 - male) * eth[e] / eth_sum;
-  }
-  const double muscle = shape_rng.Uniform(0.2, 0.8);
-  const double weight = shape_rng.Uniform(0.15, 0.85);
-  const double tall = shape_rng.Uniform();
-  for (const char* sex : {"male", "female"}) {
-    const double s = std::string(sex) == "male" ? male : 1 - male;
-    for (const char* m : {"min", "max"})
-      for (const char* w : {"min", "max"}) {
-        const double fm = std::string(m) == "max"
-                              ? std::max(0.0, 2 * muscle - 1)
-                              : std::max(0.0, 1 - 2 * muscle);
-        const double fw = std::string(w) == "max"
-                              ? std::max(0.0, 2 * weight - 1)
-                              : std::max(0.0, 1 - 2 * weight);
-        weights[fmt::format("universal-{}-young-{}muscle-{}weight", sex, m,
-                            w)] = s * fm * fw;
-      }
-    weights[fmt::format("height-{}-young-maxheight", sex)] =
-        s * std::max(0.0, 2 * tall - 1);
-    weights[fmt::format("height-{}-young-minheight", sex)] =
-        s * std::max(0.0, 1 - 2 * tall);
-  }
-  const MatrixX3dR rest = body.Shape(weights);
+  BodyMacros macros;
+  macros.male = male;
+  macros.african = eth[0];
+  macros.asian = eth[1];
+  macros.caucasian = eth[2];
+  macros.muscle = shape_rng.Uniform(0.2, 0.8);
+  macros.weight = shape_rng.Uniform(0.15, 0.85);
+  macros.height = shape_rng.Uniform();
+  const MatrixX3dR rest = body.Shape(MacroTargetWeights(macros));
 
   // --- Pose: random rotations within natural limits.
   const auto& bones = body.bones();
@@ -269,6 +249,9 @@ Person GeneratePerson(const BodyModel& body, uint64_t seed,
         Rotation(Z, r.Uniform(-8, 8));
   }
   const MatrixX3dR posed = body.Pose(rest, rotation);
+  BodyParams truth;
+  truth.macros = macros;
+  truth.bone_rotation = rotation;
 
   // --- Per-vertex attributes on the base mesh (rest frame, decimetres).
   const std::vector<int> bone_part = BoneParts(body);
@@ -481,8 +464,12 @@ Person GeneratePerson(const BodyModel& body, uint64_t seed,
     person.face_region[f] = (r[1] == r[2]) ? r[1] : r[0];
   }
   const Eigen::Vector3d lo = mesh.MinCorner(), hi = mesh.MaxCorner();
-  mesh.vertices.rowwise() -= Eigen::RowVector3d(0.5 * (lo.x() + hi.x()), lo.y(),
-                                                0.5 * (lo.z() + hi.z()));
+  const Eigen::RowVector3d placement(0.5 * (lo.x() + hi.x()), lo.y(),
+                                     0.5 * (lo.z() + hi.z()));
+  mesh.vertices.rowwise() -= placement;
+  truth.scale = scale;
+  truth.t = -placement.transpose();
+  person.body = truth;
   mesh.ComputeVertexNormals();
   person.mesh = std::move(mesh);
 

@@ -9,9 +9,10 @@
 #include <string>
 #include <vector>
 
+#include "diffustereo/body/body_model.h"
+#include "diffustereo/body/body_pose.h"
 #include "diffustereo/geometry/mesh.h"
 #include "diffustereo/synth/appearance.h"
-#include "diffustereo/synth/body_model.h"
 
 namespace diffustereo {
 
@@ -40,6 +41,9 @@ struct Person {
   std::array<Material, kNumRegions> materials;
   double height_m = 0;
   std::string description;  // "male, 1.78 m, t-shirt (stripes), ..."
+  // The unclothed body under the clothes, in the mesh's frame: the ground
+  // truth of a body fit.
+  BodyParams body;
 
   // Albedo (linear RGB) at barycentric (u, v) of face f.
   Eigen::Vector3d Albedo(int face, double u, double v) const;

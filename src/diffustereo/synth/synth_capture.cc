@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "diffustereo/body/body_io.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
@@ -200,6 +201,9 @@ SynthResult SynthesizeCapture(const BodyModel* body,
   if (options.mesh_path.empty()) info["height_m"] = person.height_m;
   info["calib_noise"] = {options.calib_noise_mm, options.calib_noise_deg};
   WriteFileAtomic(out_dir / "gt" / "synth.json", info.dump(2) + "\n");
+  if (options.mesh_path.empty())
+    WriteFileAtomic(out_dir / "gt" / "body.json",
+                    BodyJson(*body, person.body).dump(2) + "\n");
   return result;
 }
 

@@ -8,7 +8,7 @@
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/render/ray_caster.h"
-#include "diffustereo/synth/body_model.h"
+#include "diffustereo/body/body_model.h"
 #include "diffustereo/synth/person.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"

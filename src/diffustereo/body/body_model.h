@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <filesystem>
 #include <map>
 #include <string>
@@ -46,6 +47,16 @@ class BodyModel {
   // subtree) about its head, in rest-pose axes, after its parent's motion.
   MatrixX3dR Pose(const MatrixX3dR& rest_vertices,
                   const std::vector<Eigen::Matrix3d>& local_rotation) const;
+  // The posed-from-rest transform of every bone (#bones), for Pose.
+  std::vector<Eigen::Isometry3d> BoneTransforms(
+      const MatrixX3dR& rest_vertices,
+      const std::vector<Eigen::Matrix3d>& local_rotation) const;
+  // Skinned position of rest vertex `v` under `transforms`.
+  Eigen::Vector3d SkinVertex(
+      const MatrixX3dR& rest_vertices, int v,
+      const std::vector<Eigen::Isometry3d>& transforms) const;
+  // Names of the skeleton's joints (helper vertex groups).
+  std::vector<std::string> JointNames() const;
 
   // Skinning weights of vertex v: (bone, weight) pairs summing to 1.
   const std::vector<std::pair<int, double>>& Weights(int v) const {

@@ -1,4 +1,4 @@
-#include "diffustereo/synth/body_model.h"
+#include "diffustereo/body/body_model.h"
 
 #include <Eigen/Geometry>
 #include <functional>
@@ -175,7 +175,7 @@ Eigen::Vector3d BodyModel::BoneTail(const MatrixX3dR& vertices,
   return Joint(vertices, bones_[bone].tail_joint);
 }
 
-MatrixX3dR BodyModel::Pose(
+std::vector<Eigen::Isometry3d> BodyModel::BoneTransforms(
     const MatrixX3dR& rest,
     const std::vector<Eigen::Matrix3d>& local_rotation) const {
   DS_CHECK(local_rotation.size() == bones_.size());
@@ -190,14 +190,33 @@ MatrixX3dR BodyModel::Pose(
     global[b] =
         bones_[b].parent >= 0 ? global[bones_[b].parent] * local : local;
   }
+  return global;
+}
+
+Eigen::Vector3d BodyModel::SkinVertex(
+    const MatrixX3dR& rest, int v,
+    const std::vector<Eigen::Isometry3d>& transforms) const {
+  const Eigen::Vector3d p = rest.row(v).transpose();
+  Eigen::Vector3d q = Eigen::Vector3d::Zero();
+  for (const auto& [b, w] : weights_[v]) q += w * (transforms[b] * p);
+  return q;
+}
+
+MatrixX3dR BodyModel::Pose(
+    const MatrixX3dR& rest,
+    const std::vector<Eigen::Matrix3d>& local_rotation) const {
+  const std::vector<Eigen::Isometry3d> global =
+      BoneTransforms(rest, local_rotation);
   MatrixX3dR posed(rest.rows(), 3);
-  for (int v = 0; v < rest.rows(); ++v) {
-    const Eigen::Vector3d p = rest.row(v).transpose();
-    Eigen::Vector3d q = Eigen::Vector3d::Zero();
-    for (const auto& [b, w] : weights_[v]) q += w * (global[b] * p);
-    posed.row(v) = q.transpose();
-  }
+  for (int v = 0; v < rest.rows(); ++v)
+    posed.row(v) = SkinVertex(rest, v, global).transpose();
   return posed;
+}
+
+std::vector<std::string> BodyModel::JointNames() const {
+  std::vector<std::string> names;
+  for (const auto& j : joints_) names.push_back(j.first);
+  return names;
 }
 
 }  // namespace diffustereo

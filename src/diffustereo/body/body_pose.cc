@@ -1,0 +1,44 @@
+#include "diffustereo/body/body_pose.h"
+
+#include "diffustereo/util/error.h"
+
+namespace diffustereo {
+
+PosedBody PoseBody(const BodyModel& model, const BodyParams& params) {
+  const MatrixX3dR rest = model.Shape(MacroTargetWeights(params.macros));
+  std::vector<Eigen::Matrix3d> rotation = params.bone_rotation;
+  if (rotation.empty())
+    rotation.assign(model.bones().size(), Eigen::Matrix3d::Identity());
+  DS_CHECK(rotation.size() == model.bones().size());
+  const std::vector<Eigen::Isometry3d> global =
+      model.BoneTransforms(rest, rotation);
+  const Eigen::Matrix3d sR = params.scale * params.R;
+  PosedBody out;
+  out.mesh.faces = model.base().faces;
+  out.mesh.vertices.resize(rest.rows(), 3);
+  for (int v = 0; v < rest.rows(); ++v)
+    out.mesh.vertices.row(v) =
+        (sR * model.SkinVertex(rest, v, global) + params.t).transpose();
+  out.bone_heads.resize(model.bones().size(), 3);
+  for (size_t b = 0; b < model.bones().size(); ++b)
+    out.bone_heads.row(b) =
+        (sR * (global[b] * model.BoneHead(rest, static_cast<int>(b))) +
+         params.t)
+            .transpose();
+  return out;
+}
+
+const std::vector<std::string>& ScoredJoints() {
+  static const std::vector<std::string> kJoints = {
+      "root",         "spine03",      "neck01",       "head",
+      "upperarm01.L", "upperarm01.R", "lowerarm01.L", "lowerarm01.R",
+      "wrist.L",      "wrist.R",      "upperleg01.L", "upperleg01.R",
+      "lowerleg01.L", "lowerleg01.R", "foot.L",       "foot.R"};
+  return kJoints;
+}
+
+bool IsExtremityJoint(const std::string& bone) {
+  return bone.rfind("wrist.", 0) == 0 || bone.rfind("foot.", 0) == 0;
+}
+
+}  // namespace diffustereo

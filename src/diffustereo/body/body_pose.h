@@ -1,0 +1,38 @@
+// A shaped and posed body in a world frame, and its joints there.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "diffustereo/body/body_model.h"
+#include "diffustereo/body/macros.h"
+#include "diffustereo/geometry/mesh.h"
+
+namespace diffustereo {
+
+// world point = scale * R * (skinned model point) + t.
+struct BodyParams {
+  BodyMacros macros;
+  // #bones local rotations (rest-pose axes, BodyModel::Pose); empty = rest.
+  std::vector<Eigen::Matrix3d> bone_rotation;
+  double scale = 0.1;  // metres per model unit (decimetres)
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+};
+
+struct PosedBody {
+  // The body faces over all base vertices (world frame, metres); helper
+  // vertices stay in `vertices`, unreferenced.
+  TriangleMesh mesh;
+  MatrixX3dR bone_heads;  // #bones x 3, world frame, metres
+};
+
+PosedBody PoseBody(const BodyModel& model, const BodyParams& params);
+
+// The joints scored by eval-body: the heads of these bones (shoulders,
+// elbows, wrists, hips, knees, ankles, pelvis, chest, neck, head).
+const std::vector<std::string>& ScoredJoints();
+bool IsExtremityJoint(const std::string& bone);  // wrists and ankles
+
+}  // namespace diffustereo
