@@ -534,6 +534,104 @@ double RunStage(Problem* problem, const std::vector<int>& free,
   return cost;
 }
 
+Vector3d ToAxisAngle(const Eigen::Matrix3d& R) {
+  const Eigen::AngleAxisd aa(R);
+  return aa.angle() * aa.axis();
+}
+
+// Cost of `x` with correspondences made for it.
+double FreshCost(Problem* problem, const VectorXd& x) {
+  problem->Correspond(x);
+  VectorXd r;
+  problem->Residuals(x, &r);
+  return r.squaredNorm();
+}
+
+// Limbs caught in a wrong basin (a forearm folded across the chest while
+// the photos show it raised, a foot turned back): each limb restarts from a
+// few other bends and keeps the best after a short refit of the limb.
+void SearchLimbs(Problem* problem, const VectorXd& lower, const VectorXd& upper,
+                 VectorXd* x, int* iterations) {
+  auto param = [&](const std::string& bone) {
+    const auto& bones = FittedBones();
+    const int k = static_cast<int>(std::find(bones.begin(), bones.end(), bone) -
+                                   bones.begin());
+    DS_CHECK(k < static_cast<int>(bones.size()));
+    return kBones + 3 * k;
+  };
+  auto frame = [&](const std::string& bone) {
+    const auto& bones = FittedBones();
+    return problem->bone_frame[std::find(bones.begin(), bones.end(), bone) -
+                               bones.begin()];
+  };
+  double cost = FreshCost(problem, *x);
+  for (const char* side : {"L", "R"})
+    for (const bool arm : {true, false}) {
+      const std::string upper_bone =
+          fmt::format(arm ? "upperarm01.{}" : "upperleg01.{}", side);
+      const std::string lower_bone =
+          fmt::format(arm ? "lowerarm01.{}" : "lowerleg01.{}", side);
+      const std::string end_bone =
+          fmt::format(arm ? "wrist.{}" : "foot.{}", side);
+      const int pu = param(upper_bone), pl = param(lower_bone),
+                pe = param(end_bone);
+      std::vector<int> free;
+      for (int p : {pu, pl, pe})
+        for (int a = 0; a < 3; ++a) free.push_back(p + a);
+      // Candidates: (turn of the upper bone in its frame, bend of the lower
+      // bone about its hinge or NaN to keep it, reset the end bone).
+      struct Candidate {
+        Vector3d upper_turn;
+        double bend_deg;
+        bool reset_end;
+      };
+      const double keep = std::nan("");
+      std::vector<Candidate> candidates;
+      const double big = arm ? 90 : 60;
+      // The upper bone kept, twisted either way (the plane the lower bone
+      // folds in) or swung, each with the lower bone kept or bent.
+      std::vector<Vector3d> turns = {Vector3d::Zero()};
+      for (int axis : {0, 1, 2})
+        for (double sign : {1.0, -1.0}) {
+          if (axis == 0 && !arm) continue;  // hips hardly twist
+          Vector3d turn = Vector3d::Zero();
+          turn[axis] = sign * (axis == 0 ? 90 : arm ? 60 : 35) * M_PI / 180;
+          turns.push_back(turn);
+        }
+      for (const Vector3d& turn : turns)
+        for (double bend : {keep, big, -big})
+          if (!(turn.isZero() && std::isnan(bend)))
+            candidates.push_back({turn, bend, false});
+      candidates.push_back({Vector3d::Zero(), keep, true});
+      double best_cost = 1e300;
+      VectorXd best;
+      for (const Candidate& c : candidates) {
+        VectorXd xc = *x;
+        const Eigen::Matrix3d fu = frame(upper_bone);
+        xc.segment<3>(pu) = ToAxisAngle(AxisAngle(fu * c.upper_turn) *
+                                        AxisAngle(x->segment<3>(pu)));
+        if (!std::isnan(c.bend_deg))
+          xc.segment<3>(pl) =
+              frame(lower_bone).col(1) * c.bend_deg * M_PI / 180;
+        if (c.reset_end) xc.segment<3>(pe).setZero();
+        RunStage(problem, free, lower, upper, 1, 3, &xc, iterations);
+        const double cc = FreshCost(problem, xc);
+        if (cc < best_cost) {
+          best_cost = cc;
+          best = xc;
+        }
+      }
+      // The winner, refined once more, replaces the limb if it is better.
+      if (best.size() == 0) continue;
+      RunStage(problem, free, lower, upper, 1, 3, &best, iterations);
+      const double cb = FreshCost(problem, best);
+      if (cb < 0.98 * cost) {
+        cost = cb;
+        *x = best;
+      }
+    }
+}
+
 }  // namespace
 
 BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
@@ -541,8 +639,15 @@ BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
   options.Check();
   CheckInput(input);
   const auto start = std::chrono::steady_clock::now();
+  auto last = start;
   auto say = [&](const std::string& s) {
-    if (options.progress) options.progress(s);
+    const auto now = std::chrono::steady_clock::now();
+    const double step = std::chrono::duration<double>(now - last).count();
+    last = now;
+    if (options.progress)
+      options.progress(s + (step > 0.05
+                                ? fmt::format(" (previous step {:.1f} s)", step)
+                                : ""));
   };
   Problem problem = MakeProblem(model, input, options);
   const int n = problem.NumParams();
@@ -615,6 +720,8 @@ BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
   problem.s0 = best.s0;
   fit.start_yaw_deg = best.yaw_deg;
   VectorXd x = best.x;
+  say("body fit: limb restarts");
+  SearchLimbs(&problem, lower, upper, &x, &fit.iterations);
   // 3. The shape too.
   say("body fit: joints and shape");
   problem.symmetric = false;
@@ -644,7 +751,7 @@ BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
         }
     x = best_x;
   }
-  RunStage(&problem, all, lower, upper, 4, 4, &x, &fit.iterations);
+  RunStage(&problem, all, lower, upper, 8, 6, &x, &fit.iterations);
 
   // Result and its quality.
   fit.params = problem.Decode(x);

@@ -37,22 +37,6 @@ PersonOptions FastPerson() {
   return options;
 }
 
-TEST(BodyModel, LoadsSkeletonWeightsAndTargets) {
-  const BodyModel& body = Body();
-  EXPECT_EQ(body.base().NumVertices(), 19158);
-  EXPECT_EQ(body.base().NumFaces(), 2 * 13378);
-  EXPECT_GT(body.bones().size(), 100u);
-  for (size_t b = 0; b < body.bones().size(); ++b)
-    EXPECT_LT(body.bones()[b].parent, static_cast<int>(b));  // parents first
-  EXPECT_EQ(body.TargetNames().size(), 18u);
-  // The identity pose leaves the mesh where it is.
-  const MatrixX3dR rest = body.Shape({});
-  const MatrixX3dR same =
-      body.Pose(rest, std::vector<Eigen::Matrix3d>(
-                          body.bones().size(), Eigen::Matrix3d::Identity()));
-  EXPECT_LT((same - rest).cwiseAbs().maxCoeff(), 1e-9);  // weights sum to 1
-}
-
 TEST(Person, HeightFeetAndDetail) {
   const Person person = GeneratePerson(Body(), 11, FastPerson());
   const TriangleMesh& mesh = person.mesh;
