@@ -632,6 +632,61 @@ void SearchLimbs(Problem* problem, const VectorXd& lower, const VectorXd& upper,
     }
 }
 
+// The fit's quality and whether it is good enough to use.
+void Assess(const BodyModel& model, const VectorXd& x,
+            const BodyFitOptions& options, Problem* problem_ptr,
+            BodyFit* fit_ptr) {
+  Problem& problem = *problem_ptr;
+  BodyFit& fit = *fit_ptr;
+  fit.params = problem.Decode(x);
+  fit.body = PoseBody(model, fit.params);
+  problem.Correspond(x);
+  std::vector<double> distances;
+  double inside2 = 0;
+  int inside = 0, near = 0;
+  for (size_t i = 0; i < problem.points.size(); ++i) {
+    if (problem.corr[i] < 0) continue;
+    ++near;
+    const Vector3d q = fit.body.mesh.vertices.row(problem.corr[i]).transpose();
+    const double s = (problem.points[i] - q).dot(problem.corr_normal[i]);
+    distances.push_back(std::abs(s));
+    if (s < 0) {
+      inside2 += s * s;
+      ++inside;
+    }
+  }
+  fit.near_share = static_cast<double>(near) / problem.points.size();
+  if (!distances.empty()) {
+    std::nth_element(distances.begin(),
+                     distances.begin() + distances.size() / 2, distances.end());
+    fit.median_distance_m = distances[distances.size() / 2];
+  } else {
+    fit.median_distance_m = 1e9;
+  }
+  fit.inside_rms_m = inside > 0 ? std::sqrt(inside2 / inside) : 0;
+  fit.outside_share = OutsideShare(problem, fit.body.mesh);
+  fit.used = true;
+  if (fit.outside_share > options.max_outside_share) {
+    fit.used = false;
+    fit.reason = fmt::format(
+        "{:.1f} % of the fitted body's pixels lie outside the masks (at most "
+        "{:.1f} %)",
+        100 * fit.outside_share, 100 * options.max_outside_share);
+  } else if (fit.near_share < options.min_near_share) {
+    fit.used = false;
+    fit.reason = fmt::format(
+        "only {:.0f} % of the surface points lie near the fitted body (at "
+        "least {:.0f} %)",
+        100 * fit.near_share, 100 * options.min_near_share);
+  } else if (fit.median_distance_m > options.max_median_distance_m) {
+    fit.used = false;
+    fit.reason = fmt::format(
+        "the surface points lie {:.1f} mm from the fitted body (median; at "
+        "most {:.1f})",
+        1e3 * fit.median_distance_m, 1e3 * options.max_median_distance_m);
+  }
+}
+
 }  // namespace
 
 BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
@@ -694,6 +749,27 @@ BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
   }
   std::sort(starts.begin(), starts.end(),
             [](const Start& a, const Start& b) { return a.cost < b.cost; });
+  // Not a person (a ball, a box): even the best placement leaves most
+  // points far from the body. Stop early.
+  {
+    problem.R0 = starts[0].R0;
+    problem.s0 = starts[0].s0;
+    problem.symmetric = false;
+    problem.max_distance_m = options.max_distance_m;
+    Assess(model, starts[0].x, options, &problem, &fit);
+    if (fit.near_share < 0.5 * options.min_near_share) {
+      fit.used = false;
+      fit.reason = fmt::format(
+          "no body fits: at its best placement only {:.0f} % of the surface "
+          "points lie near it",
+          100 * fit.near_share);
+      fit.seconds = std::chrono::duration<double>(
+                        std::chrono::steady_clock::now() - start)
+                        .count();
+      say("body fit: " + fit.reason);
+      return fit;
+    }
+  }
   // 2. The joints, from the two best headings that differ by more than
   // 60 degrees (front and back are the usual confusion).
   std::vector<Start> candidates = {starts[0]};
@@ -753,54 +829,7 @@ BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
   }
   RunStage(&problem, all, lower, upper, 8, 6, &x, &fit.iterations);
 
-  // Result and its quality.
-  fit.params = problem.Decode(x);
-  fit.body = PoseBody(model, fit.params);
-  problem.Correspond(x);
-  std::vector<double> distances;
-  double inside2 = 0;
-  int inside = 0, near = 0;
-  for (size_t i = 0; i < problem.points.size(); ++i) {
-    if (problem.corr[i] < 0) continue;
-    ++near;
-    const Vector3d q = fit.body.mesh.vertices.row(problem.corr[i]).transpose();
-    const double s = (problem.points[i] - q).dot(problem.corr_normal[i]);
-    distances.push_back(std::abs(s));
-    if (s < 0) {
-      inside2 += s * s;
-      ++inside;
-    }
-  }
-  fit.near_share = static_cast<double>(near) / problem.points.size();
-  if (!distances.empty()) {
-    std::nth_element(distances.begin(),
-                     distances.begin() + distances.size() / 2, distances.end());
-    fit.median_distance_m = distances[distances.size() / 2];
-  } else {
-    fit.median_distance_m = 1e9;
-  }
-  fit.inside_rms_m = inside > 0 ? std::sqrt(inside2 / inside) : 0;
-  fit.outside_share = OutsideShare(problem, fit.body.mesh);
-  fit.used = true;
-  if (fit.outside_share > options.max_outside_share) {
-    fit.used = false;
-    fit.reason = fmt::format(
-        "{:.1f} % of the fitted body's pixels lie outside the masks (at most "
-        "{:.1f} %)",
-        100 * fit.outside_share, 100 * options.max_outside_share);
-  } else if (fit.near_share < options.min_near_share) {
-    fit.used = false;
-    fit.reason = fmt::format(
-        "only {:.0f} % of the surface points lie near the fitted body (at "
-        "least {:.0f} %)",
-        100 * fit.near_share, 100 * options.min_near_share);
-  } else if (fit.median_distance_m > options.max_median_distance_m) {
-    fit.used = false;
-    fit.reason = fmt::format(
-        "the surface points lie {:.1f} mm from the fitted body (median; at "
-        "most {:.1f})",
-        1e3 * fit.median_distance_m, 1e3 * options.max_median_distance_m);
-  }
+  Assess(model, x, options, &problem, &fit);
   fit.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();

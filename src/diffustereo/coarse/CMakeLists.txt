@@ -6,5 +6,5 @@ target_link_libraries(ds_coarse
     nlohmann_json::nlohmann_json)
 
 ds_add_test(coarse_test SOURCES visual_hull_test.cc sgm_test.cc mvs_test.cc
-            rig_refinement_test.cc coarse_stage_test.cc
+            rig_refinement_test.cc coarse_stage_test.cc body_prior_test.cc
             LIBS ds_coarse ds_render ds_synth ds_io ds_mesh_eval)

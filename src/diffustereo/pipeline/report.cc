@@ -11,7 +11,9 @@
 #include <sstream>
 #include <unordered_map>
 
+#include "diffustereo/body/body_io.h"
 #include "diffustereo/io/image.h"
+#include "diffustereo/io/mesh_io.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
@@ -162,13 +164,7 @@ cv::Mat Thumb(const cv::Mat& image, int width) {
 }
 
 Camera Scaled(const Camera& camera, int width) {
-  Camera c = camera;
-  const double s = static_cast<double>(width) / camera.width;
-  c.width = width;
-  c.height = std::max(1, static_cast<int>(std::lround(camera.height * s)));
-  c.K.row(0) *= s;
-  c.K.row(1) *= s;
-  return c;
+  return ScaledCamera(camera, static_cast<double>(width) / camera.width);
 }
 
 // Grey clay shading, a head light from above the camera.
@@ -435,6 +431,92 @@ void CopyViewerAssets(const fs::path& assets) {
   }
 }
 
+namespace {
+
+// The body fit of the coarse stage (WORK/body.json, body.ply): whether it
+// was used and why not, its quality, its joint error against gt/body.json,
+// and its outline over one input image.
+std::string BodyFitSection(const ReportInputs& in, const Rig& rig,
+                           const fs::path& assets) {
+  const fs::path json_path = in.work / "body.json";
+  if (!fs::exists(json_path)) return "";
+  const nlohmann::json j =
+      nlohmann::json::parse(ReadFile(json_path), nullptr, false);
+  if (j.is_discarded()) return "";
+  std::ostringstream html;
+  html << "<h2>Body fit</h2>\n";
+  const nlohmann::json fit = j.value("fit", nlohmann::json::object());
+  if (j.value("used", false))
+    html << "<p>The fitted body completed the coarse mesh where no view "
+            "matched.</p>\n";
+  else
+    html << fmt::format("<p class=\"warn\">Not used: {}.</p>\n",
+                        HtmlEscape(j.value("reason", "")));
+  html << fmt::format(
+      "<table><tr><th>median distance of the points (mm)</th><th>points near "
+      "it (%)</th><th>its pixels outside the masks (%)</th><th>seconds</th>"
+      "</tr><tr><td>{:.1f}</td><td>{:.1f}</td><td>{:.2f}</td><td>{:.1f}</td>"
+      "</tr></table>\n",
+      fit.value("median_distance_mm", 0.0), 100 * fit.value("near_share", 0.0),
+      100 * fit.value("outside_mask_share", 0.0), fit.value("seconds", 0.0));
+  const fs::path gt_body = in.capture->dir / "gt" / "body.json";
+  if (fs::exists(gt_body)) {
+    try {
+      const BodyJointErrors e =
+          CompareJoints(ReadBodyJoints(json_path), ReadBodyJoints(gt_body));
+      html << fmt::format(
+          "<p class=\"note\">Joint position error against gt/body.json: "
+          "mean {:.1f} mm, wrists and ankles {:.1f} mm, worst {:.1f} "
+          "mm.</p>\n",
+          e.mean_mm, e.extremity_mm, e.max_mm);
+    } catch (const Error& e) {
+      LogWarning("report: {}", e.what());
+    }
+  }
+  const fs::path body_path = in.work / "body.ply";
+  if (!fs::exists(body_path)) return html.str();
+  TriangleMesh body = ReadMesh(body_path);
+  body.ComputeVertexNormals();
+  const RayCaster caster(body);
+  html << "<div class=\"grid\">\n";
+  const int n = static_cast<int>(rig.cameras.size());
+  for (int i : {0, n / 2}) {
+    const Camera cam = Scaled(rig.cameras[i], in.render_width);
+    cv::Mat image;
+    cv::resize(in.capture->LoadImage(i), image, cv::Size(cam.width, cam.height),
+               0, 0, cv::INTER_AREA);
+    RenderOptions render;
+    render.normals = false;
+    render.ids = false;
+    const cv::Mat mask = caster.Render(cam, render).mask;
+    cv::Mat tint(image.size(), CV_8UC3, cv::Scalar(40, 40, 230));
+    cv::Mat blended;
+    cv::addWeighted(image, 0.65, tint, 0.35, 0, blended);
+    blended.copyTo(image, mask);
+    std::vector<std::vector<cv::Point>> contours;
+    cv::findContours(mask.clone(), contours, cv::RETR_LIST,
+                     cv::CHAIN_APPROX_SIMPLE);
+    cv::drawContours(image, contours, -1, cv::Scalar(0, 230, 255), 1,
+                     cv::LINE_AA);
+    const std::string overlay = fmt::format("body_{}.jpg", rig.cameras[i].name);
+    WriteImageAtomic(assets / overlay, image);
+    const std::string shaded =
+        fmt::format("body_shaded_{}.jpg", rig.cameras[i].name);
+    WriteImageAtomic(assets / shaded, Shaded(caster, cam));
+    html << fmt::format(
+        "<figure><img src=\"report/{}\" width=\"{}\" alt=\"body over "
+        "{}\"><figcaption>fitted body over {}</figcaption></figure>\n"
+        "<figure><img src=\"report/{}\" width=\"{}\" alt=\"body\">"
+        "<figcaption>fitted body (body.ply, body.bvh)</figcaption></figure>\n",
+        overlay, cam.width, rig.cameras[i].name, rig.cameras[i].name, shaded,
+        cam.width);
+  }
+  html << "</div>\n";
+  return html.str();
+}
+
+}  // namespace
+
 fs::path WriteReport(const ReportInputs& in) {
   DS_CHECK(in.capture && in.mesh && in.coarse);
   const Capture& capture = *in.capture;
@@ -526,6 +608,8 @@ fs::path WriteReport(const ReportInputs& in) {
           HtmlEscape(names));
     }
   }
+
+  html << BodyFitSection(in, rig, assets);
 
   // Interactive view.
   html << "<h2>3D view</h2>\n<div id=\"viewer\"></div>\n"
