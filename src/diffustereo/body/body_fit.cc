@@ -124,6 +124,7 @@ struct Problem {
   // rest pose) and the prior spread along each.
   std::vector<Eigen::Matrix3d> bone_frame;
   std::vector<Vector3d> bone_sigma;
+  std::vector<double> bone_min_bend;  // radians about the hinge; -pi: none
   Eigen::Matrix3d R0 = Eigen::Matrix3d::Identity();
   double s0 = 0.1;
   std::vector<int> body_vertices;  // vertices of the body faces
@@ -138,6 +139,11 @@ struct Problem {
   // test size), each pulling its nearest projected body vertex.
   std::vector<std::vector<Eigen::Vector2d>> contour;
   std::vector<std::vector<int>> contour_corr;
+  // The rig's vertical, the lowest point of the person along it, and the
+  // body vertex lowest along it (per round).
+  Vector3d up = Vector3d::UnitY();
+  double floor_up = 0;
+  int sole_vertex = -1;
   bool macros_free = false;
   // Early rounds: a symmetric robust distance with a long reach (the body
   // is still far off); later the one-sided clothing term.
@@ -174,7 +180,7 @@ struct Problem {
   int NumResiduals() const {
     return static_cast<int>(
         points.size() + silhouette_vertices.size() * cameras.size() +
-        2 * NumContour() + 3 * bone_ids.size() + kNumMacros);
+        2 * NumContour() + 1 + 4 * bone_ids.size() + kNumMacros);
   }
 
   void Residuals(const VectorXd& x, VectorXd* r) const {
@@ -240,12 +246,25 @@ struct Problem {
         (*r)[k++] = wc * d.x();
         (*r)[k++] = wc * d.y();
       }
+    // Standing: the lowest body vertex rests on the lowest point of the
+    // person (the shoe's sole) plus a sole's thickness. Hair and shoes
+    // otherwise let the body float up inside its silhouettes.
+    (*r)[k++] =
+        sole_vertex >= 0 && !symmetric
+            ? std::sqrt(options.floor_weight) *
+                  (position(sole_vertex).dot(up) - floor_up - options.sole_m) /
+                  0.003
+            : 0.0;
     // Priors: rotations towards the rest pose, macros towards the middle.
     const double wp = std::sqrt(0.05 * options.pose_prior_weight);
     for (size_t b = 0; b < bone_ids.size(); ++b) {
       const Vector3d local =
           bone_frame[b].transpose() * x.segment<3>(kBones + 3 * b);
       for (int a = 0; a < 3; ++a) (*r)[k++] = wp * local[a] / bone_sigma[b][a];
+      // Elbows and knees bend one way only (positive about their hinge).
+      (*r)[k++] = bone_min_bend[b] > -M_PI
+                      ? std::min(0.0, local[1] - bone_min_bend[b]) / 0.03
+                      : 0.0;
     }
     const double wm = std::sqrt(0.01 * options.shape_prior_weight);
     for (int m = 0; m < kNumMacros; ++m) {
@@ -286,6 +305,15 @@ struct Problem {
           corr_normal[i] = normals.row(body_vertices[j]).transpose();
         },
         options.num_threads);
+    sole_vertex = -1;
+    double lowest = 1e30;
+    for (int v : body_vertices) {
+      const double h = vertices.row(v).dot(up);
+      if (h < lowest) {
+        lowest = h;
+        sole_vertex = v;
+      }
+    }
     // Each contour sample: the nearest projected silhouette vertex.
     contour_corr.assign(cameras.size(), {});
     ParallelFor(
@@ -397,6 +425,8 @@ void InitialPose(const BodyModel& model, const BodyFitInput& input,
   }
   // Hair and shoes make a person about 2 % taller than the body.
   problem->s0 = 0.98 * (hi - lo) / (rhi.y() - rlo.y());
+  problem->up = up;
+  problem->floor_up = lo;
   const Vector3d forward = std::cos(yaw_rad) * a + std::sin(yaw_rad) * b;
   Eigen::Matrix3d R0;
   R0.col(1) = up;
@@ -477,6 +507,11 @@ Problem MakeProblem(const BodyModel& model, const BodyFitInput& input,
     frame.col(1) = hinge;
     frame.col(2) = axis.cross(hinge);
     problem.bone_frame.push_back(frame);
+    // Hinges: flexion is positive about the hinge axis for both (forearm
+    // forward, shin back); a little hyperextension is allowed.
+    problem.bone_min_bend.push_back(name.rfind("lowerleg", 0) == 0   ? -0.05
+                                    : name.rfind("lowerarm", 0) == 0 ? -0.2
+                                                                     : -M_PI);
   }
   std::vector<char> used(model.base().NumVertices(), 0);
   for (int f = 0; f < model.base().NumFaces(); ++f)
@@ -599,7 +634,7 @@ void SearchLimbs(Problem* problem, const VectorXd& lower, const VectorXd& upper,
           turns.push_back(turn);
         }
       for (const Vector3d& turn : turns)
-        for (double bend : {keep, big, -big})
+        for (double bend : {keep, 0.0, big})
           if (!(turn.isZero() && std::isnan(bend)))
             candidates.push_back({turn, bend, false});
       candidates.push_back({Vector3d::Zero(), keep, true});
@@ -749,32 +784,11 @@ BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
   }
   std::sort(starts.begin(), starts.end(),
             [](const Start& a, const Start& b) { return a.cost < b.cost; });
-  // Not a person (a ball, a box): even the best placement leaves most
-  // points far from the body. Stop early.
-  {
-    problem.R0 = starts[0].R0;
-    problem.s0 = starts[0].s0;
-    problem.symmetric = false;
-    problem.max_distance_m = options.max_distance_m;
-    Assess(model, starts[0].x, options, &problem, &fit);
-    if (fit.near_share < 0.5 * options.min_near_share) {
-      fit.used = false;
-      fit.reason = fmt::format(
-          "no body fits: at its best placement only {:.0f} % of the surface "
-          "points lie near it",
-          100 * fit.near_share);
-      fit.seconds = std::chrono::duration<double>(
-                        std::chrono::steady_clock::now() - start)
-                        .count();
-      say("body fit: " + fit.reason);
-      return fit;
-    }
-  }
-  // 2. The joints, from the two best headings that differ by more than
-  // 60 degrees (front and back are the usual confusion).
+  // 2. The joints, from the best heading and the best one facing the other
+  // way (front and back are the usual confusion).
   std::vector<Start> candidates = {starts[0]};
   for (const Start& s : starts)
-    if (std::abs(std::remainder(s.yaw_deg - starts[0].yaw_deg, 360.0)) > 60) {
+    if (std::abs(std::remainder(s.yaw_deg - starts[0].yaw_deg, 360.0)) > 120) {
       candidates.push_back(s);
       break;
     }

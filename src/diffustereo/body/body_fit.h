@@ -38,6 +38,10 @@ struct BodyFitOptions {
   int contour_samples = 250;
   double coverage_sigma_px = 2.0;
   double coverage_weight = 0.3;
+  // The lowest body vertex sits this far above the person's lowest point
+  // (a standing person's sole under the shoe).
+  double sole_m = 0.006;
+  double floor_weight = 0.2;
   double pose_prior_weight = 1.0;
   double shape_prior_weight = 0.5;
   // Acceptance: the fit is used only when all hold.

@@ -80,6 +80,44 @@ std::map<std::string, Eigen::Vector3d> ReadBodyJoints(const fs::path& path) {
   return joints;
 }
 
+BodyParams ReadBodyParams(const fs::path& path, const BodyModel& model) {
+  BodyParams p;
+  try {
+    const json j = json::parse(ReadFile(path));
+    const json& m = j.at("macros");
+    p.macros.male = m.at("male").get<double>();
+    p.macros.african = m.at("african").get<double>();
+    p.macros.asian = m.at("asian").get<double>();
+    p.macros.caucasian = m.at("caucasian").get<double>();
+    p.macros.muscle = m.at("muscle").get<double>();
+    p.macros.weight = m.at("weight").get<double>();
+    p.macros.height = m.at("height").get<double>();
+    p.scale = j.at("scale_m_per_unit").get<double>();
+    for (int r = 0; r < 3; ++r) {
+      p.t[r] = j.at("t").at(r).get<double>();
+      for (int c = 0; c < 3; ++c)
+        p.R(r, c) = j.at("R").at(r).at(c).get<double>();
+    }
+    p.bone_rotation.assign(model.bones().size(), Eigen::Matrix3d::Identity());
+    for (const auto& [name, v] : j.at("bone_rotations_deg").items()) {
+      const int b = model.BoneIndex(name);
+      if (b < 0) Fail("{}: unknown bone '{}'", path.string(), name);
+      const Eigen::Vector3d w(v.at(0).get<double>(), v.at(1).get<double>(),
+                              v.at(2).get<double>());
+      const double angle = w.norm() * M_PI / 180;
+      if (angle > 0)
+        p.bone_rotation[b] =
+            Eigen::AngleAxisd(angle, w.normalized()).toRotationMatrix();
+    }
+  } catch (const json::exception& e) {
+    Fail("{}: not a body file ({})", path.string(), e.what());
+  }
+  p.macros.Check();
+  if (!(p.scale > 0) || !p.t.allFinite() || !p.R.allFinite())
+    Fail("{}: scale, R or t is not valid", path.string());
+  return p;
+}
+
 void WriteBodyBvh(const fs::path& path, const BodyModel& model,
                   const BodyParams& params) {
   const MatrixX3dR rest = model.Shape(MacroTargetWeights(params.macros));

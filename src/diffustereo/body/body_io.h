@@ -26,6 +26,11 @@ nlohmann::json BodyFitJson(const BodyModel& model, const BodyFit& fit);
 std::map<std::string, Eigen::Vector3d> ReadBodyJoints(
     const std::filesystem::path& path);
 
+// The pose and shape of a body.json (BodyJson's fields). Throws Error
+// naming the file when it is missing or malformed or names unknown bones.
+BodyParams ReadBodyParams(const std::filesystem::path& path,
+                          const BodyModel& model);
+
 // One frame of BVH: the full skeleton with rest offsets in metres, the
 // root's position and every bone's rotation (ZXY Euler, degrees), in the
 // world frame of `params`. Written atomically.

@@ -71,6 +71,15 @@ void RegisterBodyCommands(CLI::App& app) {
   cmd->add_option("--points", o->prior.fit.max_points,
                   "Surface points fitted to")
       ->capture_default_str();
+  cmd->add_option("--coverage-weight", o->prior.fit.coverage_weight,
+                  "Weight of the mask contours pulling the body outwards")
+      ->capture_default_str();
+  cmd->add_option("--silhouette-weight", o->prior.fit.silhouette_weight,
+                  "Weight of the body staying inside the masks")
+      ->capture_default_str();
+  cmd->add_option("--outside-weight", o->prior.fit.outside_weight,
+                  "Weight of the points outside the body (cloth) pulling it")
+      ->capture_default_str();
   cmd->callback([o] {
     o->prior.Check();
     const Capture capture = ReadCapture(o->capture);
