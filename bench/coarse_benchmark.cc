@@ -5,9 +5,11 @@
 #include <filesystem>
 
 #include "bench_capture.h"
+#include "diffustereo/coarse/body_prior.h"
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/coarse/visual_hull.h"
 #include "diffustereo/geometry/pair_geometry.h"
+#include "diffustereo/io/mesh_io.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/data_dir.h"
@@ -75,10 +77,44 @@ void BM_CoarseStageWithFiles(benchmark::State& state) {
   state.counters["match_s"] = r.match_seconds;
   state.counters["mesh_s"] = r.mesh_seconds;
   state.counters["maps_s"] = r.maps_seconds;
+  state.counters["body_s"] = r.body_seconds;
 }
 BENCHMARK(BM_CoarseStageWithFiles)
     ->Arg(0)
     ->Arg(1)
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(1)
+    ->Repetitions(3)
+    ->ReportAggregatesOnly(true);
+
+// The body fit alone (coarse matches of the bench capture, masks, hull),
+// as the coarse stage runs it. Median of 3 runs.
+void BM_BodyFit(benchmark::State& state) {
+  const Capture& capture = BenchCapture();
+  const auto work =
+      std::filesystem::temp_directory_path() / "ds_bench_body_work";
+  const Rig rig = capture.UndistortedRig();
+  if (!std::filesystem::exists(work / "coarse.json")) {
+    CoarseOptions options;
+    options.body.enabled = false;
+    options.write_pair_maps = false;
+    RunCoarse(capture, work, options);
+  }
+  const MvsResult match = ReadCoarseMatches(rig, work);
+  const TriangleMesh hull = ReadMesh(work / "hull.ply");
+  std::vector<cv::Mat> masks;
+  for (size_t i = 0; i < rig.cameras.size(); ++i)
+    masks.push_back(capture.LoadMask(static_cast<int>(i)));
+  BodyPrior prior;
+  BodyPriorOptions options;
+  prior = FitBodyPrior(rig, masks, match, hull, options, {});  // loads model
+  for (auto _ : state)
+    prior = FitBodyPrior(rig, masks, match, hull, options, {});
+  state.counters["used"] = prior.fit.used;
+  state.counters["fit_s"] = prior.fit.seconds;
+}
+BENCHMARK(BM_BodyFit)
     ->Unit(benchmark::kSecond)
     ->UseRealTime()
     ->Iterations(1)

@@ -7,6 +7,7 @@
 #include "diffustereo/body/body_io.h"
 #include "diffustereo/fusion/fusion.h"
 #include "diffustereo/geometry/point_grid.h"
+#include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
@@ -104,6 +105,28 @@ TriangleMesh UnseenBodyPart(const ClothedBody& clothed, const MvsResult& match,
     if (keep[f]) part.faces.row(kept++) = mesh.faces.row(f);
   part.faces.conservativeResize(kept, 3);
   return RemoveUnreferencedVertices(part);
+}
+
+MvsResult ReadCoarseMatches(const Rig& rig, const fs::path& workdir) {
+  MvsResult match;
+  for (const Camera& camera : rig.cameras) {
+    const fs::path path = workdir / "mvs" / "depth" / (camera.name + ".tiff");
+    if (!fs::exists(path))
+      Fail(
+          "{}: missing; run `coarse` (method mvs) on the capture into {} "
+          "first",
+          path.string(), workdir.string());
+    const cv::Mat depth = ReadFloatMap(path);
+    const double scale = static_cast<double>(depth.cols) / camera.width;
+    const Camera scaled = ScaledCamera(camera, scale);
+    if (scaled.height != depth.rows)
+      Fail("{}: {}x{} does not match camera '{}' ({}x{}) at any scale",
+           path.string(), depth.cols, depth.rows, camera.name, camera.width,
+           camera.height);
+    match.cameras.push_back(scaled);
+    match.depth_m.push_back(depth);
+  }
+  return match;
 }
 
 void WriteBodyPrior(const fs::path& dir, const BodyPrior& prior,

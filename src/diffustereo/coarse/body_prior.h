@@ -52,6 +52,12 @@ BodyPrior FitBodyPrior(const Rig& rig, const std::vector<cv::Mat>& masks,
 TriangleMesh UnseenBodyPart(const ClothedBody& clothed, const MvsResult& match,
                             double gap_m);
 
+// The consistent matches a coarse run wrote to WORKDIR/mvs/depth/ (cameras
+// scaled to their size, depth only). Throws Error naming a missing or
+// mis-sized file.
+MvsResult ReadCoarseMatches(const Rig& rig,
+                            const std::filesystem::path& workdir);
+
 // Writes body.json, body.ply, body.bvh and clothed_body.ply into `dir`.
 void WriteBodyPrior(const std::filesystem::path& dir, const BodyPrior& prior,
                     const BodyPriorOptions& options);

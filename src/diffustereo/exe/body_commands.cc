@@ -29,29 +29,6 @@ struct EvalBodyCommandOptions {
   std::string fitted, truth, json;
 };
 
-// The coarse stage's consistent matches of WORKDIR (mvs/depth/<view>.tiff).
-MvsResult ReadMatches(const Rig& rig, const fs::path& workdir) {
-  MvsResult match;
-  for (const Camera& camera : rig.cameras) {
-    const fs::path path = workdir / "mvs" / "depth" / (camera.name + ".tiff");
-    if (!fs::exists(path))
-      Fail(
-          "{}: missing; run `coarse` (method mvs) on the capture into {} "
-          "first",
-          path.string(), workdir.string());
-    const cv::Mat depth = ReadFloatMap(path);
-    const double scale = static_cast<double>(depth.cols) / camera.width;
-    const Camera scaled = ScaledCamera(camera, scale);
-    if (scaled.height != depth.rows)
-      Fail("{}: {}x{} does not match camera '{}' ({}x{}) at any scale",
-           path.string(), depth.cols, depth.rows, camera.name, camera.width,
-           camera.height);
-    match.cameras.push_back(scaled);
-    match.depth_m.push_back(depth);
-  }
-  return match;
-}
-
 }  // namespace
 
 void RegisterBodyCommands(CLI::App& app) {
@@ -84,7 +61,7 @@ void RegisterBodyCommands(CLI::App& app) {
     o->prior.Check();
     const Capture capture = ReadCapture(o->capture);
     const Rig rig = capture.UndistortedRig();
-    const MvsResult match = ReadMatches(rig, o->workdir);
+    const MvsResult match = ReadCoarseMatches(rig, o->workdir);
     std::vector<cv::Mat> masks;
     for (size_t i = 0; i < rig.cameras.size(); ++i)
       masks.push_back(capture.LoadMask(static_cast<int>(i)));

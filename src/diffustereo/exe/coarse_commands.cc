@@ -94,6 +94,14 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_flag("!--no-body-prior", o->coarse.body.enabled,
                 "mvs: no body model fit (the visual hull completes what no "
                 "view matched)");
+  cmd->add_option("--body-gap", o->coarse.body.gap_m,
+                  "mvs: clothed-body faces this far from every match "
+                  "complete the mesh (m)")
+      ->capture_default_str();
+  cmd->add_option("--body-hull-beyond", o->coarse.body.hull_beyond_body_m,
+                  "mvs, body prior: hull faces still complete where they are "
+                  "this far from the clothed body (m)")
+      ->capture_default_str();
   cmd->add_flag("!--no-refine-rig", o->coarse.refine_rig,
                 "mvs: never refine the camera poses from SIFT matches");
   cmd->add_option("--refine-below", o->coarse.refine_below_share,
