@@ -29,10 +29,13 @@ TriangleMesh PoissonSurface(const OrientedPoints& in, int depth, double scale,
   }
   // PoissonRecon's own warnings ("bad average roots") are not actionable.
   open3d::utility::SetVerbosityLevel(open3d::utility::VerbosityLevel::Error);
+  // One thread: Open3D 0.16's multi-threaded Poisson crashes now and then
+  // in its point splatting (a data race; Open3D issue #6828, PoissonRecon
+  // #142). Seen here once in about 60 coarse runs.
   auto [mesh, densities] =
       open3d::geometry::TriangleMesh::CreateFromPointCloudPoisson(
           *cloud_ptr, static_cast<size_t>(depth), 0.0f,
-          static_cast<float>(scale), false);
+          static_cast<float>(scale), false, /*n_threads=*/1);
   if (!mesh || mesh->triangles_.empty())
     Fail("fusion: Poisson produced no surface");
   TriangleMesh out;
