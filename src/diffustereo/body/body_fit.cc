@@ -587,17 +587,19 @@ double FreshCost(Problem* problem, const VectorXd& x) {
 // few other bends and keeps the best after a short refit of the limb.
 void SearchLimbs(Problem* problem, const VectorXd& lower, const VectorXd& upper,
                  VectorXd* x, int* iterations) {
-  auto param = [&](const std::string& bone) {
+  // Index of a fitted bone (its parameters start at kBones + 3 * index).
+  auto index = [&](const std::string& bone) {
     const auto& bones = FittedBones();
     const int k = static_cast<int>(std::find(bones.begin(), bones.end(), bone) -
                                    bones.begin());
     DS_CHECK(k < static_cast<int>(bones.size()));
-    return kBones + 3 * k;
+    return k;
+  };
+  auto param = [&](const std::string& bone) {
+    return kBones + 3 * index(bone);
   };
   auto frame = [&](const std::string& bone) {
-    const auto& bones = FittedBones();
-    return problem->bone_frame[std::find(bones.begin(), bones.end(), bone) -
-                               bones.begin()];
+    return problem->bone_frame[index(bone)];
   };
   double cost = FreshCost(problem, *x);
   for (const char* side : {"L", "R"})

@@ -67,6 +67,7 @@ BodyPrior FitBodyPrior(
   input.extent = hull.vertices;
   input.up = ComputeRingLayout(rig).up;
   BodyPrior prior;
+  prior.matched_points = input.points;
   if (input.points.rows() < 20) {
     prior.fit.reason = "too few consistent matches to fit a body to";
     LogWarning("body prior not used: {}", prior.fit.reason);
@@ -84,11 +85,9 @@ BodyPrior FitBodyPrior(
   return prior;
 }
 
-TriangleMesh UnseenBodyPart(const ClothedBody& clothed, const MvsResult& match,
-                            double gap_m) {
-  MatrixX3dR points, normals;
-  MatchedPoints(match, &points, &normals);
-  const PointGrid grid(points, gap_m);
+TriangleMesh UnseenBodyPart(const BodyPrior& prior, double gap_m) {
+  const PointGrid grid(prior.matched_points, gap_m);
+  const ClothedBody& clothed = prior.clothed;
   const TriangleMesh& mesh = clothed.mesh;
   std::vector<char> keep(mesh.NumFaces(), 0);
   ParallelFor(mesh.NumFaces(), [&](int64_t f) {

@@ -33,7 +33,8 @@ struct BodyPriorOptions {
 
 struct BodyPrior {
   BodyFit fit;
-  ClothedBody clothed;  // empty mesh when the fit is not used
+  ClothedBody clothed;        // empty mesh when the fit is not used
+  MatrixX3dR matched_points;  // #P x 3, the consistent matches fitted to
 };
 
 // Points and normals (towards the camera) of the consistent matches.
@@ -49,8 +50,7 @@ BodyPrior FitBodyPrior(const Rig& rig, const std::vector<cv::Mat>& masks,
                        const std::function<void(const std::string&)>& progress);
 
 // The clothed-body faces further than `gap_m` from every consistent match.
-TriangleMesh UnseenBodyPart(const ClothedBody& clothed, const MvsResult& match,
-                            double gap_m);
+TriangleMesh UnseenBodyPart(const BodyPrior& prior, double gap_m);
 
 // The consistent matches a coarse run wrote to WORKDIR/mvs/depth/ (cameras
 // scaled to their size, depth only). Throws Error naming a missing or

@@ -194,10 +194,9 @@ TriangleMesh CompletionPart(const TriangleMesh& hull, const Rig& rig,
 // The completion with a body prior: the clothed body where no view
 // matched, and the hull's completion only where it is far from the body too.
 TriangleMesh BodyCompletion(const TriangleMesh& hull_part,
-                            const BodyPrior& prior, const MvsResult& match,
+                            const BodyPrior& prior,
                             const BodyPriorOptions& options) {
-  const TriangleMesh body_part =
-      UnseenBodyPart(prior.clothed, match, options.gap_m);
+  const TriangleMesh body_part = UnseenBodyPart(prior, options.gap_m);
   const PointGrid grid(prior.clothed.mesh.vertices, options.hull_beyond_body_m);
   TriangleMesh out = body_part;
   const int base = out.NumVertices();
@@ -352,7 +351,7 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
     confidence.push_back(cv::Mat(d.size(), CV_32F, cv::Scalar(1)));
   TriangleMesh completion = CompletionPart(hull, rig, match, options);
   if (prior && prior->fit.used)
-    completion = BodyCompletion(completion, *prior, match, options.body);
+    completion = BodyCompletion(completion, *prior, options.body);
   FuseOptions fuse = options.fuse;
   if (fuse.poisson_depth == 0)  // 8 at 1024 px: 8 mm cells suffice here
     fuse.poisson_depth = std::clamp(8 + static_cast<int>(std::lround(std::log2(
