@@ -71,6 +71,30 @@ std::vector<char> Follows(const std::vector<std::string>& bones,
   return out;
 }
 
+// `mesh` (vertex colours) rendered by `synth` from a ring of `views` at
+// `resolution` into DIR/capture, and the coarse stage (defaults, no pair
+// maps) on it into DIR/with.
+struct MeshCapture {
+  Capture capture;
+  CoarseOptions options;
+  CoarseResult with;
+};
+MeshCapture CoarseOfMesh(const fs::path& dir, const TriangleMesh& mesh,
+                         int resolution, int views, uint64_t seed) {
+  WriteMesh(dir / "mesh.ply", mesh);
+  SynthOptions synth;
+  synth.mesh_path = (dir / "mesh.ply").string();
+  synth.resolution = resolution;
+  synth.supersample = 1;
+  synth.views = views;
+  synth.seed = seed;
+  SynthesizeCapture(nullptr, synth, dir / "capture");
+  MeshCapture out{ReadCapture(dir / "capture"), {}, {}};
+  out.options.write_pair_maps = false;
+  out.with = RunCoarse(out.capture, dir / "with", out.options);
+  return out;
+}
+
 // Outside `mesh` (closest face's normal side).
 bool Outside(const RayCaster& caster, const TriangleMesh& mesh,
              const MatrixX3dR& normals, const Eigen::Vector3d& p) {
@@ -123,21 +147,12 @@ TEST(BodyPrior, AnArmThreeCentimetresFromTheTorsoKeepsItsGap) {
   ASSERT_NEAR(gap, 0.03, 0.004) << "arm lowered by " << down_deg;
 
   const fs::path dir = TempDir("arm");
-  WriteMesh(dir / "body.ply", Textured(posed.mesh, 1));
-  SynthOptions synth;
-  synth.mesh_path = (dir / "body.ply").string();
-  synth.resolution = 384;
-  synth.supersample = 1;
-  synth.seed = 4;
-  SynthesizeCapture(nullptr, synth, dir / "capture");
-  const Capture capture = ReadCapture(dir / "capture");
-  CoarseOptions options;
-  options.write_pair_maps = false;
-  const CoarseResult with = RunCoarse(capture, dir / "with", options);
+  MeshCapture run = CoarseOfMesh(dir, Textured(posed.mesh, 1), 384, 8, 4);
+  const CoarseResult& with = run.with;
   ASSERT_TRUE(with.body.fit.used) << with.body.fit.reason;
 
   // Points in the gap: half-way between the inner arm and the torso, where
-  // the two are 2-4 cm apart, in the centred frame of the capture.
+  // the two are 2.5-8 cm apart.
   const TriangleMesh truth = ReadMesh(dir / "capture" / "gt" / "mesh.ply");
   MatrixX3dR t_points(0, 3);
   for (size_t v = 0; v < torso_only.size(); ++v)
@@ -169,8 +184,9 @@ TEST(BodyPrior, AnArmThreeCentimetresFromTheTorsoKeepsItsGap) {
   const double kept = share_outside(with.mesh);
   EXPECT_GT(kept, 0.9) << gap_points.size();  // measured 1.0 (32 points)
   // Without the prior, Poisson bridges the unseen gap.
-  options.body.enabled = false;
-  const CoarseResult without = RunCoarse(capture, dir / "without", options);
+  run.options.body.enabled = false;
+  const CoarseResult without =
+      RunCoarse(run.capture, dir / "without", run.options);
   EXPECT_LT(share_outside(without.mesh), 0.5);  // measured 0.03
 }
 
@@ -178,22 +194,17 @@ TEST(BodyPrior, AnArmThreeCentimetresFromTheTorsoKeepsItsGap) {
 // the coarse mesh is the one without the prior.
 TEST(BodyPrior, ABallGetsNoBodyAndTheSameMesh) {
   const fs::path dir = TempDir("ball");
-  WriteMesh(dir / "ball.ply",
-            Textured(MakeIcosphere(3, 0.45, Eigen::Vector3d(0, 0.9, 0)), 2));
-  SynthOptions synth;
-  synth.mesh_path = (dir / "ball.ply").string();
-  synth.resolution = 192;
-  synth.supersample = 1;
-  synth.views = 4;
-  SynthesizeCapture(nullptr, synth, dir / "capture");
-  const Capture capture = ReadCapture(dir / "capture");
-  CoarseOptions options;
-  options.write_pair_maps = false;
-  const CoarseResult with = RunCoarse(capture, dir / "with", options);
+  // 256 px and 6 views: enough consistent matches that the fit runs (at
+  // 192 px and 4 views too few matched, and the fit was never tried).
+  MeshCapture run = CoarseOfMesh(
+      dir, Textured(MakeIcosphere(3, 0.45, Eigen::Vector3d(0, 0.9, 0)), 2), 256,
+      6, 0);
+  const CoarseResult& with = run.with;
   EXPECT_FALSE(with.body.fit.used);
   EXPECT_FALSE(with.body.fit.reason.empty());
-  options.body.enabled = false;
-  const CoarseResult without = RunCoarse(capture, dir / "without", options);
+  run.options.body.enabled = false;
+  const CoarseResult without =
+      RunCoarse(run.capture, dir / "without", run.options);
   // The same surface (Poisson's parallel solve may order vertices
   // differently): every vertex of one lies on the other.
   EXPECT_EQ(with.mesh.NumFaces(), without.mesh.NumFaces());
