@@ -82,6 +82,11 @@ void AddSynthOptions(CLI::App* cmd, SynthCommandOptions& o) {
   cmd->add_option("--mesh", o.synth.mesh_path,
                   "Render this mesh (OBJ/PLY/GLB/FBX) instead of a generated "
                   "person");
+  cmd->add_flag("--mannequin", o.synth.mannequin,
+                "Render a mannequin (rounded cones on its own skeleton, not "
+                "the body model) in a patterned suit instead of a person");
+  cmd->add_flag("--skirt", o.synth.mannequin_options.skirt,
+                "--mannequin: in a flared skirt");
   cmd->add_flag("--center", o.synth.center_mesh,
                 "--mesh: put the feet on y = 0 and centre it");
   cmd->add_option("--scale-to-height", o.synth.scale_to_height_m,
@@ -116,7 +121,7 @@ void AddSynthOptions(CLI::App* cmd, SynthCommandOptions& o) {
 }
 
 std::unique_ptr<BodyModel> LoadBody(const SynthOptions& synth) {
-  if (!synth.mesh_path.empty()) return nullptr;
+  if (!synth.mesh_path.empty() || synth.mannequin) return nullptr;
   return std::make_unique<BodyModel>(BodyModel::Load(DataDir() / "makehuman"));
 }
 

@@ -1,4 +1,4 @@
-add_library(ds_synth noise.cc appearance.cc person.cc
+add_library(ds_synth noise.cc appearance.cc person.cc mannequin.cc
             synth_capture.cc)
 target_link_libraries(ds_synth
   PUBLIC ds_render ds_body ds_geometry

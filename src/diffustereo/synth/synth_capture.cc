@@ -36,6 +36,11 @@ void SynthOptions::Check() const {
   if (!(noise_sigma >= 0 && blur_sigma_px >= 0 && specular >= 0))
     Fail("synth: noise, blur and specular must be >= 0");
   person.Check();
+  if (mannequin) {
+    if (!mesh_path.empty())
+      Fail("synth: --mannequin and --mesh exclude each other");
+    mannequin_options.Check();
+  }
 }
 
 namespace {
@@ -125,7 +130,15 @@ SynthResult SynthesizeCapture(const BodyModel* body,
   TriangleMesh given;
   const TriangleMesh* mesh = nullptr;
   AlbedoFunction albedo;
-  if (!options.mesh_path.empty()) {
+  if (options.mannequin) {
+    given = MakeMannequin(options.seed, options.mannequin_options);
+    mesh = &given;
+    albedo = MeshAlbedo(given);
+    result.description =
+        fmt::format("mannequin{}, {:.2f} m",
+                    options.mannequin_options.skirt ? " in a skirt" : "",
+                    options.mannequin_options.height_m);
+  } else if (!options.mesh_path.empty()) {
     given = ReadMesh(options.mesh_path);
     if (given.NumFaces() == 0) Fail("{}: mesh has no faces", options.mesh_path);
     given.Check(options.mesh_path);
@@ -190,7 +203,8 @@ SynthResult SynthesizeCapture(const BodyModel* body,
                                    options.calib_noise_deg, options.seed);
 
   // The GT mesh carries the colours people see in a viewer.
-  TriangleMesh gt = options.mesh_path.empty() ? person.ColoredMesh() : given;
+  const bool generated = options.mesh_path.empty() && !options.mannequin;
+  TriangleMesh gt = generated ? person.ColoredMesh() : given;
   const RayCaster caster(*mesh);
   RenderCapture(caster, gt, albedo, result.rig, out_dir, write);
 
@@ -198,10 +212,10 @@ SynthResult SynthesizeCapture(const BodyModel* body,
   info["seed"] = options.seed;
   info["description"] = result.description;
   info["triangles"] = result.num_triangles;
-  if (options.mesh_path.empty()) info["height_m"] = person.height_m;
+  if (generated) info["height_m"] = person.height_m;
   info["calib_noise"] = {options.calib_noise_mm, options.calib_noise_deg};
   WriteFileAtomic(out_dir / "gt" / "synth.json", info.dump(2) + "\n");
-  if (options.mesh_path.empty())
+  if (generated)
     WriteFileAtomic(out_dir / "gt" / "body.json",
                     BodyJson(*body, person.body).dump(2) + "\n");
   return result;
@@ -234,8 +248,8 @@ cv::Mat ContactSheet(const std::filesystem::path& capture_dir, int tile_px,
 
 void SequenceOptions::Check() const {
   synth.Check();
-  if (!synth.mesh_path.empty())
-    Fail("synth-sequence: generated people only (no --mesh)");
+  if (!synth.mesh_path.empty() || synth.mannequin)
+    Fail("synth-sequence: generated people only (no --mesh or --mannequin)");
   if (frames < 1 || frames > 100000)
     Fail("synth-sequence: --frames must be within 1..100000, got {}", frames);
   if (!(fps > 0)) Fail("synth-sequence: --fps must be > 0");

@@ -12,6 +12,7 @@
 
 #include "diffustereo/geometry/rig.h"
 #include "diffustereo/render/capture_writer.h"
+#include "diffustereo/synth/mannequin.h"
 #include "diffustereo/synth/person.h"
 
 namespace diffustereo {
@@ -27,6 +28,9 @@ struct SynthOptions {
   std::string mesh_path;
   bool center_mesh = false;      // --mesh: feet on y = 0, centred
   double scale_to_height_m = 0;  // --mesh: scale to this height (0 = keep)
+  // Render a mannequin (not the body model) instead of a generated person.
+  bool mannequin = false;
+  MannequinOptions mannequin_options;
   // Calibration error written to cameras.json (images stay exact).
   double calib_noise_mm = 0, calib_noise_deg = 0;
   // Per-camera placement jitter of the true rig.
@@ -51,7 +55,8 @@ struct SynthResult {
 };
 
 // Generates and writes one capture into `out_dir`. `body` is needed unless
-// options.mesh_path is set. Validates everything before writing anything.
+// options.mesh_path or options.mannequin is set. Validates everything before
+// writing anything.
 SynthResult SynthesizeCapture(const BodyModel* body,
                               const SynthOptions& options,
                               const std::filesystem::path& out_dir);

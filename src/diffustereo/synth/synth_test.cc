@@ -5,10 +5,13 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
+#include "diffustereo/body/body_model.h"
+#include "diffustereo/geometry/isosurface.h"
+#include "diffustereo/geometry/manifold.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/render/ray_caster.h"
-#include "diffustereo/body/body_model.h"
+#include "diffustereo/synth/mannequin.h"
 #include "diffustereo/synth/person.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"
@@ -116,6 +119,34 @@ const SmallCapture& Small() {
     return c;
   }();
   return capture;
+}
+
+TEST(Mannequin, ClosedStandingSeededAndPatterned) {
+  MannequinOptions o;
+  o.voxel_m = 0.01;  // coarse grid: fast, same shape
+  const TriangleMesh a = MakeMannequin(5, o), b = MakeMannequin(5, o),
+                     c = MakeMannequin(6, o);
+  EXPECT_TRUE(AnalyzeTopology(a).IsClosedManifold());
+  EXPECT_GT(SignedVolume(a), 0.03);  // outward, about 45 litres
+  EXPECT_LT(SignedVolume(a), 0.09);
+  EXPECT_TRUE(a.vertices == b.vertices);  // same seed, same mannequin
+  EXPECT_FALSE(a.vertices.rows() == c.vertices.rows() &&
+               a.vertices == c.vertices);
+  // Feet on the floor (within a voxel), standing 1.45-1.80 m tall.
+  EXPECT_NEAR(a.MinCorner().y(), 0.0, o.voxel_m);
+  EXPECT_GT(a.MaxCorner().y(), 1.45);
+  EXPECT_LT(a.MaxCorner().y(), 1.80);
+  // Colours in range, and a pattern to match on (not one flat colour).
+  ASSERT_EQ(a.vertex_colors.rows(), a.NumVertices());
+  EXPECT_GE(a.vertex_colors.minCoeff(), 0.0);
+  EXPECT_LE(a.vertex_colors.maxCoeff(), 1.0);
+  const Eigen::RowVector3d mean = a.vertex_colors.colwise().mean();
+  const double spread = std::sqrt(
+      (a.vertex_colors.rowwise() - mean).rowwise().squaredNorm().mean());
+  EXPECT_GT(spread, 0.05);
+  // The skirt adds volume around the legs.
+  o.skirt = true;
+  EXPECT_GT(SignedVolume(MakeMannequin(5, o)), SignedVolume(a) + 0.02);
 }
 
 TEST(SynthCapture, MaskIsDepthPositiveAndEveryViewSeesThePerson) {
@@ -230,6 +261,12 @@ TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
   const fs::path empty = TempDir("bad_mesh") / "points.obj";
   WriteFileAtomic(empty, std::string("v 0 0 0\nv 1 0 0\nv 0 1 0\n"));
   options.mesh_path = empty.string();
+  EXPECT_THROW(SynthesizeCapture(nullptr, options, dir), Error);
+  // A mannequin and a mesh at once; a mannequin of a child's toy's height.
+  options.mannequin = true;
+  EXPECT_THROW(SynthesizeCapture(nullptr, options, dir), Error);
+  options.mesh_path.clear();
+  options.mannequin_options.height_m = 0.3;
   EXPECT_THROW(SynthesizeCapture(nullptr, options, dir), Error);
   EXPECT_FALSE(fs::exists(dir));
 }
