@@ -35,7 +35,7 @@ if(DIFFUSTEREO_FUZZ)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d features2d)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d features2d video)
 find_package(Ceres REQUIRED)
 find_package(embree 3 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)

@@ -73,9 +73,16 @@ BodyPrior FitBodyPrior(
     LogWarning("body prior not used: {}", prior.fit.reason);
     return prior;
   }
-  BodyFitOptions fit = options.fit;
-  fit.progress = progress;
-  prior.fit = FitBody(model, input, fit);
+  if (!options.given_body.empty()) {
+    prior.fit.params = ReadBodyParams(options.given_body, model);
+    prior.fit.body = PoseBody(model, prior.fit.params);
+    prior.fit.used = true;
+    prior.fit.points = static_cast<int>(input.points.rows());
+  } else {
+    BodyFitOptions fit = options.fit;
+    fit.progress = progress;
+    prior.fit = FitBody(model, input, fit);
+  }
   if (!prior.fit.used) {
     LogWarning("body prior not used: {}", prior.fit.reason);
     return prior;

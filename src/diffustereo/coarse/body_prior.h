@@ -20,6 +20,9 @@ namespace diffustereo {
 struct BodyPriorOptions {
   bool enabled = true;
   std::string model_dir;  // the MakeHuman body; empty = DATA/makehuman
+  // A body.json (pose and shape, e.g. from `fit-body` or another fitter)
+  // used as the fit instead of fitting; empty = fit.
+  std::string given_body;
   BodyFitOptions fit;
   ClothedBodyOptions clothed;
   // Clothed-body faces further than this from every consistent match

@@ -48,6 +48,8 @@ void CoarseOptions::Check() const {
   if (!(refine_below_share >= 0 && refine_below_share <= 1))
     Fail("coarse: --refine-below must be within 0..1, got {}",
          refine_below_share);
+  if (refine_rounds < 1 || refine_rounds > 10)
+    Fail("coarse: --refine-rounds must be within 1..10, got {}", refine_rounds);
   if (!(beta_m > 0 && beta_m < 0.5))
     Fail("coarse: beta {} m must be within (0, 0.5)", beta_m);
   if (!(visibility_tolerance_m > 0))
@@ -245,13 +247,14 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
     if (options.progress) options.progress(s);
   };
   HullMatches out;
+  double all_hull_s = 0, all_match_s = 0;  // every round's
   auto run = [&](const Rig& r, HullMatches* h) {
     h->rig = r;
     auto start = std::chrono::steady_clock::now();
     say(fmt::format("visual hull of {} views at {:.1f} mm", r.cameras.size(),
                     1000 * HullVoxel(r, options.hull)));
     h->hull = VisualHull(r, masks, options.hull, &h->hull_stats);
-    out.hull_s += Seconds(start);
+    all_hull_s += Seconds(start);
     start = std::chrono::steady_clock::now();
     const TriangleMesh& hull = h->hull;
     h->match = MatchViews(
@@ -261,34 +264,61 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
           HullBands(cameras, hull, options.mvs, near, far);
         },
         options.mvs, options.progress);
-    out.match_s += Seconds(start);
+    all_match_s += Seconds(start);
   };
   run(rig, &out);
-  const double share = ConsistentShare(out.match.stats);
+  out.hull_s = all_hull_s;
+  out.match_s = all_match_s;
+  double share = ConsistentShare(out.match.stats);
   if (!options.refine_rig || share >= options.refine_below_share) return out;
   say(fmt::format("only {:.0f} % of the pixels consistent: refining the rig",
                   100 * share));
-  auto start = std::chrono::steady_clock::now();
-  const Rig refined =
-      RefineRig(rig, images, masks, options.refinement, &out.refinement);
-  out.rig_s = Seconds(start);
-  if (!out.refinement.refined) return out;
-  HullMatches again;
-  run(refined, &again);
-  const double share_again = ConsistentShare(again.match.stats);
-  say(fmt::format(
-      "refined rig (reprojection RMS {:.2f} -> {:.2f} px, cameras moved up "
-      "to {:.3f} deg / {:.1f} mm): {:.0f} % consistent, {}",
-      out.refinement.rms_before_px, out.refinement.rms_after_px,
-      out.refinement.max_rotation_deg, 1e3 * out.refinement.max_center_m,
-      100 * share_again, share_again > share ? "kept" : "not kept"));
-  if (share_again <= share) return out;
-  again.refinement = out.refinement;
-  again.refined_rig_used = true;
-  again.rig_s = out.rig_s;
-  again.hull_s = out.hull_s;
-  again.match_s = out.match_s;
-  return again;
+  // Refine, match again, and keep going while more pixels agree: each
+  // round's matches carry the next round's correspondences.
+  double rig_s = 0;
+  RigRefinementReport first;
+  for (int round = 0; round < options.refine_rounds; ++round) {
+    auto start = std::chrono::steady_clock::now();
+    RigRefinementReport rep;
+    const Rig refined =
+        options.refinement_dense
+            ? RefineRigFromDepths(out.rig, images, masks, out.match.raw_depth_m,
+                                  options.refinement, &rep)
+            : RefineRig(out.rig, images, masks, options.refinement, &rep);
+    rig_s += Seconds(start);
+    if (round == 0) first = rep;
+    if (!rep.refined) break;
+    HullMatches again;
+    run(refined, &again);
+    const double share_again = ConsistentShare(again.match.stats);
+    say(fmt::format(
+        "refined rig, round {} (reprojection RMS {:.2f} -> {:.2f} px): {:.0f} "
+        "% consistent, {}",
+        round + 1, rep.rms_before_px, rep.rms_after_px, 100 * share_again,
+        share_again > share ? "kept" : "not kept"));
+    if (share_again <= share) break;
+    // The report: the first round's residual before, the last one's after,
+    // and how far the cameras moved from the given rig.
+    again.refinement = rep;
+    again.refinement.rms_before_px = first.rms_before_px;
+    again.refinement.max_rotation_deg = again.refinement.max_center_m = 0;
+    for (size_t i = 0; i < rig.cameras.size(); ++i) {
+      const Camera &a = rig.cameras[i], &b = refined.cameras[i];
+      again.refinement.max_rotation_deg = std::max(
+          again.refinement.max_rotation_deg,
+          Eigen::AngleAxisd(b.R * a.R.transpose()).angle() * 180 / M_PI);
+      again.refinement.max_center_m = std::max(
+          again.refinement.max_center_m, (b.Center() - a.Center()).norm());
+    }
+    again.refined_rig_used = true;
+    out = std::move(again);
+    share = share_again;
+  }
+  if (!out.refined_rig_used) out.refinement = first;
+  out.rig_s = rig_s;
+  out.hull_s = all_hull_s;
+  out.match_s = all_match_s;
+  return out;
 }
 
 // Writes the matched depths and status maps, fuses the coarse mesh.
@@ -443,6 +473,8 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
     if (hm.refinement.pairs > 0 || hm.refinement.refined) {
       info["rig_refinement"] = RefinementJson(hm.refinement);
       info["rig_refinement"]["used"] = hm.refined_rig_used;
+      if (hm.refined_rig_used)
+        WriteCamerasJson(hm.rig, workdir / "cameras_refined.json");
     }
     result.rig_refinement = hm.refinement;
     result.rig_seconds = hm.rig_s;

@@ -55,6 +55,10 @@ struct CoarseOptions {
   bool refine_rig = true;
   double refine_below_share = 0.4;
   RigRefinementOptions refinement;
+  // Correspondences from the matched depth (RefineRigFromDepths) instead
+  // of SIFT, and at most this many rounds of refine-and-match.
+  bool refinement_dense = true;
+  int refine_rounds = 3;
   // kMvs: fit the body model to the matches and let the clothed body
   // complete what no view matched (--no-body-prior: the hull does).
   BodyPriorOptions body;

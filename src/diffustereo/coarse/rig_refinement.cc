@@ -6,8 +6,10 @@
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <cmath>
+#include <map>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 
 #include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/util/error.h"
@@ -24,6 +26,10 @@ void RigRefinementOptions::Check() const {
   if (neighbours < 1) Fail("rig refinement: neighbours must be >= 1");
   if (!(prior_rotation_deg > 0) || !(prior_center_m > 0))
     Fail("rig refinement: prior scales must be positive");
+  if (dense_step_px < 1 || dense_neighbours < 1 || patch_px < 5 ||
+      patch_px % 2 == 0 || !(min_correlation > 0 && min_correlation < 1) ||
+      !(max_shift_px > 0) || !(visibility_m > 0))
+    Fail("rig refinement: bad dense correspondence settings");
 }
 
 namespace {
@@ -138,61 +144,14 @@ double ReprojectionRms(const Rig& rig, const std::vector<Eigen::Vector3d>& X,
   return obs.empty() ? 0 : std::sqrt(sum / obs.size());
 }
 
-}  // namespace
-
-Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
-              const std::vector<cv::Mat>& masks,
-              const RigRefinementOptions& options,
+// The bundle adjustment of every camera's pose on 2-view points `points`
+// (triangulated under `rig`) and their observations; keeps `rig` when there
+// are too few pairs or it is already consistent.
+Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
+              const std::vector<Observation>& obs,
+              const RigRefinementOptions& options, RigRefinementReport rep,
               RigRefinementReport* report) {
-  options.Check();
   const int n = static_cast<int>(rig.cameras.size());
-  DS_CHECK(static_cast<int>(images.size()) == n &&
-           static_cast<int>(masks.size()) == n);
-  RigRefinementReport rep;
-  if (report) *report = rep;
-  if (n < 3) return rig;
-  std::vector<Features> features(n);
-  ParallelFor(
-      n,
-      [&](int64_t i) {
-        features[i] = Detect(images[i], masks[i], options.max_features);
-      },
-      options.num_threads);
-  std::vector<std::pair<int, int>> pairs;
-  for (int i = 0; i < n; ++i)
-    for (int k = 1; k <= options.neighbours && k < n; ++k)
-      if (!(2 * k == n && i >= n / 2)) pairs.push_back({i, (i + k) % n});
-  std::vector<std::vector<Match>> matches(pairs.size());
-  ParallelFor(
-      static_cast<int64_t>(pairs.size()),
-      [&](int64_t p) {
-        const auto [a, b] = pairs[p];
-        if (features[a].points.empty() || features[b].points.empty()) return;
-        matches[p] = GuidedMatches(
-            features[a], features[b],
-            FundamentalMatrix(rig.cameras[a], rig.cameras[b]), options);
-      },
-      options.num_threads);
-  std::vector<Eigen::Vector3d> points;
-  std::vector<Observation> obs;
-  for (size_t p = 0; p < pairs.size(); ++p) {
-    if (static_cast<int>(matches[p].size()) < options.min_matches) continue;
-    const auto [a, b] = pairs[p];
-    ++rep.pairs;
-    for (const Match& m : matches[p]) {
-      const double depth =
-          DepthFromCorrespondence(rig.cameras[a], rig.cameras[b], m.pa, m.pb);
-      if (!(depth > 0)) continue;
-      const Eigen::Vector3d X = rig.cameras[a].Unproject(m.pa, depth);
-      if (!(rig.cameras[a].CamFromWorld(X).z() > 0.1 &&
-            rig.cameras[b].CamFromWorld(X).z() > 0.1))
-        continue;
-      const int id = static_cast<int>(points.size());
-      points.push_back(X);
-      obs.push_back({a, id, m.pa});
-      obs.push_back({b, id, m.pb});
-    }
-  }
   rep.observations = static_cast<int>(obs.size());
   rep.rms_before_px = ReprojectionRms(rig, points, obs);
   rep.rms_after_px = rep.rms_before_px;
@@ -291,6 +250,215 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
   rep.refined = true;
   if (report) *report = rep;
   return out;
+}
+
+}  // namespace
+
+Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
+              const std::vector<cv::Mat>& masks,
+              const RigRefinementOptions& options,
+              RigRefinementReport* report) {
+  options.Check();
+  const int n = static_cast<int>(rig.cameras.size());
+  DS_CHECK(static_cast<int>(images.size()) == n &&
+           static_cast<int>(masks.size()) == n);
+  RigRefinementReport rep;
+  if (report) *report = rep;
+  if (n < 3) return rig;
+  std::vector<Features> features(n);
+  ParallelFor(
+      n,
+      [&](int64_t i) {
+        features[i] = Detect(images[i], masks[i], options.max_features);
+      },
+      options.num_threads);
+  std::vector<std::pair<int, int>> pairs;
+  for (int i = 0; i < n; ++i)
+    for (int k = 1; k <= options.neighbours && k < n; ++k)
+      if (!(2 * k == n && i >= n / 2)) pairs.push_back({i, (i + k) % n});
+  std::vector<std::vector<Match>> matches(pairs.size());
+  ParallelFor(
+      static_cast<int64_t>(pairs.size()),
+      [&](int64_t p) {
+        const auto [a, b] = pairs[p];
+        if (features[a].points.empty() || features[b].points.empty()) return;
+        matches[p] = GuidedMatches(
+            features[a], features[b],
+            FundamentalMatrix(rig.cameras[a], rig.cameras[b]), options);
+      },
+      options.num_threads);
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Observation> obs;
+  for (size_t p = 0; p < pairs.size(); ++p) {
+    if (static_cast<int>(matches[p].size()) < options.min_matches) continue;
+    const auto [a, b] = pairs[p];
+    ++rep.pairs;
+    for (const Match& m : matches[p]) {
+      const double depth =
+          DepthFromCorrespondence(rig.cameras[a], rig.cameras[b], m.pa, m.pb);
+      if (!(depth > 0)) continue;
+      const Eigen::Vector3d X = rig.cameras[a].Unproject(m.pa, depth);
+      if (!(rig.cameras[a].CamFromWorld(X).z() > 0.1 &&
+            rig.cameras[b].CamFromWorld(X).z() > 0.1))
+        continue;
+      const int id = static_cast<int>(points.size());
+      points.push_back(X);
+      obs.push_back({a, id, m.pa});
+      obs.push_back({b, id, m.pb});
+    }
+  }
+  return AdjustRig(rig, std::move(points), obs, options, rep, report);
+}
+
+Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
+                        const std::vector<cv::Mat>& masks,
+                        const std::vector<cv::Mat>& depth_m,
+                        const RigRefinementOptions& options,
+                        RigRefinementReport* report) {
+  options.Check();
+  const int n = static_cast<int>(rig.cameras.size());
+  DS_CHECK(static_cast<int>(images.size()) == n &&
+           static_cast<int>(masks.size()) == n &&
+           static_cast<int>(depth_m.size()) == n);
+  RigRefinementReport rep;
+  if (report) *report = rep;
+  if (n < 3) return rig;
+  std::vector<cv::Mat> gray(n), inner(n);
+  ParallelFor(
+      n,
+      [&](int64_t i) {
+        cv::cvtColor(images[i], gray[i], cv::COLOR_BGR2GRAY);
+        cv::erode(masks[i], inner[i], cv::Mat(), cv::Point(-1, -1), 4);
+      },
+      options.num_threads);
+  // Depth of camera i at full-size pixel p (0: none).
+  auto depth_at = [&](int i, const Eigen::Vector2d& p) -> double {
+    const cv::Mat& d = depth_m[i];
+    const double s = static_cast<double>(d.cols) / rig.cameras[i].width;
+    const int x = static_cast<int>(std::lround((p.x() + 0.5) * s - 0.5));
+    const int y = static_cast<int>(std::lround((p.y() + 0.5) * s - 0.5));
+    if (x < 0 || y < 0 || x >= d.cols || y >= d.rows) return 0;
+    return d.at<float>(y, x);
+  };
+  const int h = options.patch_px / 2;
+  const int margin = h + static_cast<int>(std::ceil(options.max_shift_px)) + 2;
+  const int reach = 6;  // pixels to the depth samples of the local warp
+  // Where b sees a's pixel pa at depth d: predicted by the depth, aligned by
+  // ECC; false when b cannot see it or the patches do not correlate.
+  auto align = [&](int a, int b, const Eigen::Vector2d& pa, double d,
+                   Eigen::Vector2d* found) {
+    const Camera &ca = rig.cameras[a], &cb = rig.cameras[b];
+    const Eigen::Vector3d X = ca.Unproject(pa, d);
+    const double zb = cb.CamFromWorld(X).z();
+    if (!(zb > 0.1)) return false;
+    const Eigen::Vector2d pb = cb.Project(X);
+    if (!(pb.x() >= margin && pb.y() >= margin && pb.x() < cb.width - margin &&
+          pb.y() < cb.height - margin))
+      return false;
+    if (!inner[b].at<uint8_t>(static_cast<int>(pb.y()),
+                              static_cast<int>(pb.x())))
+      return false;
+    // b matched another surface there (where b matched nothing, the
+    // alignment decides).
+    const double db = depth_at(b, pb);
+    if (db > 0 && std::abs(db - zb) > options.visibility_m) return false;
+    // The warp a -> b that the depth predicts (its local plane, from depth
+    // samples `reach` pixels away; the same depth where one is missing or
+    // across an edge).
+    Eigen::Matrix2d J;
+    for (int k = 0; k < 2; ++k) {
+      const Eigen::Vector2d off =
+          k == 0 ? Eigen::Vector2d(reach, 0) : Eigen::Vector2d(0, reach);
+      double d1 = depth_at(a, pa + off), d0 = depth_at(a, pa - off);
+      if (!(d1 > 0) || std::abs(d1 - d) > 0.02) d1 = d;
+      if (!(d0 > 0) || std::abs(d0 - d) > 0.02) d0 = d;
+      J.col(k) = (cb.Project(ca.Unproject(pa + off, d1)) -
+                  cb.Project(ca.Unproject(pa - off, d0))) /
+                 (2.0 * reach);
+    }
+    const double det = std::abs(J.determinant());
+    if (!(det > 0.25 && det < 4)) return false;  // grazing in one view
+    cv::Mat patch, region;
+    const int x = static_cast<int>(pa.x()), y = static_cast<int>(pa.y());
+    gray[a](cv::Rect(x - h, y - h, 2 * h + 1, 2 * h + 1))
+        .convertTo(patch, CV_32F);
+    const int bx = static_cast<int>(std::lround(pb.x())) - margin,
+              by = static_cast<int>(std::lround(pb.y())) - margin;
+    gray[b](cv::Rect(bx, by, 2 * margin + 1, 2 * margin + 1))
+        .convertTo(region, CV_32F);
+    // Patch pixel (u, v) -> region pixel: pb + J (u - h, v - h).
+    const Eigen::Vector2d shift =
+        pb - Eigen::Vector2d(bx, by) - J * Eigen::Vector2d(h, h);
+    cv::Mat warp = (cv::Mat_<float>(2, 3) << J(0, 0), J(0, 1), shift.x(),
+                    J(1, 0), J(1, 1), shift.y());
+    double rho = 0;
+    try {
+      rho = cv::findTransformECC(
+          patch, region, warp, cv::MOTION_AFFINE,
+          cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30,
+                           1e-4),
+          cv::noArray(), 1);
+    } catch (const cv::Exception&) {
+      return false;  // flat patch, or no convergence
+    }
+    if (!(rho >= options.min_correlation)) return false;
+    *found =
+        Eigen::Vector2d(warp.at<float>(0, 0) * h + warp.at<float>(0, 1) * h +
+                            warp.at<float>(0, 2) + bx,
+                        warp.at<float>(1, 0) * h + warp.at<float>(1, 1) * h +
+                            warp.at<float>(1, 2) + by);
+    return (*found - pb).norm() <= options.max_shift_px;
+  };
+  // Tracks: each sample of view a with its aligned pixels in a's ring
+  // neighbours on both sides (a point seen by 3-5 views pins the poses far
+  // better than independent 2-view points).
+  struct Track {
+    Eigen::Vector3d X;
+    std::vector<std::pair<int, Eigen::Vector2d>> seen;
+  };
+  std::vector<std::vector<Track>> tracks(n);
+  const int step = options.dense_step_px;
+  ParallelFor(
+      n,
+      [&](int64_t a) {
+        const Camera& ca = rig.cameras[a];
+        for (int y = step / 2 + h + reach; y < ca.height - h - reach; y += step)
+          for (int x = step / 2 + h + reach; x < ca.width - h - reach;
+               x += step) {
+            if (!inner[a].at<uint8_t>(y, x)) continue;
+            const Eigen::Vector2d pa(x, y);
+            const double d = depth_at(static_cast<int>(a), pa);
+            if (!(d > 0)) continue;
+            Track t{ca.Unproject(pa, d), {{static_cast<int>(a), pa}}};
+            for (int k = 1; k <= options.dense_neighbours && 2 * k <= n; ++k)
+              for (int b : {static_cast<int>((a + k) % n),
+                            static_cast<int>((a - k + n) % n)}) {
+                Eigen::Vector2d pb;
+                if (align(static_cast<int>(a), b, pa, d, &pb))
+                  t.seen.push_back({b, pb});
+                if (2 * k == n) break;  // the opposite camera, once
+              }
+            if (t.seen.size() >= 2) tracks[a].push_back(std::move(t));
+          }
+      },
+      options.num_threads);
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Observation> obs;
+  std::map<std::pair<int, int>, int> pair_count;
+  for (const std::vector<Track>& view : tracks)
+    for (const Track& t : view)
+      for (size_t k = 1; k < t.seen.size(); ++k)
+        ++pair_count[{t.seen[0].first, t.seen[k].first}];
+  for (const auto& [pair, count] : pair_count)
+    rep.pairs += count >= options.min_matches;
+  for (const std::vector<Track>& view : tracks)
+    for (const Track& t : view) {
+      const int id = static_cast<int>(points.size());
+      points.push_back(t.X);
+      for (const auto& [camera, pixel] : t.seen)
+        obs.push_back({camera, id, pixel});
+    }
+  return AdjustRig(rig, std::move(points), obs, options, rep, report);
 }
 
 }  // namespace diffustereo

@@ -1,6 +1,7 @@
 // Refines a ring rig's poses from the images: SIFT matches between ring
 // neighbours (and second neighbours) inside the masks, kept where they lie
-// near the given epipolar geometry, then a bundle adjustment of every
+// near the given epipolar geometry, or dense correspondences from matched
+// depth aligned by Lucas-Kanade, then a bundle adjustment of every
 // camera's pose (rotation and centre, intrinsics fixed) with a prior that
 // holds each camera near its calibration. Calibration a few tenths of a
 // degree off moves images by pixels across the epipolar lines, which the
@@ -28,6 +29,19 @@ struct RigRefinementOptions {
   // Below this reprojection RMS (px) with the given rig, it is kept as is.
   double keep_below_px = 0.4;
   int num_threads = 0;
+  // Dense correspondences (RefineRigFromDepths): samples every step_px on
+  // the matched depth, carried into the neighbours by that depth and aligned
+  // there by ECC (a normalised correlation of a patch_px square under an
+  // affine warp, started from the one the depth predicts), kept at
+  // correlation >= min_correlation within max_shift_px of the prediction
+  // and unless the neighbour matched another surface there (its depth off
+  // by more than visibility_m).
+  int dense_step_px = 6;
+  int dense_neighbours = 2;
+  int patch_px = 15;
+  double min_correlation = 0.9;
+  double max_shift_px = 6;
+  double visibility_m = 0.03;
   void Check() const;
 };
 
@@ -47,5 +61,17 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
               const std::vector<cv::Mat>& masks,
               const RigRefinementOptions& options,
               RigRefinementReport* report = nullptr);
+
+// The same bundle adjustment on dense correspondences instead of SIFT:
+// `depth_m` (one per camera, CV_32F, 0 = none, any size with the camera's
+// aspect) are matched depths under `rig`, e.g. the coarse stage's matches
+// before their consistency check. A fraction of a degree of calibration
+// error moves the images by pixels, which the alignment recovers to a small
+// fraction of a pixel wherever the surface is textured.
+Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
+                        const std::vector<cv::Mat>& masks,
+                        const std::vector<cv::Mat>& depth_m,
+                        const RigRefinementOptions& options,
+                        RigRefinementReport* report = nullptr);
 
 }  // namespace diffustereo

@@ -18,7 +18,7 @@ namespace {
 // A textured sphere seen by an 8-camera ring.
 struct RingScene {
   Rig rig;
-  std::vector<cv::Mat> images, masks;
+  std::vector<cv::Mat> images, masks, depths;
 };
 
 RingScene MakeRingScene(int size) {
@@ -28,7 +28,7 @@ RingScene MakeRingScene(int size) {
   ring.radius_m = 2.0;
   ring.height_m = ring.target.y();
   ring.fov_deg = 22;
-  RingScene s{MakeRingRig(ring), {}, {}};
+  RingScene s{MakeRingRig(ring), {}, {}, {}};
   const TriangleMesh mesh = MakeIcosphere(6, 0.3, {0, 0.95, 0});
   const RayCaster caster(mesh);
   ColorRenderOptions color;
@@ -46,7 +46,9 @@ RingScene MakeRingScene(int size) {
   render.normals = render.ids = false;
   for (const Camera& c : s.rig.cameras) {
     s.images.push_back(RenderColor(caster, c, albedo, color));
-    s.masks.push_back(caster.Render(c, render).mask);
+    const RenderedView r = caster.Render(c, render);
+    s.masks.push_back(r.mask);
+    s.depths.push_back(r.depth_m);
   }
   return s;
 }
@@ -128,6 +130,25 @@ TEST(RigRefinement, AnExactRigIsKeptOrBarelyMoved) {
   EXPECT_LT(report.max_center_m, 0.006);
 }
 
+// Dense correspondences: the true depth (what matching finds, to a few mm)
+// given with the miscalibrated rig, carried into the neighbours and aligned.
+TEST(RigRefinement, DenseCorrespondencesRecoverTheRigToAFractionOfAPixel) {
+  const RingScene scene = MakeRingScene(384);
+  const Rig noisy = Perturb(scene.rig, 0.15, 0.002, 3);
+  RigRefinementReport report;
+  const Rig refined = RefineRigFromDepths(noisy, scene.images, scene.masks,
+                                          scene.depths, {}, &report);
+  ASSERT_TRUE(report.refined) << report.pairs << " pairs";
+  EXPECT_EQ(report.pairs, 32);            // 8 views x 2 neighbours x 2 sides
+  EXPECT_GT(report.observations, 20000);  // measured 28,524
+  EXPECT_LT(report.rms_after_px, 0.4);    // measured 0.28 (1.82 before)
+  const double before = EpipolarError(noisy, scene.rig);
+  const double after = EpipolarError(refined, scene.rig);
+  EXPECT_GT(before, 1.0);
+  // Measured 1.30 -> 0.10 px (SIFT on the same scene: 0.4).
+  EXPECT_LT(after, 0.2) << before << " -> " << after;
+}
+
 TEST(RigRefinement, NothingToMatchKeepsTheRig) {
   RingScene scene = MakeRingScene(128);
   for (cv::Mat& image : scene.images) image.setTo(cv::Scalar(90, 90, 90));
@@ -139,6 +160,11 @@ TEST(RigRefinement, NothingToMatchKeepsTheRig) {
   RigRefinementOptions bad;
   bad.ratio = 0;
   EXPECT_THROW(RefineRig(scene.rig, scene.images, scene.masks, bad), Error);
+  // Plain images: no dense correspondence survives the alignment.
+  const Rig dense = RefineRigFromDepths(scene.rig, scene.images, scene.masks,
+                                        scene.depths, {}, &report);
+  EXPECT_FALSE(report.refined);
+  EXPECT_EQ((dense.cameras[0].R - scene.rig.cameras[0].R).norm(), 0);
 }
 
 }  // namespace

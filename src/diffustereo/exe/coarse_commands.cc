@@ -94,6 +94,10 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_flag("!--no-body-prior", o->coarse.body.enabled,
                 "mvs: no body model fit (the visual hull completes what no "
                 "view matched)");
+  cmd->add_option("--body", o->coarse.body.given_body,
+                  "mvs: use this body.json (pose and shape, as fit-body "
+                  "writes it) instead of fitting the body")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--body-gap", o->coarse.body.gap_m,
                   "mvs: clothed-body faces this far from every match "
                   "complete the mesh (m)")
@@ -103,7 +107,13 @@ void RegisterCoarseCommands(CLI::App& app) {
                   "this far from the clothed body (m)")
       ->capture_default_str();
   cmd->add_flag("!--no-refine-rig", o->coarse.refine_rig,
-                "mvs: never refine the camera poses from SIFT matches");
+                "mvs: never refine the camera poses from the images");
+  cmd->add_flag("!--refine-sift", o->coarse.refinement_dense,
+                "mvs: refine the rig from SIFT matches instead of the dense "
+                "matched depth");
+  cmd->add_option("--refine-rounds", o->coarse.refine_rounds,
+                  "mvs: most rounds of refining the rig and matching again")
+      ->capture_default_str();
   cmd->add_option("--refine-below", o->coarse.refine_below_share,
                   "mvs: refine the rig when fewer than this share of the "
                   "pixels match consistently (1: always)")
