@@ -271,7 +271,7 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   out.match_s = all_match_s;
   double share = ConsistentShare(out.match.stats);
   if (!options.refine_rig || share >= options.refine_below_share) return out;
-  say(fmt::format("only {:.0f} % of the pixels consistent: refining the rig",
+  say(fmt::format("{:.0f} % of the pixels consistent: refining the rig",
                   100 * share));
   // Refine, match again, and keep going while more pixels agree: each
   // round's matches carry the next round's correspondences.
@@ -280,11 +280,15 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   for (int round = 0; round < options.refine_rounds; ++round) {
     auto start = std::chrono::steady_clock::now();
     RigRefinementReport rep;
+    // Only the given rig can be consistent enough to keep as is; a refined
+    // one is refined further while matching improves.
+    RigRefinementOptions refinement = options.refinement;
+    if (round > 0) refinement.dense_keep_below_px = 0;
     const Rig refined =
         options.refinement_dense
             ? RefineRigFromDepths(out.rig, images, masks, out.match.raw_depth_m,
-                                  options.refinement, &rep)
-            : RefineRig(out.rig, images, masks, options.refinement, &rep);
+                                  refinement, &rep)
+            : RefineRig(out.rig, images, masks, refinement, &rep);
     rig_s += Seconds(start);
     if (round == 0) first = rep;
     if (!rep.refined) break;

@@ -48,10 +48,11 @@ struct CoarseOptions {
   VisualHullOptions hull;
   MvsOptions mvs;
   // kMvs: where fewer than refine_below_share of the pixels match
-  // consistently (exact cameras: 55-70 % on people; 0.1 deg off: 20-30 %),
-  // refine the rig's poses from SIFT matches, rebuild the hull and match
-  // again, and keep the rig that matches more pixels consistently. Depth
-  // and pair maps use the given rig, as the later stages do.
+  // consistently (exact cameras: 55-75 % on people; 0.1 deg off: 20-45 %),
+  // refine the rig's poses from the images (unless its dense residual is
+  // already below refinement.dense_keep_below_px), rebuild the hull and
+  // match again, and keep the rig that matches more pixels consistently.
+  // Depth and pair maps use the given rig, as the later stages do.
   bool refine_rig = true;
   double refine_below_share = 0.4;
   RigRefinementOptions refinement;

@@ -149,14 +149,14 @@ double ReprojectionRms(const Rig& rig, const std::vector<Eigen::Vector3d>& X,
 // are too few pairs or it is already consistent.
 Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
               const std::vector<Observation>& obs,
-              const RigRefinementOptions& options, RigRefinementReport rep,
-              RigRefinementReport* report) {
+              const RigRefinementOptions& options, double keep_below_px,
+              RigRefinementReport rep, RigRefinementReport* report) {
   const int n = static_cast<int>(rig.cameras.size());
   rep.observations = static_cast<int>(obs.size());
   rep.rms_before_px = ReprojectionRms(rig, points, obs);
   rep.rms_after_px = rep.rms_before_px;
   if (report) *report = rep;
-  if (rep.pairs < n || rep.rms_before_px < options.keep_below_px) return rig;
+  if (rep.pairs < n || rep.rms_before_px < keep_below_px) return rig;
 
   // Two rounds: the second without the observations the first left more
   // than 3 Huber widths off (false matches on repeated texture).
@@ -307,7 +307,8 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
       obs.push_back({b, id, m.pb});
     }
   }
-  return AdjustRig(rig, std::move(points), obs, options, rep, report);
+  return AdjustRig(rig, std::move(points), obs, options, options.keep_below_px,
+                   rep, report);
 }
 
 Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
@@ -458,7 +459,8 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
       for (const auto& [camera, pixel] : t.seen)
         obs.push_back({camera, id, pixel});
     }
-  return AdjustRig(rig, std::move(points), obs, options, rep, report);
+  return AdjustRig(rig, std::move(points), obs, options,
+                   options.dense_keep_below_px, rep, report);
 }
 
 }  // namespace diffustereo

@@ -26,8 +26,11 @@ struct RigRefinementOptions {
   double prior_rotation_deg = 0.05;
   double prior_center_m = 0.002;
   int min_matches = 30;  // per pair; fewer: the pair is skipped
-  // Below this reprojection RMS (px) with the given rig, it is kept as is.
+  // Below this reprojection RMS (px) with the given rig, it is kept as is:
+  // SIFT matches, and dense aligned ones (exact cameras 0.7-0.9 px, 0.1 deg
+  // off 1.4-1.8 px on people at 1024^2).
   double keep_below_px = 0.4;
+  double dense_keep_below_px = 1.2;
   int num_threads = 0;
   // Dense correspondences (RefineRigFromDepths): samples every step_px on
   // the matched depth, carried into the neighbours by that depth and aligned
