@@ -16,6 +16,7 @@ PACKAGES=(
   libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev chromium
   python3-numpy python3-tifffile
+  python3-dev pybind11-dev python3-pytest python3-matplotlib python3-opencv
   slurm-wlm munge
 )
 

@@ -1,6 +1,6 @@
 # Modules, low to high: util -> geometry -> io -> segment -> render -> body -> synth -> eval
 # (mesh metrics) -> fusion -> coarse -> stereo -> eval (stereo table) ->
-# pipeline -> exe.
+# pipeline -> exe, python.
 include_directories(${CMAKE_SOURCE_DIR}/src)
 add_subdirectory(util)
 add_subdirectory(geometry)
@@ -21,4 +21,5 @@ add_subdirectory(eval)
 add_subdirectory(fusion)
 add_subdirectory(pipeline)
 add_subdirectory(exe)
+add_subdirectory(python)
 add_subdirectory(fuzz)

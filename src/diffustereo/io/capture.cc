@@ -177,20 +177,51 @@ fs::path FindImageFile(const fs::path& dir, const std::string& name) {
 }
 
 fs::path Capture::FindImage(const std::string& name) const {
+  if (dir.empty()) return {};
   return FindImageFile(dir / "images", name);
 }
 
 fs::path Capture::FindMask(const std::string& name) const {
+  if (dir.empty()) return {};
   return FindImageFile(dir / "masks", name);
 }
 
 fs::path Capture::FindGtDepth(const std::string& name) const {
+  if (dir.empty()) return {};
   return FindWithExtension(dir / "gt" / "depth", name,
                            {".tiff", ".tif", ".npy"});
 }
 
+bool Capture::HasMask(int index) const {
+  if (!masks.empty()) return true;
+  return !FindMask(rig.cameras.at(index).name).empty();
+}
+
+namespace {
+
+// An in-memory image or mask of camera `index`, checked like a file.
+cv::Mat InMemory(const std::vector<cv::Mat>& mats, const Rig& rig, int index,
+                 int type, const char* what) {
+  const Camera& camera = rig.cameras.at(index);
+  if (static_cast<int>(mats.size()) != static_cast<int>(rig.cameras.size()))
+    Fail("capture in memory: {} {}s for {} cameras", mats.size(), what,
+         rig.cameras.size());
+  const cv::Mat& mat = mats[index];
+  if (mat.type() != type)
+    Fail("capture in memory: the {} of camera '{}' has OpenCV type {}, not {}",
+         what, camera.name, mat.type(), type);
+  CheckSize(mat, camera, fmt::format("capture in memory ({})", camera.name),
+            what);
+  return mat.clone();  // callers may write into what they load
+}
+
+}  // namespace
+
 cv::Mat Capture::LoadImage(int index) const {
   const Camera& camera = rig.cameras.at(index);
+  if (!images.empty())
+    return UndistortIfNeeded(InMemory(images, rig, index, CV_8UC3, "image"),
+                             camera, cv::INTER_LINEAR);
   const fs::path path = FindImage(camera.name);
   if (path.empty())
     Fail("{}: no image for camera '{}' (looked for {}.png|jpg)",
@@ -202,6 +233,9 @@ cv::Mat Capture::LoadImage(int index) const {
 
 cv::Mat Capture::LoadMask(int index) const {
   const Camera& camera = rig.cameras.at(index);
+  if (!masks.empty())
+    return UndistortIfNeeded(InMemory(masks, rig, index, CV_8UC1, "mask"),
+                             camera, cv::INTER_NEAREST);
   const fs::path path = FindMask(camera.name);
   if (path.empty())
     Fail("{}: no mask for camera '{}' (looked for {}.png|jpg)",

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "diffustereo/geometry/rig.h"
 
@@ -22,15 +23,23 @@ Rig ParseCamerasJson(const std::string& text, const std::string& what);
 void WriteCamerasJson(const Rig& rig, const std::filesystem::path& path);
 
 struct Capture {
-  std::filesystem::path dir;
-  Rig rig;  // as in cameras.json (distortion kept)
+  std::filesystem::path dir;  // may be empty for a capture held in memory
+  Rig rig;                    // as in cameras.json (distortion kept)
+  // Held in memory instead of files (the Python API's from_arrays): one
+  // image (BGR8) and one mask (CV_8U, 0 or 255) per camera, in rig order.
+  // Empty: read from `dir`. Either vector may be empty on its own.
+  std::vector<cv::Mat> images, masks;
 
   std::filesystem::path CamerasPath() const { return dir / "cameras.json"; }
   // Existing image/mask of camera `name` (any of .png .jpg .jpeg), or ""
-  // if there is none.
+  // if there is none (always "" without a `dir`).
   std::filesystem::path FindImage(const std::string& name) const;
   std::filesystem::path FindMask(const std::string& name) const;
-  std::filesystem::path GtMeshPath() const { return dir / "gt" / "mesh.ply"; }
+  // "" without a `dir`.
+  std::filesystem::path GtMeshPath() const {
+    return dir.empty() ? std::filesystem::path() : dir / "gt" / "mesh.ply";
+  }
+  bool HasMask(int index) const;  // in memory or as a file
   // Existing GT depth (.tiff .tif .npy), or "".
   std::filesystem::path FindGtDepth(const std::string& name) const;
 

@@ -283,6 +283,35 @@ TEST(CaptureDir, LoadImageRoundTripAndWrongSize) {
   EXPECT_TRUE(Contains(corrupt, wrong.string())) << corrupt;
 }
 
+TEST(CaptureInMemory, ImagesAndMasksComeFromMemoryAndAreChecked) {
+  Capture capture;  // no directory: nothing is looked up on disk
+  capture.rig.cameras = {MakeCamera("cam0", 0, false)};
+  const Camera& cam = capture.rig.cameras[0];
+  cv::Mat image(cam.height, cam.width, CV_8UC3);
+  cv::randu(image, 0, 255);
+  capture.images = {image};
+  EXPECT_FALSE(capture.HasMask(0));
+  capture.masks = {cv::Mat(cam.height, cam.width, CV_8UC1, cv::Scalar(255))};
+  EXPECT_TRUE(capture.HasMask(0));
+  EXPECT_TRUE(capture.GtMeshPath().empty());
+  EXPECT_TRUE(capture.FindGtDepth("cam0").empty());
+  cv::Mat loaded = capture.LoadImage(0);
+  EXPECT_EQ(cv::norm(loaded, image, cv::NORM_INF), 0);
+  loaded.setTo(0);  // a copy: the capture keeps its image
+  EXPECT_GT(cv::norm(capture.LoadImage(0), cv::NORM_INF), 0);
+  EXPECT_EQ(capture.LoadMask(0).at<uint8_t>(0, 0), 255);
+
+  capture.images = {image(cv::Rect(0, 0, cam.width - 1, cam.height))};
+  const std::string size = ErrorOf([&] { capture.LoadImage(0); });
+  EXPECT_TRUE(Contains(size, "cam0") && Contains(size, "63x48")) << size;
+  capture.masks = {cv::Mat(cam.height, cam.width, CV_32F)};
+  const std::string type = ErrorOf([&] { capture.LoadMask(0); });
+  EXPECT_TRUE(Contains(type, "mask of camera 'cam0'")) << type;
+  capture.masks.push_back(capture.masks[0]);
+  const std::string count = ErrorOf([&] { capture.LoadMask(0); });
+  EXPECT_TRUE(Contains(count, "2 masks for 1 cameras")) << count;
+}
+
 TEST(CaptureDir, MaskThresholded) {
   const fs::path dir = TestDir();
   const Capture capture = WriteCapture(dir, MakeCamera("cam0", 0, false));

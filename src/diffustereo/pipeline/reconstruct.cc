@@ -53,7 +53,9 @@ double Seconds(Clock::time_point a) {
 // terminal it is rewritten in place; otherwise a line every few seconds.
 class ProgressLine {
  public:
-  ProgressLine() : tty_(isatty(STDERR_FILENO) != 0) {}
+  using Callback = std::function<void(const std::string&, double)>;
+  explicit ProgressLine(Callback callback)
+      : tty_(isatty(STDERR_FILENO) != 0), callback_(std::move(callback)) {}
   ~ProgressLine() { Finish(); }
   void Stage(int index, int count, const std::string& name) {
     Finish();
@@ -65,6 +67,10 @@ class ProgressLine {
   void Show(const std::string& detail, double fraction) {
     // Every stage reports progress often: a safe point to stop at.
     ThrowIfInterrupted();
+    if (callback_) {
+      callback_(detail.empty() ? stage_ : stage_ + "  " + detail, fraction);
+      return;
+    }
     const auto now = Clock::now();
     if (!tty_ && fraction >= 0 &&
         std::chrono::duration<double>(now - last_).count() < 5.0)
@@ -91,6 +97,7 @@ class ProgressLine {
 
  private:
   bool tty_;
+  Callback callback_;
   bool open_ = false;
   std::string stage_;
   Clock::time_point stage_start_ = Clock::now(), last_ = {};
@@ -135,17 +142,18 @@ namespace {
 // an earlier stage re-ran, the timings) and one method per step.
 class ReconstructRun {
  public:
-  ReconstructRun(const fs::path& capture_dir, const fs::path& out,
+  ReconstructRun(const Capture& capture, const fs::path& out,
                  const ReconstructOptions& options)
       : options_(options),
-        capture_(ReadCapture(capture_dir)),
+        capture_(capture),
         rig_(capture_.UndistortedRig()),
         out_(out),
         work_(out / "work"),
         method_name_(StereoMethodName(options.method)),
         model_path_(ModelPath()),
         stereo_dir_(StereoDir(work_, options.method)),
-        dirty_(options.force) {}
+        dirty_(options.force),
+        progress_(options.progress) {}
 
   ReconstructResult Run() {
     CheckInputs();
@@ -448,7 +456,15 @@ class ReconstructRun {
 ReconstructResult Reconstruct(const fs::path& capture_dir, const fs::path& out,
                               const ReconstructOptions& options) {
   options.Check();
-  return ReconstructRun(capture_dir, out, options).Run();
+  return Reconstruct(ReadCapture(capture_dir), out, options);
+}
+
+ReconstructResult Reconstruct(const Capture& capture, const fs::path& out,
+                              const ReconstructOptions& options) {
+  options.Check();
+  if (capture.dir.empty() && options.masks.Enabled())
+    Fail("reconstruct: a capture in memory has no files to make masks from");
+  return ReconstructRun(capture, out, options).Run();
 }
 
 }  // namespace diffustereo

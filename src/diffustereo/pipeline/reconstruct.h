@@ -40,7 +40,7 @@ struct ReconstructOptions {
   std::string coarse_mesh;  // use this coarse mesh instead of the hull
   CoarseMethod coarse_method = CoarseMethod::kMvs;
   bool body_prior = true;  // CoarseOptions::body
-  bool force = false;  // re-run finished stages
+  bool force = false;      // re-run finished stages
   bool report = true;
   FuseOptions fuse;
   VisualHullOptions hull;
@@ -48,6 +48,9 @@ struct ReconstructOptions {
   // When enabled and the capture has no masks: make them first (`masks`).
   CaptureMasksOptions masks;
   int num_threads = 0;
+  // Replaces the progress line on stderr: the stage and its detail, and the
+  // fraction of the stage done (< 0: unknown). Called on the calling thread.
+  std::function<void(const std::string& line, double fraction)> progress;
   void Check() const;
 };
 
@@ -66,6 +69,11 @@ struct ReconstructResult {
 };
 
 ReconstructResult Reconstruct(const std::filesystem::path& capture_dir,
+                              const std::filesystem::path& out,
+                              const ReconstructOptions& options);
+// The same on a capture already read (or held in memory: it then has no
+// ground truth, and its masks cannot be made).
+ReconstructResult Reconstruct(const Capture& capture,
                               const std::filesystem::path& out,
                               const ReconstructOptions& options);
 

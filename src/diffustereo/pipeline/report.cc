@@ -460,7 +460,7 @@ std::string BodyFitSection(const ReportInputs& in, const Rig& rig,
       fit.value("median_distance_mm", 0.0), 100 * fit.value("near_share", 0.0),
       100 * fit.value("outside_mask_share", 0.0), fit.value("seconds", 0.0));
   const fs::path gt_body = in.capture->dir / "gt" / "body.json";
-  if (fs::exists(gt_body)) {
+  if (!in.capture->dir.empty() && fs::exists(gt_body)) {
     try {
       const BodyJointErrors e =
           CompareJoints(ReadBodyJoints(json_path), ReadBodyJoints(gt_body));
@@ -525,7 +525,9 @@ fs::path WriteReport(const ReportInputs& in) {
   const fs::path assets = in.out / "report";
   fs::create_directories(assets);
   std::ostringstream html;
-  const std::string title = capture.dir.filename().string();
+  const std::string title = capture.dir.empty()
+                                ? std::string("capture in memory")
+                                : capture.dir.filename().string();
   html << ReportHead(title);
   const std::time_t now = std::time(nullptr);
   char date[64];

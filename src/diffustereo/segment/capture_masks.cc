@@ -73,8 +73,8 @@ double CompareWithReference(const cv::Mat& mask, const fs::path& reference_dir,
 }  // namespace
 
 bool CaptureHasNoMasks(const Capture& capture) {
-  for (const Camera& camera : capture.rig.cameras)
-    if (!capture.FindMask(camera.name).empty()) return false;
+  for (int i = 0; i < static_cast<int>(capture.rig.cameras.size()); ++i)
+    if (capture.HasMask(i)) return false;
   return true;
 }
 

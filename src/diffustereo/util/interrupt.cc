@@ -44,6 +44,6 @@ void ThrowIfInterrupted() {
   if (signal != 0) throw Interrupted(signal);
 }
 
-void SetInterruptForTesting(int signal) { g_signal = signal; }
+void RequestInterrupt(int signal) { g_signal = signal; }
 
 }  // namespace diffustereo

@@ -31,7 +31,8 @@ inline bool InterruptRequested() { return InterruptSignal() != 0; }
 // Throws Interrupted if a signal asked to stop.
 void ThrowIfInterrupted();
 
-// For tests: behave as if `signal` arrived (0 clears).
-void SetInterruptForTesting(int signal);
+// Behave as if `signal` arrived (0 clears): for tests, and for signal
+// handlers of hosts such as the Python module. Async-signal-safe.
+void RequestInterrupt(int signal);
 
 }  // namespace diffustereo

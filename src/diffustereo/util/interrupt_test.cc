@@ -11,9 +11,9 @@ namespace diffustereo {
 namespace {
 
 TEST(Interrupt, ThrowsOnlyOnceASignalAsked) {
-  SetInterruptForTesting(0);
+  RequestInterrupt(0);
   EXPECT_NO_THROW(ThrowIfInterrupted());
-  SetInterruptForTesting(SIGTERM);
+  RequestInterrupt(SIGTERM);
   try {
     ThrowIfInterrupted();
     FAIL() << "no throw";
@@ -21,31 +21,31 @@ TEST(Interrupt, ThrowsOnlyOnceASignalAsked) {
     EXPECT_EQ(e.signal(), SIGTERM);
     EXPECT_NE(std::string(e.what()).find("interrupted"), std::string::npos);
   }
-  SetInterruptForTesting(0);
+  RequestInterrupt(0);
 }
 
 TEST(Interrupt, ParallelForStopsBetweenItems) {
   std::atomic<int> done{0};
-  SetInterruptForTesting(0);
+  RequestInterrupt(0);
   EXPECT_THROW(ParallelFor(
                    10000,
                    [&](int64_t i) {
-                     if (i == 10) SetInterruptForTesting(SIGINT);
+                     if (i == 10) RequestInterrupt(SIGINT);
                      ++done;
                    },
                    2),
                Interrupted);
-  SetInterruptForTesting(0);
+  RequestInterrupt(0);
   // Items started after the request do not run.
   EXPECT_LT(done.load(), 10000);
 }
 
 TEST(Interrupt, TheHandlerSetsTheFlag) {
-  SetInterruptForTesting(0);
+  RequestInterrupt(0);
   InstallInterruptHandlers();
   std::raise(SIGINT);  // first signal: a request, not the end
   EXPECT_EQ(InterruptSignal(), SIGINT);
-  SetInterruptForTesting(0);
+  RequestInterrupt(0);
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
 }
