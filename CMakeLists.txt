@@ -49,6 +49,12 @@ find_package(TIFF REQUIRED)
 find_package(Open3D REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark QUIET)
+# Debian's interpreter: the one the setup installs numpy and pytest for (a
+# pyenv or venv python3 earlier on PATH may have neither).
+if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
 
 enable_testing()
 include(GoogleTest)
@@ -78,6 +84,12 @@ function(ds_add_test name)
 endfunction()
 
 add_subdirectory(src/diffustereo)
+# No upward #include between the modules, and a test of that checker.
+add_test(NAME layers COMMAND ${Python3_EXECUTABLE}
+         ${CMAKE_SOURCE_DIR}/scripts/check_layers.py ${CMAKE_SOURCE_DIR})
+add_test(NAME layers.checker COMMAND ${Python3_EXECUTABLE} -m pytest -q
+         -p no:cacheprovider ${CMAKE_SOURCE_DIR}/scripts/check_layers_test.py)
+set_tests_properties(layers.checker PROPERTIES ENVIRONMENT PYTHONDONTWRITEBYTECODE=1)
 # Benchmarks time the Release build; the sanitizer and fuzz builds skip them.
 if(benchmark_FOUND AND NOT DIFFUSTEREO_FUZZ AND NOT DIFFUSTEREO_SANITIZE)
   add_subdirectory(bench)

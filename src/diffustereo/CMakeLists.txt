@@ -1,6 +1,8 @@
-# Modules, low to high: util -> geometry -> io -> segment -> render -> body -> synth -> eval
-# (mesh metrics) -> fusion -> coarse -> stereo -> eval (stereo table) ->
-# pipeline -> exe, python.
+# The modules, low to high. A module may include only itself and those
+# before it (scripts/check_layers.py, run by ctest, reads this list).
+set(DIFFUSTEREO_LAYERS
+  util geometry io render body synth segment eval fusion coarse stereo
+  pipeline exe python fuzz)
 include_directories(${CMAKE_SOURCE_DIR}/src)
 add_subdirectory(util)
 add_subdirectory(geometry)
@@ -11,15 +13,9 @@ if(DIFFUSTEREO_FUZZ)
   add_subdirectory(fuzz)
   return()
 endif()
-add_subdirectory(segment)
-add_subdirectory(render)
-add_subdirectory(body)
-add_subdirectory(synth)
-add_subdirectory(coarse)
-add_subdirectory(stereo)
-add_subdirectory(eval)
-add_subdirectory(fusion)
-add_subdirectory(pipeline)
-add_subdirectory(exe)
-add_subdirectory(python)
-add_subdirectory(fuzz)
+# The rest in layer order.
+foreach(module IN LISTS DIFFUSTEREO_LAYERS)
+  if(NOT module MATCHES "^(util|geometry|io)$")
+    add_subdirectory(${module})
+  endif()
+endforeach()

@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/geometry/surface_sampling.h"
 #include "diffustereo/geometry/isosurface.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/ray_caster.h"

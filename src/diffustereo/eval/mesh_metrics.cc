@@ -5,6 +5,7 @@
 #include <cmath>
 #include <vector>
 
+#include "diffustereo/geometry/surface_sampling.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/util/error.h"
 
@@ -20,48 +21,6 @@ nlohmann::json MeshMetrics::ToJson() const {
           {"s2p_mm", s2p_mm},           {"within_1mm", within_1mm},
           {"within_2mm", within_2mm},   {"within_5mm", within_5mm},
           {"beyond_20mm", beyond_20mm}, {"samples", samples}};
-}
-
-namespace {
-// splitmix64 -> [0, 1)
-struct Uniform01 {
-  uint64_t state;
-  double operator()() {
-    uint64_t z = (state += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return ((z ^ (z >> 31)) >> 11) * (1.0 / 9007199254740992.0);
-  }
-};
-}  // namespace
-
-MatrixX3dR SampleSurface(const TriangleMesh& mesh, int samples, uint64_t seed) {
-  std::vector<double> cumulative(mesh.NumFaces());
-  double total = 0;
-  for (int f = 0; f < mesh.NumFaces(); ++f) {
-    const Eigen::Vector3d a = mesh.vertices.row(mesh.faces(f, 0));
-    const Eigen::Vector3d b = mesh.vertices.row(mesh.faces(f, 1));
-    const Eigen::Vector3d c = mesh.vertices.row(mesh.faces(f, 2));
-    total += 0.5 * (b - a).cross(c - a).norm();
-    cumulative[f] = total;
-  }
-  DS_CHECK(total > 0);
-  Uniform01 uniform{seed * 0x2545F4914F6CDD1Dull + 17};
-  MatrixX3dR points(samples, 3);
-  for (int s = 0; s < samples; ++s) {
-    const double r = uniform() * total;
-    const int f = static_cast<int>(
-        std::upper_bound(cumulative.begin(), cumulative.end(), r) -
-        cumulative.begin());
-    const int face = std::min(f, mesh.NumFaces() - 1);
-    const double u = uniform(), v = uniform();
-    const double su = std::sqrt(u);
-    const Eigen::Vector3d a = mesh.vertices.row(mesh.faces(face, 0));
-    const Eigen::Vector3d b = mesh.vertices.row(mesh.faces(face, 1));
-    const Eigen::Vector3d c = mesh.vertices.row(mesh.faces(face, 2));
-    points.row(s) = ((1 - su) * a + su * (1 - v) * b + su * v * c).transpose();
-  }
-  return points;
 }
 
 MeshMetrics EvaluateMesh(const TriangleMesh& predicted,

@@ -38,9 +38,6 @@ struct EdgeCounts {
 };
 EdgeCounts CountEdges(const TriangleMesh& mesh);
 
-// #samples x 3 points, uniform by area (seeded).
-MatrixX3dR SampleSurface(const TriangleMesh& mesh, int samples, uint64_t seed);
-
 // Throws Error if either mesh has no faces or no area.
 MeshMetrics EvaluateMesh(const TriangleMesh& predicted,
                          const TriangleMesh& ground_truth,

@@ -1,4 +1,5 @@
 #include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/geometry/surface_sampling.h"
 
 #include <gtest/gtest.h>
 

@@ -7,7 +7,7 @@
 #include <sstream>
 
 #include "diffustereo/coarse/coarse_stage.h"
-#include "diffustereo/eval/stereo_eval.h"
+#include "diffustereo/stereo/stereo_eval.h"
 #include "diffustereo/exe/commands.h"
 #include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/util/data_dir.h"

@@ -8,7 +8,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
-#include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/geometry/surface_sampling.h"
 #include "diffustereo/geometry/manifold.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"

@@ -1,5 +1,5 @@
 add_library(ds_geometry camera.cc rig.cc mesh.cc primitives.cc isosurface.cc pair_geometry.cc
-            subdivision.cc manifold.cc point_grid.cc)
+            subdivision.cc manifold.cc point_grid.cc surface_sampling.cc)
 target_link_libraries(ds_geometry PUBLIC ds_util Eigen3::Eigen opencv_core)
 target_include_directories(ds_geometry PUBLIC ${OpenCV_INCLUDE_DIRS})
 

@@ -5,11 +5,7 @@
 if(DIFFUSTEREO_SANITIZE OR DIFFUSTEREO_FUZZ)
   return()
 endif()
-# Debian's interpreter: the one the setup installs numpy and pytest for
-# (a pyenv or venv python3 earlier on PATH may have neither).
-if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
-  set(Python3_EXECUTABLE /usr/bin/python3)
-endif()
+# The interpreter is the top-level CMakeLists' (Debian's python3).
 find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module)
 set(PYBIND11_FINDPYTHON ON)
 find_package(pybind11 CONFIG REQUIRED)

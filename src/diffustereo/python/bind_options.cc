@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "diffustereo/coarse/coarse_stage.h"
-#include "diffustereo/eval/stereo_eval.h"
+#include "diffustereo/stereo/stereo_eval.h"
 #include "diffustereo/pipeline/reconstruct.h"
 #include "diffustereo/python/bindings.h"
 #include "diffustereo/stereo/stereo_stage.h"

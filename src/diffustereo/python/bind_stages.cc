@@ -7,7 +7,7 @@
 
 #include "diffustereo/coarse/body_prior.h"
 #include "diffustereo/coarse/coarse_stage.h"
-#include "diffustereo/eval/stereo_eval.h"
+#include "diffustereo/stereo/stereo_eval.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/pipeline/reconstruct.h"

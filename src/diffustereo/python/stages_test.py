@@ -137,3 +137,16 @@ def test_the_gil_is_released_during_a_stage(small_capture, tmp_path):
     thread.join()
     # Held, the counter could not run at all while the stage ran (seconds).
     assert during >= 10
+
+
+def test_eval_stereo_returns_the_table_as_a_dict(tmp_path):
+    ds.synth(tmp_path / "c", seed=3, views=8, resolution=128,
+             extra_angles_deg=[30], person={"subdivisions": 1})
+    table = ds.eval_stereo([tmp_path], methods=["coarse", "classical"])
+    assert table["captures"] == 1
+    rows = table["rows"]
+    assert set(rows) == {"coarse", "classical"}
+    for row in rows.values():
+        r = row["30"]
+        assert r["pixels"] == rows["coarse"]["30"]["pixels"] > 1000
+        assert 0 <= r["lt_0.5"] <= r["lt_1"] <= r["lt_3"] <= 100

@@ -10,11 +10,11 @@ endif()
 find_package(Torch REQUIRED)
 add_library(ds_stereo schedule.cc pair_data.cc classical.cc model.cc diffusion.cc
             stereo_stage.cc training.cc distributed.cc
-            photo_gate.cc)
+            photo_gate.cc stereo_eval.cc)
 target_link_libraries(ds_stereo
   PUBLIC ds_geometry ds_io ds_model_file ds_coarse nlohmann_json::nlohmann_json opencv_core
   PRIVATE ds_synth ds_render ${TORCH_LIBRARIES} opencv_imgproc)
 target_compile_options(ds_stereo PRIVATE -Wno-unused-parameter)
 
-ds_add_test(stereo_test SOURCES schedule_test.cc stereo_test.cc
+ds_add_test(stereo_test SOURCES schedule_test.cc stereo_test.cc stereo_eval_test.cc
             LIBS ds_stereo ds_synth ds_coarse ds_render ds_io)

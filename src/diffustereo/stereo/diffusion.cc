@@ -7,7 +7,7 @@
 
 #include "diffustereo/stereo/distributed.h"
 #include "diffustereo/stereo/model_impl.h"
-#include "diffustereo/synth/random.h"
+#include "diffustereo/util/random.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
 #include "diffustereo/util/interrupt.h"

@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "diffustereo/synth/random.h"
+#include "diffustereo/util/random.h"
 
 namespace diffustereo {
 namespace {

@@ -11,7 +11,7 @@
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/render/ray_caster.h"
-#include "diffustereo/synth/random.h"
+#include "diffustereo/util/random.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
 #include "diffustereo/util/interrupt.h"

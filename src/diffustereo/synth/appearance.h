@@ -7,7 +7,7 @@
 #include <cstdint>
 #include <string>
 
-#include "diffustereo/synth/random.h"
+#include "diffustereo/util/random.h"
 
 namespace diffustereo {
 

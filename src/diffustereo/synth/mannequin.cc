@@ -8,7 +8,7 @@
 #include "diffustereo/geometry/isosurface.h"
 #include "diffustereo/geometry/manifold.h"
 #include "diffustereo/synth/noise.h"
-#include "diffustereo/synth/random.h"
+#include "diffustereo/util/random.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/threads.h"
 

@@ -9,7 +9,7 @@
 #include "diffustereo/body/macros.h"
 #include "diffustereo/geometry/subdivision.h"
 #include "diffustereo/synth/noise.h"
-#include "diffustereo/synth/random.h"
+#include "diffustereo/util/random.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/threads.h"
 

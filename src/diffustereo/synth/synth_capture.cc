@@ -10,7 +10,7 @@
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
-#include "diffustereo/synth/random.h"
+#include "diffustereo/util/random.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
 

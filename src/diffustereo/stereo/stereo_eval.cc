@@ -1,4 +1,4 @@
-#include "diffustereo/eval/stereo_eval.h"
+#include "diffustereo/stereo/stereo_eval.h"
 
 #include <fmt/format.h>
 

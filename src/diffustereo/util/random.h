@@ -11,6 +11,12 @@ namespace diffustereo {
 class Random {
  public:
   explicit Random(uint64_t seed) : state_(seed * 0x9E3779B97F4A7C15ull + 1) {}
+  // The stream that starts from this raw splitmix64 state.
+  static Random FromState(uint64_t state) {
+    Random r(0);
+    r.state_ = state;
+    return r;
+  }
 
   // splitmix64
   uint64_t Next() {
