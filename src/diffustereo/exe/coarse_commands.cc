@@ -7,6 +7,7 @@
 
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/eval/rig_metrics.h"
 #include "diffustereo/exe/commands.h"
 #include "diffustereo/geometry/manifold.h"
 #include "diffustereo/io/mesh_io.h"
@@ -24,6 +25,10 @@ struct CoarseCommandOptions {
   CoarseOptions coarse;
   bool no_maps = false;
   std::string method = "mvs";
+};
+
+struct EvalRigCommandOptions {
+  std::string estimated, truth, json;
 };
 
 struct RepairMeshCommandOptions {
@@ -220,6 +225,31 @@ void RegisterCoarseCommands(CLI::App& app) {
     if (!e->json.empty()) WriteFileAtomic(e->json, j.dump(2) + "\n");
     if (!e->error_mesh.empty())
       WriteMesh(e->error_mesh, ColorByError(predicted, gt));
+  });
+
+  auto g = std::make_shared<EvalRigCommandOptions>();
+  CLI::App* eval_rig = app.add_subcommand(
+      "eval-rig",
+      "Pose error of each camera (degrees, mm) against the true rig, after "
+      "the similarity that best aligns the camera centres");
+  eval_rig
+      ->add_option(
+          "estimated", g->estimated,
+          "cameras.json to evaluate (e.g. WORKDIR/cameras_refined.json)")
+      ->required();
+  eval_rig->add_option("truth", g->truth, "True cameras.json")->required();
+  eval_rig->add_option("--json", g->json, "Also write the errors as JSON");
+  eval_rig->callback([g] {
+    const RigMetrics m =
+        EvaluateRig(ReadCamerasJson(g->estimated), ReadCamerasJson(g->truth));
+    std::cout << fmt::format("{:<12} {:>12} {:>10}\n", "camera", "rotation_deg",
+                             "center_mm");
+    for (const CameraPoseError& c : m.cameras)
+      std::cout << fmt::format("{:<12} {:>12.4f} {:>10.2f}\n", c.name,
+                               c.rotation_deg, c.center_mm);
+    std::cout << fmt::format("{:<12} {:>12.4f} {:>10.2f}\n", "mean",
+                             m.mean_rotation_deg, m.mean_center_mm);
+    if (!g->json.empty()) WriteFileAtomic(g->json, m.ToJson().dump(2) + "\n");
   });
 
   auto r = std::make_shared<RepairMeshCommandOptions>();

@@ -163,6 +163,22 @@ uint8) and masks (H x W, non-zero = person) in memory, one copy each.)doc")
 void BindCapture(py::module_& m) {
   BindCaptureClass(m);
   m.def(
+      "read_cameras",
+      [](const fs::path& path) { return ReadCamerasJson(path).cameras; },
+      py::arg("path"),
+      "The cameras of a cameras.json (any file name); ValueError naming the "
+      "file and the camera on a bad one.");
+  m.def(
+      "write_cameras",
+      [](const std::vector<Camera>& cameras, const fs::path& path) {
+        Rig rig;
+        rig.cameras = cameras;
+        rig.Check();
+        WriteCamerasJson(rig, path);
+      },
+      py::arg("cameras"), py::arg("path"),
+      "Writes a cameras.json, atomically.");
+  m.def(
       "_synth",
       [](const fs::path& out, SynthOptions options,
          const py::object& progress) {

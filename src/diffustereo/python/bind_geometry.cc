@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "diffustereo/eval/mesh_metrics.h"
+#include "diffustereo/eval/rig_metrics.h"
 #include "diffustereo/geometry/camera.h"
 #include "diffustereo/geometry/mesh.h"
 #include "diffustereo/io/mesh_io.h"
@@ -257,6 +258,16 @@ void BindGeometry(py::module_& m) {
       py::arg("samples") = 200000, py::arg("seed") = 0,
       "Chamfer, P2S, S2P (mm), % of predicted samples within 1/2/5 mm and "
       "beyond 20 mm, as a dict (the CLI's eval-mesh).");
+  m.def(
+      "_eval_rig",
+      [](const std::vector<Camera>& estimated,
+         const std::vector<Camera>& truth) {
+        Rig e, t;
+        e.cameras = estimated;
+        t.cameras = truth;
+        return PyFromJson(EvaluateRig(e, t).ToJson());
+      },
+      py::arg("estimated"), py::arg("truth"));
   m.def(
       "render_depth",
       [](const TriangleMesh& mesh, const Camera& camera) {

@@ -9,9 +9,9 @@
 #include <vector>
 
 #include "diffustereo/coarse/coarse_stage.h"
-#include "diffustereo/stereo/stereo_eval.h"
 #include "diffustereo/pipeline/reconstruct.h"
 #include "diffustereo/python/bindings.h"
+#include "diffustereo/stereo/stereo_eval.h"
 #include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"

@@ -117,3 +117,25 @@ def test_float_maps_cross_unchanged_and_nan_is_refused():
     depth[3, 4] = np.nan
     with pytest.raises(ValueError, match="map: NaN"):
         ds._core._float_map_round_trip(depth)
+
+
+def test_eval_rig_names_a_turned_camera_after_a_similarity(tmp_path):
+    truth = [make_camera(f"cam{i}") for i in range(4)]
+    for i, cam in enumerate(truth):  # spread the centres
+        cam.t = cam.t + np.array([0.5 * i, 0.2 * (i % 2), 0.1 * i])
+    # The same rig scaled by 2 (a similarity: no error) ...
+    estimated = [ds.Camera(c.name, c.width, c.height, c.K, c.R, 2 * c.t) for c in truth]
+    same = ds.eval_rig(estimated, truth)
+    assert same["scale"] == pytest.approx(0.5) and same["max_rotation_deg"] < 1e-9
+    # ... and camera 2 turned by 0.3 degrees about its centre.
+    cam = estimated[2]
+    center = cam.center
+    a = np.deg2rad(0.3)
+    turn = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    cam.R = turn @ cam.R
+    cam.t = -cam.R @ center
+    ds.write_cameras(estimated, tmp_path / "estimated.json")
+    errors = ds.eval_rig(tmp_path / "estimated.json", truth)
+    assert [c["name"] for c in errors["cameras"]] == ["cam0", "cam1", "cam2", "cam3"]
+    assert errors["cameras"][2]["rotation_deg"] == pytest.approx(0.3, abs=1e-9)
+    assert errors["mean_center_mm"] < 1e-6

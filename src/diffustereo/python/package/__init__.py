@@ -55,6 +55,8 @@ from ._core import (  # noqa: F401
     VisualHullOptions,
     color_by_error,
     eval_mesh,
+    read_cameras,
+    write_cameras,
     render_depth,
     set_log_level,
 )
@@ -267,6 +269,22 @@ def eval_stereo(data: Sequence[PathLike],
     return _core._eval_stereo(o, _progress(progress))
 
 
+def _cameras(rig: Any) -> list:
+    if isinstance(rig, Capture):
+        return rig.cameras
+    if isinstance(rig, (str, os.PathLike)):
+        return read_cameras(rig)
+    return list(rig)
+
+
+def eval_rig(estimated: Any, truth: Any) -> dict:
+    """Pose error per camera (rotation_deg, center_mm) and their means and
+    maxima, after the similarity that best aligns the estimated centres
+    with the true ones (the CLI's eval-rig). Each rig is a list of cameras,
+    a Capture or a cameras.json path."""
+    return _core._eval_rig(_cameras(estimated), _cameras(truth))
+
+
 # ------------------------------------------------------------- interop --
 
 
@@ -306,7 +324,7 @@ Mesh.to_trimesh = _mesh_to_trimesh
 
 __all__ = [
     "Camera", "Capture", "Mesh", "coarse", "stereo", "fuse", "fit_body",
-    "reconstruct", "synth", "eval_mesh", "render_depth", "eval_stereo", "color_by_error",
-    "set_log_level",
+    "reconstruct", "synth", "eval_mesh", "eval_rig", "render_depth", "eval_stereo", "color_by_error",
+    "set_log_level", "read_cameras", "write_cameras",
 ] + [c.__name__ for c in _OPTION_CLASSES] + [
     "CoarseResult", "StereoResult", "BodyFitResult", "ReconstructResult"]

@@ -1,0 +1,33 @@
+// Camera pose accuracy against a true rig: the estimated rig is first
+// brought onto the true one by the similarity (rotation, translation,
+// scale) that best aligns the camera centres, since images fix a rig only
+// up to one.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "diffustereo/geometry/rig.h"
+
+namespace diffustereo {
+
+struct CameraPoseError {
+  std::string name;
+  double rotation_deg = 0;  // angle of R_est_aligned * R_true^T
+  double center_mm = 0;     // distance of the aligned centres
+};
+
+struct RigMetrics {
+  std::vector<CameraPoseError> cameras;  // in the true rig's order
+  double mean_rotation_deg = 0, mean_center_mm = 0;
+  double max_rotation_deg = 0, max_center_mm = 0;
+  double scale = 1;  // of the alignment (estimated -> true)
+  nlohmann::json ToJson() const;
+};
+
+// Cameras are matched by name; throws Error when a true camera has no
+// estimate or there are fewer than 3 (the alignment needs them).
+RigMetrics EvaluateRig(const Rig& estimated, const Rig& truth);
+
+}  // namespace diffustereo
