@@ -72,7 +72,8 @@ function(ds_add_test name)
   # a time under ctest -j.
   cmake_parse_arguments(ARG "" "LOCK" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
-  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} ds_util_testing
+                        GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     DIFFUSTEREO_TEST_DATA_DIR="${DIFFUSTEREO_DATA_DIR}")
   set(lock)

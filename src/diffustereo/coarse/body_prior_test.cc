@@ -15,6 +15,7 @@
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
@@ -25,15 +26,6 @@ const BodyModel& Body() {
   static const BodyModel body =
       BodyModel::Load(fs::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
   return body;
-}
-
-fs::path TempDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() /
-      ("ds_body_prior_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
 }
 
 // Random vertex colours on a once-subdivided mesh: texture for matching.
@@ -146,7 +138,7 @@ TEST(BodyPrior, AnArmThreeCentimetresFromTheTorsoKeepsItsGap) {
   }
   ASSERT_NEAR(gap, 0.03, 0.004) << "arm lowered by " << down_deg;
 
-  const fs::path dir = TempDir("arm");
+  const fs::path dir = TestDir("arm");
   MeshCapture run = CoarseOfMesh(dir, Textured(posed.mesh, 1), 384, 8, 4);
   const CoarseResult& with = run.with;
   ASSERT_TRUE(with.body.fit.used) << with.body.fit.reason;
@@ -193,7 +185,7 @@ TEST(BodyPrior, AnArmThreeCentimetresFromTheTorsoKeepsItsGap) {
 // A textured ball is no person: the fit is rejected with its reason, and
 // the coarse mesh is the one without the prior.
 TEST(BodyPrior, ABallGetsNoBodyAndTheSameMesh) {
-  const fs::path dir = TempDir("ball");
+  const fs::path dir = TestDir("ball");
   // 256 px and 6 views: enough consistent matches that the fit runs (at
   // 192 px and 4 views too few matched, and the fit was never tried).
   MeshCapture run = CoarseOfMesh(

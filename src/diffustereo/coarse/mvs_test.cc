@@ -14,64 +14,22 @@
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/render/ray_caster.h"
-#include "diffustereo/synth/noise.h"
+#include "diffustereo/synth/test_scene.h"
 #include "diffustereo/util/error.h"
 
 namespace diffustereo {
 namespace {
 
-// Images, masks and exact depth of a mesh seen by `rig`.
-struct Scene {
-  Rig rig;
-  TriangleMesh mesh;
-  std::vector<cv::Mat> images, masks, gt_depth;
-};
+using Scene = TestScene;
 
-// `textured`: solid noise albedo; otherwise one plain colour (shading only).
+// With one 8-bit level of sensor noise.
 Scene RenderScene(const Rig& rig, const TriangleMesh& mesh, bool textured,
                   uint32_t noise_seed = 1) {
-  Scene s{rig, mesh, {}, {}, {}};
-  const RayCaster caster(mesh);
-  ColorRenderOptions color;
-  color.supersample = 2;
-  color.lighting.lights = {{Eigen::Vector3d(0.3, 1, 0.6).normalized(), 0.6}};
-  color.lighting.ambient = 0.4;
-  const AlbedoFunction albedo = [&](int, int f, double a, double b) {
-    if (!textured) return Eigen::Vector3d(0.6, 0.5, 0.45);
-    const Eigen::Vector3d p =
-        (1 - a - b) * mesh.vertices.row(mesh.faces(f, 0)).transpose() +
-        a * mesh.vertices.row(mesh.faces(f, 1)).transpose() +
-        b * mesh.vertices.row(mesh.faces(f, 2)).transpose();
-    const double t = 0.5 + 0.45 * Fbm(p / 0.04, 7, 4);
-    return Eigen::Vector3d(t, 0.8 * t + 0.1, 1 - t);
-  };
-  RenderOptions render;
-  render.normals = render.ids = false;
-  std::mt19937 rng(noise_seed);
-  for (const Camera& c : rig.cameras) {
-    cv::Mat image = RenderColor(caster, c, albedo, color);
-    cv::Mat noise(image.size(), CV_16SC3);
-    cv::randn(noise, 0, 1.0);  // one 8-bit level of sensor noise
-    cv::Mat noisy;
-    image.convertTo(noisy, CV_16SC3);
-    noisy += noise;
-    noisy.convertTo(image, CV_8UC3);
-    s.images.push_back(image);
-    const RenderedView v = caster.Render(c, render);
-    s.masks.push_back(v.mask);
-    s.gt_depth.push_back(v.depth_m);
-  }
-  return s;
-}
-
-Rig Ring(int cameras, int size) {
-  RingRigOptions ring;
-  ring.num_cameras = cameras;
-  ring.width = ring.height = size;
-  ring.radius_m = 2.0;
-  ring.height_m = ring.target.y();
-  ring.fov_deg = 22;
-  return MakeRingRig(ring);
+  TestSceneOptions options;
+  options.textured = textured;
+  options.noise_sigma = 1.0;
+  options.noise_seed = noise_seed;
+  return RenderTestScene(rig, mesh, options);
 }
 
 TriangleMesh Sphere() { return MakeIcosphere(6, 0.3, {0, 0.95, 0}); }
@@ -119,7 +77,7 @@ MvsOptions FullScale() {
 }
 
 TEST(Mvs, ScaledCameraKeepsPixelCentres) {
-  const Camera c = Ring(8, 200).cameras[0];
+  const Camera c = TestRing(8, 200).cameras[0];
   const Camera h = ScaledCamera(c, 0.5);
   EXPECT_EQ(h.width, 100);
   const Eigen::Vector3d p = c.Unproject({20, 30}, 2.0);
@@ -129,7 +87,7 @@ TEST(Mvs, ScaledCameraKeepsPixelCentres) {
 }
 
 TEST(Mvs, TexturedSphereInItsVisualHullIsRecoveredSubMillimetre) {
-  const Scene s = RenderScene(Ring(8, 256), Sphere(), true, 2);
+  const Scene s = RenderScene(TestRing(8, 256), Sphere(), true, 2);
   VisualHullOptions hull_options;
   hull_options.voxel_m = 0.006;
   const TriangleMesh hull = VisualHull(s.rig, s.masks, hull_options);
@@ -145,7 +103,7 @@ TEST(Mvs, TexturedSphereInItsVisualHullIsRecoveredSubMillimetre) {
 TEST(Mvs, TexturedPlaneInABandIsRecoveredSubMillimetre) {
   // A plane facing camera 0, seen by it and its two ring neighbours; the
   // band is +-4 cm around a coarse plane 2 cm in front and tilted.
-  Rig rig = Ring(8, 256);
+  Rig rig = TestRing(8, 256);
   rig.cameras = {rig.cameras[7], rig.cameras[0], rig.cameras[1]};
   const Eigen::Vector3d centre(0.05, 0.95, 0.1);
   const Eigen::Vector3d normal = Eigen::Vector3d(0.2, 0.1, 1).normalized();
@@ -204,7 +162,7 @@ CoarseRun RunOn(const Scene& s, const Rig& rig,
 }
 
 TEST(Mvs, UntexturedSphereInventsNothing) {
-  const Scene s = RenderScene(Ring(8, 256), Sphere(), false);
+  const Scene s = RenderScene(TestRing(8, 256), Sphere(), false);
   const CoarseRun r = RunOn(s, s.rig, s.masks);
   // Shading and sensor noise give too few consistent matches to build on,
   // so nothing is invented: the coarse mesh is the hull.
@@ -220,7 +178,7 @@ TEST(Mvs, UntexturedSphereInventsNothing) {
 // One test (one process: ctest runs each test alone) for both faults, so
 // that the run with the right rig and masks is shared.
 TEST(Mvs, AWrongMaskOrAMiscalibratedCameraDoesNotPullTheMeshAway) {
-  const Scene s = RenderScene(Ring(8, 256), Sphere(), true);
+  const Scene s = RenderScene(TestRing(8, 256), Sphere(), true);
   const CoarseRun good = RunOn(s, s.rig, s.masks, 1);
   const double good_mm = Against(good.coarse, s.mesh).chamfer_mm;
   {

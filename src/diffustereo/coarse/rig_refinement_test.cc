@@ -9,48 +9,16 @@
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/render/ray_caster.h"
-#include "diffustereo/synth/noise.h"
+#include "diffustereo/synth/test_scene.h"
 #include "diffustereo/util/error.h"
 
 namespace diffustereo {
 namespace {
 
-// A textured sphere seen by an 8-camera ring.
-struct RingScene {
-  Rig rig;
-  std::vector<cv::Mat> images, masks, depths;
-};
-
-RingScene MakeRingScene(int size) {
-  RingRigOptions ring;
-  ring.num_cameras = 8;
-  ring.width = ring.height = size;
-  ring.radius_m = 2.0;
-  ring.height_m = ring.target.y();
-  ring.fov_deg = 22;
-  RingScene s{MakeRingRig(ring), {}, {}, {}};
-  const TriangleMesh mesh = MakeIcosphere(6, 0.3, {0, 0.95, 0});
-  const RayCaster caster(mesh);
-  ColorRenderOptions color;
-  color.lighting.lights = {{Eigen::Vector3d(0.3, 1, 0.6).normalized(), 0.6}};
-  color.lighting.ambient = 0.4;
-  const AlbedoFunction albedo = [&](int, int f, double a, double b) {
-    const Eigen::Vector3d p =
-        (1 - a - b) * mesh.vertices.row(mesh.faces(f, 0)).transpose() +
-        a * mesh.vertices.row(mesh.faces(f, 1)).transpose() +
-        b * mesh.vertices.row(mesh.faces(f, 2)).transpose();
-    const double t = 0.5 + 0.45 * Fbm(p / 0.04, 7, 4);
-    return Eigen::Vector3d(t, 0.8 * t + 0.1, 1 - t);
-  };
-  RenderOptions render;
-  render.normals = render.ids = false;
-  for (const Camera& c : s.rig.cameras) {
-    s.images.push_back(RenderColor(caster, c, albedo, color));
-    const RenderedView r = caster.Render(c, render);
-    s.masks.push_back(r.mask);
-    s.depths.push_back(r.depth_m);
-  }
-  return s;
+// A textured sphere seen by an 8-camera ring (no sensor noise).
+TestScene MakeRingScene(int size) {
+  return RenderTestScene(TestRing(8, size),
+                         MakeIcosphere(6, 0.3, {0, 0.95, 0}));
 }
 
 // Each camera turned by `deg` about a random axis and moved by `m`.
@@ -100,7 +68,7 @@ double EpipolarError(const Rig& rig, const Rig& truth) {
 }
 
 TEST(RigRefinement, MiscalibratedRingIsPulledBackTowardsTheTruth) {
-  const RingScene scene = MakeRingScene(384);
+  const TestScene scene = MakeRingScene(384);
   const Rig noisy = Perturb(scene.rig, 0.15, 0.002, 3);
   RigRefinementOptions options;
   RigRefinementReport report;
@@ -120,7 +88,7 @@ TEST(RigRefinement, MiscalibratedRingIsPulledBackTowardsTheTruth) {
 }
 
 TEST(RigRefinement, AnExactRigIsKeptOrBarelyMoved) {
-  const RingScene scene = MakeRingScene(384);
+  const TestScene scene = MakeRingScene(384);
   RigRefinementOptions options;
   RigRefinementReport report;
   const Rig refined =
@@ -133,11 +101,11 @@ TEST(RigRefinement, AnExactRigIsKeptOrBarelyMoved) {
 // Dense correspondences: the true depth (what matching finds, to a few mm)
 // given with the miscalibrated rig, carried into the neighbours and aligned.
 TEST(RigRefinement, DenseCorrespondencesRecoverTheRigToAFractionOfAPixel) {
-  const RingScene scene = MakeRingScene(384);
+  const TestScene scene = MakeRingScene(384);
   const Rig noisy = Perturb(scene.rig, 0.15, 0.002, 3);
   RigRefinementReport report;
   const Rig refined = RefineRigFromDepths(noisy, scene.images, scene.masks,
-                                          scene.depths, {}, &report);
+                                          scene.depth_m, {}, &report);
   ASSERT_TRUE(report.refined) << report.pairs << " pairs";
   EXPECT_EQ(report.pairs, 32);            // 8 views x 2 neighbours x 2 sides
   EXPECT_GT(report.observations, 20000);  // measured 28,524
@@ -150,7 +118,7 @@ TEST(RigRefinement, DenseCorrespondencesRecoverTheRigToAFractionOfAPixel) {
 }
 
 TEST(RigRefinement, NothingToMatchKeepsTheRig) {
-  RingScene scene = MakeRingScene(128);
+  TestScene scene = MakeRingScene(128);
   for (cv::Mat& image : scene.images) image.setTo(cv::Scalar(90, 90, 90));
   RigRefinementReport report;
   const Rig out = RefineRig(scene.rig, scene.images, scene.masks, {}, &report);
@@ -162,7 +130,7 @@ TEST(RigRefinement, NothingToMatchKeepsTheRig) {
   EXPECT_THROW(RefineRig(scene.rig, scene.images, scene.masks, bad), Error);
   // Plain images: no dense correspondence survives the alignment.
   const Rig dense = RefineRigFromDepths(scene.rig, scene.images, scene.masks,
-                                        scene.depths, {}, &report);
+                                        scene.depth_m, {}, &report);
   EXPECT_FALSE(report.refined);
   EXPECT_EQ((dense.cameras[0].R - scene.rig.cameras[0].R).norm(), 0);
 }

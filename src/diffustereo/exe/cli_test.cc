@@ -15,13 +15,12 @@
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/io/npy.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
 
 using Result = CliResult;
-
-fs::path TempDir(const std::string& name) { return CliTempDir(name); }
 
 Rig SmallRig() {
   RingRigOptions options;
@@ -44,14 +43,14 @@ TEST(Cli, InfoOnMissingCaptureFails) {
 }
 
 TEST(Cli, InfoOnBrokenJsonNamesTheFile) {
-  const fs::path dir = TempDir("broken");
+  const fs::path dir = TestDir("broken");
   WriteFileAtomic(dir / "cameras.json", std::string("{\"cameras\": [ {"));
   ExpectCleanFailure(RunCli("info " + dir.string()),
                      (dir / "cameras.json").string());
 }
 
 TEST(Cli, InfoOnNonRotationNamesCamera) {
-  const fs::path dir = TempDir("rotation");
+  const fs::path dir = TestDir("rotation");
   Rig rig = SmallRig();
   rig.cameras[2].R.row(1) *= 1.01;
   WriteCamerasJson(rig, dir / "cameras.json");
@@ -61,7 +60,7 @@ TEST(Cli, InfoOnNonRotationNamesCamera) {
 }
 
 TEST(Cli, InfoReportsPairsAndWritesJson) {
-  const fs::path dir = TempDir("info");
+  const fs::path dir = TestDir("info");
   WriteCamerasJson(SmallRig(), dir / "cameras.json");
   const Result r = RunCli("info " + dir.string() + " --json " +
                           (dir / "info.json").string());
@@ -73,7 +72,7 @@ TEST(Cli, InfoReportsPairsAndWritesJson) {
 }
 
 TEST(Cli, RepairMeshClosesAHoleAndReportsTopology) {
-  const fs::path dir = TempDir("repair");
+  const fs::path dir = TestDir("repair");
   TriangleMesh mesh = MakeIcosphere(2, 0.5, Eigen::Vector3d::Zero());
   mesh.faces.conservativeResize(mesh.NumFaces() - 1, 3);
   WriteMesh(dir / "open.ply", mesh);
@@ -93,14 +92,14 @@ TEST(Cli, RepairMeshClosesAHoleAndReportsTopology) {
 }
 
 TEST(Cli, ImportColmapWithWrongImageSizeNamesTheImage) {
-  const fs::path src = TempDir("colmap_src");
+  const fs::path src = TestDir("colmap_src");
   const Rig rig = SmallRig();
   WriteColmapText(rig, src);
   fs::create_directories(src / "images");
   for (const Camera& c : rig.cameras)
     cv::imwrite((src / "images" / (c.name + ".png")).string(),
                 cv::Mat::zeros(c.height, c.width + 1, CV_8UC3));
-  const fs::path out = TempDir("colmap_out") / "capture";
+  const fs::path out = TestDir("colmap_out") / "capture";
   const Result r =
       RunCli("import --format colmap " + src.string() + " -o " + out.string());
   ExpectCleanFailure(r, "cam00.png");
@@ -109,7 +108,7 @@ TEST(Cli, ImportColmapWithWrongImageSizeNamesTheImage) {
 }
 
 TEST(Cli, ImportColmapUnknownModelFails) {
-  const fs::path src = TempDir("colmap_model");
+  const fs::path src = TestDir("colmap_model");
   WriteFileAtomic(src / "cameras.txt",
                   std::string("1 FISHEYE_XYZ 32 24 10 10 16 12\n"));
   WriteFileAtomic(src / "images.txt", std::string(""));
@@ -119,7 +118,7 @@ TEST(Cli, ImportColmapUnknownModelFails) {
 }
 
 TEST(Cli, ImportDiffuStereoTruncatedNpyFails) {
-  const fs::path src = TempDir("ds_npy");
+  const fs::path src = TestDir("ds_npy");
   fs::create_directories(src / "img" / "s1");
   fs::create_directories(src / "parameter" / "s1");
   cv::imwrite((src / "img" / "s1" / "0.png").string(),
@@ -146,7 +145,7 @@ TEST(Cli, UnknownCommandAndMissingArgumentsDoNotCrash) {
 }
 
 TEST(Cli, StereoWithMissingOrBrokenModelFailsCleanly) {
-  const fs::path dir = TempDir("stereo");
+  const fs::path dir = TestDir("stereo");
   WriteCamerasJson(SmallRig(), dir / "capture" / "cameras.json");
   ExpectCleanFailure(RunCli("stereo " + (dir / "capture").string() + " " +
                             (dir / "work").string() + " --model " +
@@ -163,7 +162,7 @@ TEST(Cli, StereoWithMissingOrBrokenModelFailsCleanly) {
 }
 
 TEST(Cli, ReconstructOnMissingOrBrokenInputFailsCleanly) {
-  const fs::path dir = TempDir("reconstruct");
+  const fs::path dir = TestDir("reconstruct");
   ExpectCleanFailure(RunCli("reconstruct " + (dir / "nothing").string() +
                             " -o " + (dir / "out").string()),
                      "nothing");
@@ -182,7 +181,7 @@ TEST(Cli, ReconstructOnMissingOrBrokenInputFailsCleanly) {
 // The README's first command, small: generate, reconstruct with the bundled
 // model, evaluate, report.
 TEST(Cli, DemoRunsEveryStageAndPointsToTheReport) {
-  const fs::path dir = TempDir("demo");
+  const fs::path dir = TestDir("demo");
   const Result r =
       RunCli("demo -o " + dir.string() +
              " --resolution 128 --views 6 --steps 2 --eval-samples 20000");
@@ -205,7 +204,7 @@ fs::path WithoutMasks(const fs::path& capture, const fs::path& bare) {
 }
 
 TEST(Cli, MasksFromCleanPlatesAndReconstructWithBackground) {
-  const fs::path dir = TempDir("masks");
+  const fs::path dir = TestDir("masks");
   const fs::path cap = dir / "capture";
   ASSERT_EQ(RunCli("synth --seed 4 --views 4 --resolution 192 --subdivisions 1 "
                    "--backdrop random -o " +
@@ -264,7 +263,7 @@ TEST(Cli, MasksFromCleanPlatesAndReconstructWithBackground) {
 // Three tiny captures, one with a corrupt image; SIGTERM after the first
 // finishes, then the same command again.
 TEST(Cli, ReconstructBatchResumesAndABadCaptureFailsAlone) {
-  const fs::path dir = TempDir("batch");
+  const fs::path dir = TestDir("batch");
   const fs::path set = dir / "set";
   ASSERT_EQ(RunCli("-q synth-set --count 3 --seed 7 --views 6 --resolution 96 "
                    "--subdivisions 1 -o " +
@@ -331,7 +330,7 @@ TEST(Cli, ReconstructBatchResumesAndABadCaptureFailsAlone) {
 }
 
 TEST(Cli, ExportColmapRoundTrips) {
-  const fs::path dir = TempDir("export");
+  const fs::path dir = TestDir("export");
   const Rig rig = SmallRig();
   WriteCamerasJson(rig, dir / "capture" / "cameras.json");
   const Result r =

@@ -117,13 +117,4 @@ inline CliResult RunCli(const std::string& args,
   return CliProcess(args, child_setup).Wait();
 }
 
-inline std::filesystem::path CliTempDir(const std::string& name) {
-  const std::filesystem::path dir =
-      std::filesystem::temp_directory_path() /
-      ("ds_cli_" + name + "_" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  return dir;
-}
-
 }  // namespace diffustereo

@@ -10,6 +10,7 @@
 
 #include "diffustereo/exe/cli_test_util.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
@@ -33,15 +34,11 @@ int CountFiles(const fs::path& dir) {
   return n;
 }
 
-bool Contains(const std::string& text, const std::string& part) {
-  return text.find(part) != std::string::npos;
-}
-
 class Faults : public ::testing::Test {
  protected:
   // One small generated capture (with ground truth) for every test.
   static void SetUpTestSuite() {
-    root_ = new fs::path(CliTempDir("faults"));
+    root_ = new fs::path(TestDir("faults"));
     // 8 views, 45 degrees apart: every view has stereo partners (6 would
     // have none, and the stereo stage would have nothing to interrupt).
     const CliResult r =

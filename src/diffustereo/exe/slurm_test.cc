@@ -12,6 +12,7 @@
 
 #include "diffustereo/exe/cli_test_util.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
@@ -22,7 +23,7 @@ class Slurm : public ::testing::Test {
     if (::geteuid() != 0 || !fs::exists("/usr/sbin/slurmctld") ||
         !fs::exists("/usr/sbin/munged"))
       GTEST_SKIP() << "needs root and slurm-wlm + munge (scripts/setup.sh)";
-    dir_ = CliTempDir("slurm");
+    dir_ = TestDir("slurm");
     const std::string script =
         std::string(DIFFUSTEREO_SOURCE_DIR) + "/scripts/slurm_local.sh";
     started_ = true;  // stop what did come up even if the start fails

@@ -54,11 +54,14 @@ TEST(Manifold, TouchingSheetsAreSplitWithoutHoles) {
   // Two separate closed surfaces of genus 0: chi = 2 + 2.
   EXPECT_EQ(EulerCharacteristic(mesh), 4);
   // Surface nets' faces cross where the blocks meet; they are smoothed
-  // apart (blocks 3 voxels wide: that costs them a few % of volume).
+  // apart. Blocks 3 voxels wide lose 10.1 % of their volume to that
+  // (measured); more than 12 % would be a regression.
   EXPECT_GT(before.self_intersections, 0);
   EXPECT_EQ(after.self_intersections, 0);
   EXPECT_GT(stats.smoothed_vertices, 0);
-  EXPECT_NEAR(SignedVolume(mesh), volume, 0.15 * volume);
+  const double repaired = SignedVolume(mesh);
+  EXPECT_LT(repaired, volume);
+  EXPECT_GT(repaired, 0.88 * volume);
 }
 
 TEST(Manifold, CoincidentCornersAreCollapsed) {

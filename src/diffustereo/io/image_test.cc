@@ -7,20 +7,13 @@
 
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
 
-fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() /
-                       ("ds_image_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
 TEST(Image, FloatTiffIsLosslessCompressedAndOpenCvReadable) {
-  const fs::path dir = TempDir("tiff");
+  const fs::path dir = TestDir("tiff");
   cv::Mat depth = cv::Mat::zeros(512, 400, CV_32F);
   cv::randu(depth(cv::Rect(150, 50, 100, 400)), 1.5, 3.5);
   depth.at<float>(3, 7) = 1e-7f;  // tiny values survive
@@ -37,7 +30,7 @@ TEST(Image, FloatTiffIsLosslessCompressedAndOpenCvReadable) {
 // Users open the maps with Debian's python3-tifffile, which has no
 // imagecodecs (installed by scripts/setup.sh): it must decode them exactly.
 TEST(Image, FloatTiffReadsWithPlainTifffile) {
-  const fs::path dir = TempDir("tifffile");
+  const fs::path dir = TestDir("tifffile");
   cv::Mat depth = cv::Mat::zeros(300, 200, CV_32F);
   cv::randu(depth(cv::Rect(50, 40, 90, 200)), -2.0, 3.5);
   WriteImageAtomic(dir / "d.tiff", depth);
@@ -59,7 +52,7 @@ TEST(Image, FloatTiffReadsWithPlainTifffile) {
 }
 
 TEST(Image, FloatNpyRoundTrip) {
-  const fs::path dir = TempDir("npy");
+  const fs::path dir = TestDir("npy");
   cv::Mat map(20, 30, CV_32F);
   cv::randu(map, -1, 1);
   WriteImageAtomic(dir / "m.npy", map);
@@ -67,7 +60,7 @@ TEST(Image, FloatNpyRoundTrip) {
 }
 
 TEST(Image, CorruptImageNamesTheFile) {
-  const fs::path dir = TempDir("corrupt");
+  const fs::path dir = TestDir("corrupt");
   WriteFileAtomic(dir / "bad.png", std::string("\x89PNG\r\n\x1a\nnot really"));
   try {
     ReadColorImage(dir / "bad.png");

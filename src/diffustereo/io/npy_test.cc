@@ -12,35 +12,10 @@
 
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
-
-// Test directories are removed at exit when every test passed, kept for
-// inspection otherwise.
-struct TestDirs {
-  std::vector<fs::path> dirs;
-  ~TestDirs() {
-    if (!::testing::UnitTest::GetInstance()->Passed()) return;
-    std::error_code ec;
-    for (const fs::path& d : dirs) fs::remove_all(d, ec);
-  }
-};
-
-// A fresh directory per test (ctest runs tests in parallel).
-fs::path TestDir() {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  std::string name = std::string(info->test_suite_name()) + "_" + info->name() +
-                     "_" + std::to_string(::getpid());
-  for (char& c : name)
-    if (c == '/') c = '_';
-  const fs::path dir = fs::temp_directory_path() / ("ds_io_" + name);
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  static TestDirs created;
-  created.dirs.push_back(dir);
-  return dir;
-}
 
 // A .npy file built by hand: magic, version, header length (2 bytes for
 // version 1, 4 for 2 and 3), header, data.
@@ -63,15 +38,6 @@ std::string NpyBytes(int major, const std::string& dict,
 std::string Doubles(const std::vector<double>& values) {
   return std::string(reinterpret_cast<const char*>(values.data()),
                      values.size() * sizeof(double));
-}
-
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no error)";
 }
 
 class NpyShapeTest : public ::testing::TestWithParam<std::vector<size_t>> {};

@@ -2,7 +2,8 @@
 // cameras off a perfect ring, a capture imported from COLMAP. Tiny
 // captures and the coarse "stereo" (the coarse depth as it is) keep them
 // fast: they test that every stage copes with the rig, and that the result
-// is a closed mesh at least as close to the person as the visual hull.
+// is a closed mesh about as close to the person as the coarse mesh it was
+// fused from.
 // The learned stereo runs in report_test; accuracy is in the README.
 #include "diffustereo/pipeline/reconstruct.h"
 
@@ -71,10 +72,13 @@ class ReconstructRigs : public ::testing::Test {
     EXPECT_EQ(CountEdges(mesh).boundary, 0) << "boundary edges";
     const TriangleMesh gt = ReadMesh(gt_mesh);
     const MeshMetrics m = EvaluateMesh(mesh, gt, options.eval);
-    const MeshMetrics hull =
+    // Within 20 %: the mesh is re-fused from the coarse depth maps with
+    // another Poisson depth (7 here; the coarse stage's follows the
+    // resolution).
+    const MeshMetrics coarse =
         EvaluateMesh(ReadMesh(root_ / "out/coarse.ply"), gt, options.eval);
-    EXPECT_LT(m.chamfer_mm, 1.2 * hull.chamfer_mm)
-        << "visual hull " << hull.chamfer_mm << " mm";
+    EXPECT_LT(m.chamfer_mm, 1.2 * coarse.chamfer_mm)
+        << "coarse mesh " << coarse.chamfer_mm << " mm";
   }
 
   // The final mesh against the coarse one reconstruct wrote (both against

@@ -110,10 +110,15 @@ void CheckOutputsAndSkipping(const fs::path& root_,
   }
   ASSERT_TRUE(first_.mesh_metrics.has_value());
   EXPECT_TRUE(std::isfinite(first_.mesh_metrics->chamfer_mm));
-  // A 6-view 160-pixel capture 60 degrees apart is far outside the method's
-  // regime (no stereo pair; here the matched coarse mesh is worse than the
-  // hull, 41 vs 22 mm, a known weakness): the bound only says it is the person.
-  EXPECT_LT(first_.mesh_metrics->chamfer_mm, 45.0);
+  // A 6-view 160-pixel capture 60 degrees apart has no stereo pair: the
+  // final mesh is the coarse one, which matching and the body prior bring
+  // from the hull's 22.1 mm to 10.2 mm (measured; 0.46 x, allowed 0.6 x).
+  ASSERT_TRUE(first_.hull_metrics.has_value());
+  ASSERT_TRUE(first_.coarse_metrics.has_value());
+  EXPECT_NEAR(first_.mesh_metrics->chamfer_mm,
+              first_.coarse_metrics->chamfer_mm, 0.05);
+  EXPECT_LT(first_.mesh_metrics->chamfer_mm,
+            0.6 * first_.hull_metrics->chamfer_mm);
   EXPECT_GT(first_.peak_memory_mib, 10.0);
 }
 

@@ -7,14 +7,15 @@
 #include <functional>
 #include <opencv2/imgproc.hpp>
 
+#include "diffustereo/body/body_model.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/segment/capture_masks.h"
-#include "diffustereo/body/body_model.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
@@ -185,13 +186,6 @@ TEST(PersonMask, BadPlatesAreClearErrors) {
   EXPECT_THROW(PersonMaskFromChroma(s.image, cv::Vec3d(128, 128, 128)), Error);
 }
 
-fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("ds_segment_" + name + "_" +
-                                                    std::to_string(::getpid()));
-  fs::remove_all(dir);
-  return dir;
-}
-
 const BodyModel& Body() {
   static const BodyModel body =
       BodyModel::Load(fs::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
@@ -199,7 +193,7 @@ const BodyModel& Body() {
 }
 
 TEST(CaptureMasks, RandomBackdropCaptureMatchesItsExactMasks) {
-  const fs::path dir = TempDir("capture");
+  const fs::path dir = TestDir("capture");
   SynthOptions synth;
   synth.seed = 3;
   synth.views = 4;

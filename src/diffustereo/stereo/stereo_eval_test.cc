@@ -4,9 +4,12 @@
 
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
+
+namespace fs = std::filesystem;
 
 TEST(StereoEval, StatsCountThresholds) {
   FlowErrorStats s;
@@ -19,9 +22,7 @@ TEST(StereoEval, StatsCountThresholds) {
 }
 
 TEST(StereoEval, ClassicalBeatsCoarseOnASyntheticCapture) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("ds_stereo_eval_" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
+  const fs::path dir = TestDir() / "capture";
   const BodyModel body = BodyModel::Load(
       std::filesystem::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
   SynthOptions synth;
@@ -38,17 +39,22 @@ TEST(StereoEval, ClassicalBeatsCoarseOnASyntheticCapture) {
   options.hull_voxel_m = 0.008;
   const nlohmann::json r = EvaluateStereo(options);
   for (const char* angle : {"20", "45"}) {
+    SCOPED_TRACE(angle);
     const auto& coarse = r["rows"]["coarse"][angle];
     const auto& classical = r["rows"]["classical"][angle];
     EXPECT_GT(coarse["pixels"].get<int64_t>(), 1000);
-    // The hull is off by millimetres to centimetres: flow errors of a
-    // fraction of a pixel to several pixels at this resolution.
-    EXPECT_GT(coarse["avg_err_px"].get<double>(), 0.2);
-    EXPECT_LT(coarse["avg_err_px"].get<double>(), 20.0);
-    EXPECT_LE(coarse["lt_0.5"].get<double>(), coarse["lt_1"].get<double>());
-    EXPECT_LE(coarse["lt_1"].get<double>(), coarse["lt_3"].get<double>());
     EXPECT_EQ(classical["pixels"].get<int64_t>(),
               coarse["pixels"].get<int64_t>());
+    EXPECT_LE(coarse["lt_0.5"].get<double>(), coarse["lt_1"].get<double>());
+    EXPECT_LE(coarse["lt_1"].get<double>(), coarse["lt_3"].get<double>());
+    // The matched coarse depth is off by a fraction of a pixel (measured
+    // 0.36 px at 20 degrees, 0.62 at 45), and the classical refinement of
+    // it is better still (0.31 and 0.52: 0.87 x and 0.84 x).
+    const double coarse_px = coarse["avg_err_px"].get<double>();
+    EXPECT_GT(coarse_px, 0.1);
+    EXPECT_LT(coarse_px, 1.0);
+    EXPECT_LT(classical["avg_err_px"].get<double>(), 0.93 * coarse_px);
+    EXPECT_GT(classical["lt_1"].get<double>(), coarse["lt_1"].get<double>());
   }
   EXPECT_NE(FormatStereoTable(r).find("classical"), std::string::npos);
   // A diffusion row without a model is refused.

@@ -13,15 +13,15 @@
 #include <thread>
 
 #include "diffustereo/geometry/primitives.h"
-#include "diffustereo/render/capture_writer.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/stereo/distributed.h"
 #include "diffustereo/stereo/photo_gate.h"
 #include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/stereo/training.h"
-#include "diffustereo/synth/noise.h"
+#include "diffustereo/synth/test_scene.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
@@ -45,24 +45,12 @@ PairData PlanePair(double offset, double tilt, int width = 160,
   const Eigen::Vector3d u = Eigen::Vector3d::UnitY().cross(normal).normalized();
   const Eigen::Vector3d v = normal.cross(u);
   const TriangleMesh plane = MakeRectangle(centre, u, v, 1.5, 1.5);
-  const RayCaster caster(plane);
-  ColorRenderOptions color;
-  color.lighting.lights = {{normal, 0.6}};
-  color.lighting.ambient = 0.4;
-  const AlbedoFunction albedo = [&](int, int f, double a, double b) {
-    const Eigen::Vector3d p =
-        (1 - a - b) * plane.vertices.row(plane.faces(f, 0)).transpose() +
-        a * plane.vertices.row(plane.faces(f, 1)).transpose() +
-        b * plane.vertices.row(plane.faces(f, 2)).transpose();
-    const double t = 0.5 + 0.45 * Fbm(p / 0.03, 7, 4);
-    return Eigen::Vector3d(t, 0.8 * t + 0.1, 1 - t);
-  };
-  const cv::Mat image_m = RenderColor(caster, m, albedo, color);
-  const cv::Mat image_n = RenderColor(caster, n, albedo, color);
+  TestSceneOptions scene_options;
+  scene_options.texture_scale_m = 0.03;
+  scene_options.light = normal;
+  const TestScene scene = RenderTestScene({{m, n}}, plane, scene_options);
   RenderOptions render;
   render.normals = render.ids = false;
-  const cv::Mat gt_m = caster.Render(m, render).depth_m;
-  const cv::Mat gt_n = caster.Render(n, render).depth_m;
   const Eigen::Vector3d tilted =
       (normal + Eigen::Vector3d(0, tilt, 0)).normalized();
   const TriangleMesh coarse_plane = MakeRectangle(
@@ -71,7 +59,8 @@ PairData PlanePair(double offset, double tilt, int width = 160,
       tilted.cross(Eigen::Vector3d::UnitY().cross(tilted).normalized()), 1.6,
       1.6);
   const cv::Mat coarse = RayCaster(coarse_plane).Render(m, render).depth_m;
-  return MakePairData(m, n, image_m, image_n, cv::Mat(), coarse, gt_m, gt_n);
+  return MakePairData(m, n, scene.images[0], scene.images[1], cv::Mat(), coarse,
+                      scene.depth_m[0], scene.depth_m[1]);
 }
 
 StereoModelConfig TinyConfig(const std::string& method = "diffusion") {
@@ -88,11 +77,6 @@ StereoModelConfig TinyConfig(const std::string& method = "diffusion") {
   c.corr_radius = 1;
   c.corr_spacings_px = {1.0, 3.0};
   return c;
-}
-
-fs::path TempPath(const std::string& name) {
-  return fs::temp_directory_path() /
-         ("ds_stereo_" + name + "_" + std::to_string(::getpid()));
 }
 
 // Small patches, a high constant learning rate: a few steps move weights.
@@ -151,7 +135,7 @@ TEST(StereoModel, SaveLoadRoundTripAndRefusals) {
   config.trained_on = {{"captures", 3}};
   const StereoModel model = StereoModel::Create(config, 1);
   EXPECT_GT(model.NumParameters(), 1000);
-  const fs::path path = TempPath("model") += ".dsm";
+  const fs::path path = TestDir() / "model.dsm";
   model.Save(path);
   const StereoModel loaded = StereoModel::Load(path);
   EXPECT_EQ(loaded.NumParameters(), model.NumParameters());
@@ -165,7 +149,7 @@ TEST(StereoModel, SaveLoadRoundTripAndRefusals) {
   const std::string bytes = ReadFile(path);
   auto expect_refused = [&](const std::string& data,
                             const std::string& needle) {
-    const fs::path bad = TempPath("bad") += ".dsm";
+    const fs::path bad = TestDir("bad") / "bad.dsm";
     WriteFileAtomic(bad, data);
     try {
       StereoModel::Load(bad);

@@ -16,6 +16,7 @@
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
@@ -24,13 +25,6 @@ const BodyModel& Body() {
   static const BodyModel body =
       BodyModel::Load(fs::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
   return body;
-}
-
-fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() /
-                       ("ds_synth_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  return dir;
 }
 
 // Small, fast people: one subdivision level.
@@ -107,7 +101,7 @@ struct SmallCapture {
 const SmallCapture& Small() {
   static const SmallCapture capture = [] {
     SmallCapture c;
-    c.dir = TempDir("small");
+    c.dir = TestDir("small") / "capture";
     SynthOptions options;
     options.seed = 21;
     options.views = 4;
@@ -213,7 +207,8 @@ SynthOptions TinySynth() {
 
 TEST(SynthCapture, SameSeedGivesIdenticalFiles) {
   SynthOptions options = TinySynth();
-  const fs::path a = TempDir("same_a"), b = TempDir("same_b");
+  const fs::path a = TestDir("same_a") / "capture",
+                 b = TestDir("same_b") / "capture";
   SynthesizeCapture(&Body(), options, a);
   SynthesizeCapture(&Body(), options, b);
   for (const char* file :
@@ -221,7 +216,7 @@ TEST(SynthCapture, SameSeedGivesIdenticalFiles) {
         "gt/depth/cam00.tiff", "gt/mesh.ply"})
     EXPECT_EQ(ReadFile(a / file), ReadFile(b / file)) << file;
   options.seed = 5;
-  const fs::path c = TempDir("same_c");
+  const fs::path c = TestDir("same_c") / "capture";
   SynthesizeCapture(&Body(), options, c);
   EXPECT_NE(ReadFile(a / "images/cam00.png"), ReadFile(c / "images/cam00.png"));
 }
@@ -230,7 +225,7 @@ TEST(SynthCapture, CalibNoiseMovesCamerasButNotImages) {
   SynthOptions options = TinySynth();
   options.calib_noise_mm = 2;
   options.calib_noise_deg = 0.1;
-  const fs::path dir = TempDir("calib");
+  const fs::path dir = TestDir("calib") / "capture";
   SynthesizeCapture(&Body(), options, dir);
   const Rig noisy = ReadCamerasJson(dir / "cameras.json");
   const Rig truth = ReadCamerasJson(dir / "gt" / "cameras_true.json");
@@ -245,7 +240,7 @@ TEST(SynthCapture, CalibNoiseMovesCamerasButNotImages) {
 }
 
 TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
-  const fs::path dir = TempDir("bad");
+  const fs::path dir = TestDir("bad") / "capture";
   SynthOptions options;
   options.resolution = 0;
   EXPECT_THROW(SynthesizeCapture(&Body(), options, dir), Error);
@@ -258,7 +253,7 @@ TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
   options.mesh_path = (dir.parent_path() / "missing_mesh.obj").string();
   EXPECT_THROW(SynthesizeCapture(nullptr, options, dir), Error);
   // A mesh without faces.
-  const fs::path empty = TempDir("bad_mesh") / "points.obj";
+  const fs::path empty = TestDir("bad_mesh") / "points.obj";
   WriteFileAtomic(empty, std::string("v 0 0 0\nv 1 0 0\nv 0 1 0\n"));
   options.mesh_path = empty.string();
   EXPECT_THROW(SynthesizeCapture(nullptr, options, dir), Error);
@@ -272,7 +267,7 @@ TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
 }
 
 TEST(SynthCapture, RendersAGivenMeshWithItsColours) {
-  const fs::path dir = TempDir("given");
+  const fs::path dir = TestDir("given") / "capture";
   TriangleMesh mesh = GeneratePerson(Body(), 2, FastPerson()).ColoredMesh();
   const fs::path path = dir.string() + "_mesh.ply";
   WriteMesh(path, mesh);
@@ -300,7 +295,7 @@ namespace diffustereo {
 namespace {
 
 TEST(SynthSequence, FramesShareTheRigAndMoveSmoothlyBetweenKeyframes) {
-  const fs::path dir = TempDir("sequence");
+  const fs::path dir = TestDir("sequence") / "capture";
   SequenceOptions seq;
   seq.synth.seed = 5;
   seq.synth.views = 4;

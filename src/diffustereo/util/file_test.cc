@@ -6,20 +6,13 @@
 #include <vector>
 
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
 
-fs::path TempDir(const std::string& name) {
-  fs::path dir = fs::temp_directory_path() /
-                 ("ds_util_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
 TEST(File, AtomicWriteReplacesAndLeavesNoTemp) {
-  const fs::path dir = TempDir("atomic");
+  const fs::path dir = TestDir("atomic");
   const fs::path path = dir / "sub" / "a.txt";
   WriteFileAtomic(path, std::string("first"));
   WriteFileAtomic(path, std::string("second"));
@@ -33,7 +26,7 @@ TEST(File, AtomicWriteReplacesAndLeavesNoTemp) {
 }
 
 TEST(File, FailedWriteKeepsOldFileAndRemovesTemp) {
-  const fs::path dir = TempDir("fail");
+  const fs::path dir = TestDir("fail");
   const fs::path path = dir / "a.txt";
   WriteFileAtomic(path, std::string("old"));
   EXPECT_THROW(WriteFileAtomic(path,
@@ -52,7 +45,7 @@ TEST(File, FailedWriteKeepsOldFileAndRemovesTemp) {
 }
 
 TEST(File, StaleTempFilesOfDeadWritersAreRemoved) {
-  const fs::path dir = TempDir("stale");
+  const fs::path dir = TestDir("stale");
   // pid 4194999 is above Linux's largest pid: its writer cannot be alive.
   const fs::path dead = dir / "a" / ".mesh.tmp.4194999.3.ply";
   const fs::path live = dir / ".mesh.tmp.1.0.ply";            // pid 1 is alive
@@ -67,7 +60,7 @@ TEST(File, StaleTempFilesOfDeadWritersAreRemoved) {
 }
 
 TEST(File, WritableDirectoryIsCreatedOrRefusedByName) {
-  const fs::path dir = TempDir("writable");
+  const fs::path dir = TestDir("writable");
   EXPECT_NO_THROW(RequireWritableDirectory(dir / "new" / "out"));
   EXPECT_TRUE(fs::is_directory(dir / "new" / "out"));
   WriteFileAtomic(dir / "file", std::string("x"));
