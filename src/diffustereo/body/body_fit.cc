@@ -9,6 +9,7 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
+#include "diffustereo/geometry/image_sampling.h"
 #include "diffustereo/geometry/point_grid.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/util/error.h"
@@ -82,14 +83,10 @@ cv::Mat SignedDistance(const cv::Mat& mask) {
 }
 
 double Bilinear(const cv::Mat& map, const Eigen::Vector2d& uv) {
-  const double x = std::clamp(uv.x(), 0.0, map.cols - 1.001);
-  const double y = std::clamp(uv.y(), 0.0, map.rows - 1.001);
-  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
-  const double fx = x - x0, fy = y - y0;
-  const double v = (1 - fy) * ((1 - fx) * map.at<float>(y0, x0) +
-                               fx * map.at<float>(y0, x0 + 1)) +
-                   fy * ((1 - fx) * map.at<float>(y0 + 1, x0) +
-                         fx * map.at<float>(y0 + 1, x0 + 1));
+  const double x = std::clamp(uv.x(), 0.0, map.cols - 1.0);
+  const double y = std::clamp(uv.y(), 0.0, map.rows - 1.0);
+  double v = 0;
+  SampleBilinear(map, x, y, &v);
   // Beyond the image: outside by at least the distance to it.
   return v + std::hypot(uv.x() - x, uv.y() - y);
 }

@@ -12,6 +12,7 @@
 #include "diffustereo/body/body_pose.h"
 #include "diffustereo/body/clothed_body.h"
 #include "diffustereo/body/macros.h"
+#include "diffustereo/body/test_body.h"
 #include "diffustereo/geometry/point_grid.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/geometry/rig.h"
@@ -24,19 +25,13 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const BodyModel& Body() {
-  static const BodyModel body =
-      BodyModel::Load(fs::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
-  return body;
-}
-
 Eigen::Matrix3d Turn(const Eigen::Vector3d& axis, double degrees) {
   return Eigen::AngleAxisd(degrees * M_PI / 180, axis.normalized())
       .toRotationMatrix();
 }
 
 TEST(BodyModel, LoadsSkeletonWeightsAndTargets) {
-  const BodyModel& body = Body();
+  const BodyModel& body = BundledBody();
   EXPECT_EQ(body.base().NumVertices(), 19158);
   EXPECT_EQ(body.base().NumFaces(), 2 * 13378);
   EXPECT_GT(body.bones().size(), 100u);
@@ -80,15 +75,15 @@ TEST(Macros, MiddleValuesUseOnlyTheEthnicTargets) {
 
 TEST(BodyPose, WorldTransformMovesVerticesAndJointsAlike) {
   BodyParams params;
-  params.bone_rotation.assign(Body().bones().size(),
+  params.bone_rotation.assign(BundledBody().bones().size(),
                               Eigen::Matrix3d::Identity());
-  params.bone_rotation[Body().BoneIndex("lowerarm01.L")] =
+  params.bone_rotation[BundledBody().BoneIndex("lowerarm01.L")] =
       Turn(Eigen::Vector3d::UnitX(), 40);
-  const PosedBody local = PoseBody(Body(), params);
+  const PosedBody local = PoseBody(BundledBody(), params);
   params.scale = 0.12;
   params.R = Turn(Eigen::Vector3d(0.2, 1, 0.1), 70);
   params.t = Eigen::Vector3d(0.3, 1.0, -0.2);
-  const PosedBody world = PoseBody(Body(), params);
+  const PosedBody world = PoseBody(BundledBody(), params);
   auto apply = [&](const MatrixX3dR& m) {
     MatrixX3dR out = (m / 0.1 * 0.12) * params.R.transpose();
     out.rowwise() += params.t.transpose();
@@ -101,9 +96,9 @@ TEST(BodyPose, WorldTransformMovesVerticesAndJointsAlike) {
             1e-9);
   // A bone's head stays put when the bone itself turns: the elbow does not
   // move when only the forearm rotates.
-  const int elbow = Body().BoneIndex("lowerarm01.L");
+  const int elbow = BundledBody().BoneIndex("lowerarm01.L");
   BodyParams rest;
-  EXPECT_LT((PoseBody(Body(), rest).bone_heads.row(elbow) -
+  EXPECT_LT((PoseBody(BundledBody(), rest).bone_heads.row(elbow) -
              local.bone_heads.row(elbow))
                 .norm(),
             1e-9);
@@ -181,7 +176,7 @@ struct RenderedBody {
 
 RenderedBody RenderBody(int size_px) {
   RenderedBody r;
-  const BodyModel& model = Body();
+  const BodyModel& model = BundledBody();
   BodyParams& p = r.truth;
   p.macros.male = 0.8;
   p.macros.muscle = 0.65;
@@ -237,15 +232,15 @@ RenderedBody RenderBody(int size_px) {
 
 std::map<std::string, Eigen::Vector3d> Joints(const BodyParams& params) {
   std::map<std::string, Eigen::Vector3d> joints;
-  const PosedBody posed = PoseBody(Body(), params);
-  for (size_t b = 0; b < Body().bones().size(); ++b)
-    joints[Body().bones()[b].name] = posed.bone_heads.row(b).transpose();
+  const PosedBody posed = PoseBody(BundledBody(), params);
+  for (size_t b = 0; b < BundledBody().bones().size(); ++b)
+    joints[BundledBody().bones()[b].name] = posed.bone_heads.row(b).transpose();
   return joints;
 }
 
 TEST(BodyFit, FindsTheJointsOfAnUnclothedBody) {
   const RenderedBody r = RenderBody(256);
-  const BodyFit fit = FitBody(Body(), r.input);
+  const BodyFit fit = FitBody(BundledBody(), r.input);
   EXPECT_TRUE(fit.used) << fit.reason;
   const BodyJointErrors e = CompareJoints(Joints(fit.params), Joints(r.truth));
   std::string detail;
@@ -285,20 +280,20 @@ TEST(BodyFit, RejectsASphere) {
     input.points.row(i) = points[i].transpose();
     input.normals.row(i) = normals[i].transpose();
   }
-  const BodyFit fit = FitBody(Body(), input);
+  const BodyFit fit = FitBody(BundledBody(), input);
   EXPECT_FALSE(fit.used);
   EXPECT_FALSE(fit.reason.empty());
 }
 
 TEST(BodyFit, BadInputIsAClearError) {
   BodyFitInput input;
-  EXPECT_THROW(FitBody(Body(), input), Error);  // no cameras
+  EXPECT_THROW(FitBody(BundledBody(), input), Error);  // no cameras
   RenderedBody r = RenderBody(64);
   r.input.masks.pop_back();
-  EXPECT_THROW(FitBody(Body(), r.input), Error);  // a mask missing
+  EXPECT_THROW(FitBody(BundledBody(), r.input), Error);  // a mask missing
   r = RenderBody(64);
   r.input.points(3, 1) = std::nan("");
-  EXPECT_THROW(FitBody(Body(), r.input), Error);
+  EXPECT_THROW(FitBody(BundledBody(), r.input), Error);
 }
 
 TEST(BodyFiles, JsonJointsAndBvhOfOneFrame) {
@@ -306,18 +301,19 @@ TEST(BodyFiles, JsonJointsAndBvhOfOneFrame) {
       fs::temp_directory_path() / ("ds_body_" + std::to_string(::getpid()));
   fs::create_directories(dir);
   BodyParams p;
-  p.bone_rotation.assign(Body().bones().size(), Eigen::Matrix3d::Identity());
-  p.bone_rotation[Body().BoneIndex("upperleg01.R")] =
+  p.bone_rotation.assign(BundledBody().bones().size(),
+                         Eigen::Matrix3d::Identity());
+  p.bone_rotation[BundledBody().BoneIndex("upperleg01.R")] =
       Turn(Eigen::Vector3d::UnitX(), 30);
   p.t = Eigen::Vector3d(1, 2, 3);
-  WriteFileAtomic(dir / "body.json", BodyJson(Body(), p).dump());
+  WriteFileAtomic(dir / "body.json", BodyJson(BundledBody(), p).dump());
   const auto joints = ReadBodyJoints(dir / "body.json");
   const auto expected = Joints(p);
   ASSERT_EQ(joints.size(), expected.size());
   EXPECT_LT((joints.at("lowerleg01.R") - expected.at("lowerleg01.R")).norm(),
             1e-9);
   EXPECT_EQ(CompareJoints(joints, expected).max_mm, 0);
-  WriteBodyBvh(dir / "body.bvh", Body(), p);
+  WriteBodyBvh(dir / "body.bvh", BundledBody(), p);
   std::istringstream bvh(ReadFile(dir / "body.bvh"));
   std::string word;
   int joints_written = 0, values = 0;
@@ -333,7 +329,7 @@ TEST(BodyFiles, JsonJointsAndBvhOfOneFrame) {
       while (words >> word) ++values;
     }
   }
-  EXPECT_EQ(joints_written, static_cast<int>(Body().bones().size()));
+  EXPECT_EQ(joints_written, static_cast<int>(BundledBody().bones().size()));
   EXPECT_EQ(values, 3 + 3 * joints_written);
   WriteFileAtomic(dir / "bad.json", "{\"joints\": 3}");
   EXPECT_THROW(ReadBodyJoints(dir / "bad.json"), Error);

@@ -8,4 +8,4 @@ target_link_libraries(ds_coarse
 
 ds_add_test(coarse_test SOURCES visual_hull_test.cc sgm_test.cc mvs_test.cc
             rig_refinement_test.cc coarse_stage_test.cc body_prior_test.cc
-            LIBS ds_coarse ds_render ds_synth ds_synth_testing ds_io ds_eval)
+            LIBS ds_coarse ds_render ds_synth ds_synth_testing ds_body_testing ds_io ds_eval)

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "diffustereo/body/body_pose.h"
+#include "diffustereo/body/test_body.h"
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/geometry/point_grid.h"
 #include "diffustereo/geometry/primitives.h"
@@ -21,12 +22,6 @@ namespace diffustereo {
 namespace {
 
 namespace fs = std::filesystem;
-
-const BodyModel& Body() {
-  static const BodyModel body =
-      BodyModel::Load(fs::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
-  return body;
-}
 
 // Random vertex colours on a once-subdivided mesh: texture for matching.
 TriangleMesh Textured(const TriangleMesh& mesh, int levels) {
@@ -45,7 +40,7 @@ TriangleMesh Textured(const TriangleMesh& mesh, int levels) {
 // `subtree`).
 std::vector<char> Follows(const std::vector<std::string>& bones,
                           bool subtree = true) {
-  const BodyModel& model = Body();
+  const BodyModel& model = BundledBody();
   std::vector<char> in_chain(model.bones().size(), 0);
   for (size_t b = 0; b < model.bones().size(); ++b) {
     for (int a = static_cast<int>(b); a >= 0;
@@ -98,7 +93,7 @@ bool Outside(const RayCaster& caster, const TriangleMesh& mesh,
 // mesh keeps the gap (the clothed body completes the unseen inner sides of
 // arm and torso instead of a Poisson bridge).
 TEST(BodyPrior, AnArmThreeCentimetresFromTheTorsoKeepsItsGap) {
-  const BodyModel& model = Body();
+  const BodyModel& model = BundledBody();
   BodyParams p;
   p.bone_rotation.assign(model.bones().size(), Eigen::Matrix3d::Identity());
   // The arm below the armpit (its upper part meets the torso anyway), and

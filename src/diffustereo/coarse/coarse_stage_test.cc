@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "diffustereo/body/test_body.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
@@ -16,8 +17,7 @@ const std::filesystem::path& SmallCapture() {
     const auto d = std::filesystem::temp_directory_path() /
                    ("ds_coarse_cap_" + std::to_string(::getpid()));
     std::filesystem::remove_all(d);
-    const BodyModel body = BodyModel::Load(
-        std::filesystem::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
+    const BodyModel& body = BundledBody();
     SynthOptions options;
     options.seed = 1002;
     options.views = 6;

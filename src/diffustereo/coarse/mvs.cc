@@ -11,6 +11,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "diffustereo/geometry/image_sampling.h"
 #include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/util/error.h"
@@ -36,16 +37,6 @@ void MvsOptions::Check() const {
     Fail("mvs: neighbour counts must be >= 1");
   if (!(consistency_m > 0)) Fail("mvs: consistency tolerance must be positive");
   sgm.Check();
-}
-
-cv::Mat Gray01(const cv::Mat& bgr) {
-  cv::Mat gray, out;
-  if (bgr.channels() == 3)
-    cv::cvtColor(bgr, gray, cv::COLOR_BGR2GRAY);
-  else
-    gray = bgr;
-  gray.convertTo(out, CV_32F, 1.0 / 255);
-  return out;
 }
 
 void HullBands(const std::vector<Camera>& cameras, const TriangleMesh& hull,
@@ -237,7 +228,7 @@ void AddNeighbourCost(const ViewSearch& s, size_t j, const cv::Rect& roi,
         c[x] = 1.0f;
         if (var_w >= tau2)
           c[x] = std::clamp(
-              1.0f - (mmw[x] - mm[x] * mw[x]) / std::sqrt(vm[x] * var_w), 0.0f,
+              1.0f - ZnccFromMoments(mm[x], mw[x], vm[x], var_w, mmw[x]), 0.0f,
               2.0f);
       }
     }

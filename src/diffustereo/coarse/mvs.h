@@ -60,9 +60,6 @@ struct MvsOptions {
   void Check() const;
 };
 
-// Grey in [0, 1] (CV_32F) of a BGR8 or grey image.
-cv::Mat Gray01(const cv::Mat& bgr);
-
 struct MvsStats {
   double band_s = 0, match_s = 0, check_s = 0;
   int64_t pixels = 0;      // pixels searched

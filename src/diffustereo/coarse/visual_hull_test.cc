@@ -2,9 +2,10 @@
 
 #include <gtest/gtest.h>
 
-#include "diffustereo/geometry/surface_sampling.h"
+#include "diffustereo/body/test_body.h"
 #include "diffustereo/geometry/isosurface.h"
 #include "diffustereo/geometry/primitives.h"
+#include "diffustereo/geometry/surface_sampling.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/synth/person.h"
 #include "diffustereo/util/error.h"
@@ -90,8 +91,7 @@ TEST(VisualHull, SphereHullContainsTheSphere) {
 }
 
 TEST(VisualHull, GeneratedPersonIsContained) {
-  const BodyModel body = BodyModel::Load(
-      std::filesystem::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
+  const BodyModel& body = BundledBody();
   PersonOptions person_options;
   person_options.subdivisions = 1;
   const Person person = GeneratePerson(body, 1001, person_options);

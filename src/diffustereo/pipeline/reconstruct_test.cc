@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "diffustereo/body/test_body.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/colmap.h"
 #include "diffustereo/io/diffustereo_layout.h"
@@ -44,7 +45,7 @@ class ReconstructRigs : public ::testing::Test {
   fs::path Synthesize(int views, int resolution, double jitter_mm,
                       double jitter_deg,
                       const std::vector<double>& extra_angles_deg = {}) {
-    static const BodyModel body = BodyModel::Load(DataDir() / "makehuman");
+    const BodyModel& body = BundledBody();
     SynthOptions synth;
     synth.seed = 11;
     synth.views = views;

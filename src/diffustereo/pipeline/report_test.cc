@@ -11,6 +11,7 @@
 #include <regex>
 #include <sstream>
 
+#include "diffustereo/body/test_body.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/pipeline/reconstruct.h"
@@ -73,7 +74,7 @@ class Reconstructed : public ::testing::Test {
     root_ = fs::temp_directory_path() /
             fmt::format("ds_report_test_{}", ::getpid());
     fs::remove_all(root_);
-    const BodyModel body = BodyModel::Load(DataDir() / "makehuman");
+    const BodyModel& body = BundledBody();
     SynthOptions synth;
     synth.seed = 3;
     synth.views = 6;  // 60 degrees apart: no partner in the model's 20-50

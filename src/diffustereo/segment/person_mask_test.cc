@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "diffustereo/body/body_model.h"
+#include "diffustereo/body/test_body.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/render/capture_writer.h"
@@ -186,12 +187,6 @@ TEST(PersonMask, BadPlatesAreClearErrors) {
   EXPECT_THROW(PersonMaskFromChroma(s.image, cv::Vec3d(128, 128, 128)), Error);
 }
 
-const BodyModel& Body() {
-  static const BodyModel body =
-      BodyModel::Load(fs::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
-  return body;
-}
-
 TEST(CaptureMasks, RandomBackdropCaptureMatchesItsExactMasks) {
   const fs::path dir = TestDir("capture");
   SynthOptions synth;
@@ -200,7 +195,7 @@ TEST(CaptureMasks, RandomBackdropCaptureMatchesItsExactMasks) {
   synth.resolution = 256;
   synth.backdrop = Backdrop::kRandom;
   synth.person.subdivisions = 1;
-  SynthesizeCapture(&Body(), synth, dir);
+  SynthesizeCapture(&BundledBody(), synth, dir);
   const Capture capture = ReadCapture(dir);
   for (const Camera& camera : capture.rig.cameras)
     ASSERT_TRUE(fs::is_regular_file(PlateWritePath(dir, camera.name)));

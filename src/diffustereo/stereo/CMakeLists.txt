@@ -17,4 +17,4 @@ target_link_libraries(ds_stereo
 target_compile_options(ds_stereo PRIVATE -Wno-unused-parameter)
 
 ds_add_test(stereo_test SOURCES schedule_test.cc stereo_test.cc stereo_eval_test.cc
-            LIBS ds_stereo ds_synth ds_synth_testing ds_coarse ds_render ds_io)
+            LIBS ds_stereo ds_synth ds_synth_testing ds_body_testing ds_coarse ds_render ds_io)

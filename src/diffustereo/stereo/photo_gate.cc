@@ -5,27 +5,13 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
-#include "diffustereo/coarse/mvs.h"
+#include "diffustereo/geometry/image_sampling.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/threads.h"
 
 namespace diffustereo {
 
 namespace {
-
-// Bilinear sample; false outside the image.
-bool Sample(const cv::Mat& img, float x, float y, float* value) {
-  if (!(x >= 0 && y >= 0 && x <= img.cols - 1 && y <= img.rows - 1))
-    return false;
-  const int x0 = std::min(static_cast<int>(x), img.cols - 2);
-  const int y0 = std::min(static_cast<int>(y), img.rows - 2);
-  const float fx = x - x0, fy = y - y0;
-  const float* r0 = img.ptr<float>(y0);
-  const float* r1 = img.ptr<float>(y0 + 1);
-  *value = (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) +
-           fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
-  return true;
-}
 
 struct WindowScore {
   double zncc_coarse = 0, zncc_refined = 0, std_m = 0;
@@ -50,9 +36,10 @@ WindowScore ScoreWindow(const PairData& pair, const cv::Mat& grey_m,
       const cv::Vec2f f = pair.flow.at<cv::Vec2f>(v, u);
       const cv::Vec2f e = pair.epipolar.at<cv::Vec2f>(v, u);
       const float qx = u + f[0], qy = v + f[1];
-      float a, b;
-      if (!Sample(grey_n, qx, qy, &a) ||
-          !Sample(grey_n, qx + e[0] * residual, qy + e[1] * residual, &b))
+      double a, b;
+      if (!SampleBilinear(grey_n, qx, qy, &a) ||
+          !SampleBilinear(grey_n, qx + e[0] * residual, qy + e[1] * residual,
+                          &b))
         continue;
       const double g = grey_m.at<float>(v, u);
       sm += g, smm += g * g;
@@ -69,8 +56,8 @@ WindowScore ScoreWindow(const PairData& pair, const cv::Mat& grey_m,
   const double vb = sbb / n - (sb / n) * (sb / n);
   s.std_m = std::sqrt(std::max(vm, 0.0));
   constexpr double kTiny = 1e-8;
-  s.zncc_coarse = (sma / n - sm / n * sa / n) / std::sqrt(vm * va + kTiny);
-  s.zncc_refined = (smb / n - sm / n * sb / n) / std::sqrt(vm * vb + kTiny);
+  s.zncc_coarse = ZnccFromMoments(sm / n, sa / n, vm, va, sma / n, kTiny);
+  s.zncc_refined = ZnccFromMoments(sm / n, sb / n, vm, vb, smb / n, kTiny);
   s.ok = true;
   return s;
 }

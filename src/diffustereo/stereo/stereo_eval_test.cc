@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "diffustereo/body/test_body.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/testing.h"
@@ -23,8 +24,7 @@ TEST(StereoEval, StatsCountThresholds) {
 
 TEST(StereoEval, ClassicalBeatsCoarseOnASyntheticCapture) {
   const fs::path dir = TestDir() / "capture";
-  const BodyModel body = BodyModel::Load(
-      std::filesystem::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
+  const BodyModel& body = BundledBody();
   SynthOptions synth;
   synth.seed = 1003;
   synth.views = 8;

@@ -11,4 +11,4 @@ if(NOT DIFFUSTEREO_FUZZ)
                         PRIVATE ds_synth)
 endif()
 
-ds_add_test(synth_test SOURCES synth_test.cc LIBS ds_synth ds_io)
+ds_add_test(synth_test SOURCES synth_test.cc LIBS ds_synth ds_body_testing ds_io)

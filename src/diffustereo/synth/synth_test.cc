@@ -6,6 +6,7 @@
 #include <opencv2/core.hpp>
 
 #include "diffustereo/body/body_model.h"
+#include "diffustereo/body/test_body.h"
 #include "diffustereo/geometry/isosurface.h"
 #include "diffustereo/geometry/manifold.h"
 #include "diffustereo/io/capture.h"
@@ -21,12 +22,6 @@
 namespace diffustereo {
 namespace {
 
-const BodyModel& Body() {
-  static const BodyModel body =
-      BodyModel::Load(fs::path(DIFFUSTEREO_TEST_DATA_DIR) / "makehuman");
-  return body;
-}
-
 // Small, fast people: one subdivision level.
 PersonOptions FastPerson() {
   PersonOptions options;
@@ -35,7 +30,7 @@ PersonOptions FastPerson() {
 }
 
 TEST(Person, HeightFeetAndDetail) {
-  const Person person = GeneratePerson(Body(), 11, FastPerson());
+  const Person person = GeneratePerson(BundledBody(), 11, FastPerson());
   const TriangleMesh& mesh = person.mesh;
   EXPECT_EQ(mesh.NumFaces(), 4 * 2 * 13378);
   EXPECT_EQ(static_cast<int>(person.face_region.size()), mesh.NumFaces());
@@ -56,14 +51,14 @@ TEST(Person, HeightFeetAndDetail) {
 }
 
 TEST(Person, DefaultHasAtLeast300kTriangles) {
-  const Person person = GeneratePerson(Body(), 3);
+  const Person person = GeneratePerson(BundledBody(), 3);
   EXPECT_GE(person.mesh.NumFaces(), 300000);
 }
 
 TEST(Person, SameSeedSameDifferentSeedDiffers) {
-  const Person a = GeneratePerson(Body(), 5, FastPerson());
-  const Person b = GeneratePerson(Body(), 5, FastPerson());
-  const Person c = GeneratePerson(Body(), 6, FastPerson());
+  const Person a = GeneratePerson(BundledBody(), 5, FastPerson());
+  const Person b = GeneratePerson(BundledBody(), 5, FastPerson());
+  const Person c = GeneratePerson(BundledBody(), 6, FastPerson());
   EXPECT_EQ((a.mesh.vertices - b.mesh.vertices).cwiseAbs().maxCoeff(), 0.0);
   EXPECT_EQ(a.description, b.description);
   // Shape and pose differ: the same vertex moves by centimetres.
@@ -76,8 +71,8 @@ TEST(Person, SameSeedSameDifferentSeedDiffers) {
 TEST(Person, ClothesDisplaceFromTheBody) {
   PersonOptions bare = FastPerson();
   bare.clothes = false;
-  const Person naked = GeneratePerson(Body(), 8, bare);
-  const Person dressed = GeneratePerson(Body(), 8, FastPerson());
+  const Person naked = GeneratePerson(BundledBody(), 8, bare);
+  const Person dressed = GeneratePerson(BundledBody(), 8, FastPerson());
   ASSERT_EQ(naked.mesh.NumVertices(), dressed.mesh.NumVertices());
   // Both are placed by their own bounds; compare shapes after removing the
   // mean offset.
@@ -109,7 +104,7 @@ const SmallCapture& Small() {
     options.supersample = 1;
     options.extra_angles_deg = {20};
     options.person = FastPerson();
-    c.result = SynthesizeCapture(&Body(), options, c.dir);
+    c.result = SynthesizeCapture(&BundledBody(), options, c.dir);
     return c;
   }();
   return capture;
@@ -209,15 +204,15 @@ TEST(SynthCapture, SameSeedGivesIdenticalFiles) {
   SynthOptions options = TinySynth();
   const fs::path a = TestDir("same_a") / "capture",
                  b = TestDir("same_b") / "capture";
-  SynthesizeCapture(&Body(), options, a);
-  SynthesizeCapture(&Body(), options, b);
+  SynthesizeCapture(&BundledBody(), options, a);
+  SynthesizeCapture(&BundledBody(), options, b);
   for (const char* file :
        {"cameras.json", "images/cam00.png", "masks/cam01.png",
         "gt/depth/cam00.tiff", "gt/mesh.ply"})
     EXPECT_EQ(ReadFile(a / file), ReadFile(b / file)) << file;
   options.seed = 5;
   const fs::path c = TestDir("same_c") / "capture";
-  SynthesizeCapture(&Body(), options, c);
+  SynthesizeCapture(&BundledBody(), options, c);
   EXPECT_NE(ReadFile(a / "images/cam00.png"), ReadFile(c / "images/cam00.png"));
 }
 
@@ -226,7 +221,7 @@ TEST(SynthCapture, CalibNoiseMovesCamerasButNotImages) {
   options.calib_noise_mm = 2;
   options.calib_noise_deg = 0.1;
   const fs::path dir = TestDir("calib") / "capture";
-  SynthesizeCapture(&Body(), options, dir);
+  SynthesizeCapture(&BundledBody(), options, dir);
   const Rig noisy = ReadCamerasJson(dir / "cameras.json");
   const Rig truth = ReadCamerasJson(dir / "gt" / "cameras_true.json");
   for (size_t i = 0; i < truth.cameras.size(); ++i) {
@@ -243,12 +238,12 @@ TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
   const fs::path dir = TestDir("bad") / "capture";
   SynthOptions options;
   options.resolution = 0;
-  EXPECT_THROW(SynthesizeCapture(&Body(), options, dir), Error);
+  EXPECT_THROW(SynthesizeCapture(&BundledBody(), options, dir), Error);
   options.resolution = 9000;
-  EXPECT_THROW(SynthesizeCapture(&Body(), options, dir), Error);
+  EXPECT_THROW(SynthesizeCapture(&BundledBody(), options, dir), Error);
   options.resolution = 64;
   options.views = 1;
-  EXPECT_THROW(SynthesizeCapture(&Body(), options, dir), Error);
+  EXPECT_THROW(SynthesizeCapture(&BundledBody(), options, dir), Error);
   options.views = 2;
   options.mesh_path = (dir.parent_path() / "missing_mesh.obj").string();
   EXPECT_THROW(SynthesizeCapture(nullptr, options, dir), Error);
@@ -268,7 +263,7 @@ TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
 
 TEST(SynthCapture, RendersAGivenMeshWithItsColours) {
   const fs::path dir = TestDir("given") / "capture";
-  TriangleMesh mesh = GeneratePerson(Body(), 2, FastPerson()).ColoredMesh();
+  TriangleMesh mesh = GeneratePerson(BundledBody(), 2, FastPerson()).ColoredMesh();
   const fs::path path = dir.string() + "_mesh.ply";
   WriteMesh(path, mesh);
   SynthOptions options;
@@ -303,7 +298,7 @@ TEST(SynthSequence, FramesShareTheRigAndMoveSmoothlyBetweenKeyframes) {
   seq.synth.person = FastPerson();
   seq.frames = 5;
   seq.keyframe_every = 4;  // frames 0 and 4 are keyframes 0 and 1
-  SynthesizeSequence(Body(), seq, dir);
+  SynthesizeSequence(BundledBody(), seq, dir);
   const std::string rig = ReadFile(dir / "0000" / "cameras.json");
   std::vector<TriangleMesh> meshes;
   for (int f = 0; f < 5; ++f) {
@@ -329,7 +324,7 @@ TEST(SynthSequence, FramesShareTheRigAndMoveSmoothlyBetweenKeyframes) {
   // Resumable and deterministic: a removed frame comes back the same.
   const std::string before = ReadFile(dir / "0002" / "gt" / "mesh.ply");
   fs::remove_all(dir / "0002");
-  SynthesizeSequence(Body(), seq, dir);
+  SynthesizeSequence(BundledBody(), seq, dir);
   EXPECT_EQ(ReadFile(dir / "0002" / "gt" / "mesh.ply"), before);
   fs::remove_all(dir);
 }
