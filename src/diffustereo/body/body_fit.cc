@@ -723,6 +723,35 @@ void Assess(const BodyModel& model, const VectorXd& x,
 
 }  // namespace
 
+namespace {
+
+// The muscle/weight targets meet at 0.5 with zero slope: the shape starts
+// from the best corner of a small grid of (male, muscle, weight) instead.
+VectorXd BestShapeCorner(Problem* problem, const VectorXd& x) {
+  problem->Correspond(x);
+  double best_cost = 1e300;
+  VectorXd best_x = x;
+  for (double male : {0.15, 0.85})
+    for (double muscle : {0.3, 0.7})
+      for (double weight : {0.3, 0.7}) {
+        VectorXd xs = x;
+        BodyMacros m = MacrosOf(x);
+        m.male = male;
+        m.muscle = muscle;
+        m.weight = weight;
+        SetMacros(m, &xs);
+        VectorXd r;
+        problem->Residuals(xs, &r);
+        if (r.squaredNorm() < best_cost) {
+          best_cost = r.squaredNorm();
+          best_x = xs;
+        }
+      }
+  return best_x;
+}
+
+}  // namespace
+
 BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
                 const BodyFitOptions& options) {
   options.Check();
@@ -816,30 +845,7 @@ BodyFit FitBody(const BodyModel& model, const BodyFitInput& input,
   problem.symmetric = false;
   problem.max_distance_m = options.max_distance_m;
   problem.macros_free = true;
-  // The muscle/weight corners meet at 0.5 with zero slope: start the shape
-  // from the best corner of a small grid instead.
-  {
-    problem.Correspond(x);
-    double best_cost = 1e300;
-    VectorXd best_x = x;
-    for (double male : {0.15, 0.85})
-      for (double muscle : {0.3, 0.7})
-        for (double weight : {0.3, 0.7}) {
-          VectorXd xs = x;
-          BodyMacros m = MacrosOf(x);
-          m.male = male;
-          m.muscle = muscle;
-          m.weight = weight;
-          SetMacros(m, &xs);
-          VectorXd r;
-          problem.Residuals(xs, &r);
-          if (r.squaredNorm() < best_cost) {
-            best_cost = r.squaredNorm();
-            best_x = xs;
-          }
-        }
-    x = best_x;
-  }
+  x = BestShapeCorner(&problem, x);
   RunStage(&problem, all, lower, upper, 8, 6, &x, &fit.iterations);
 
   Assess(model, x, options, &problem, &fit);

@@ -27,6 +27,7 @@
 #include "diffustereo/coarse/rig_refinement.h"
 #include "diffustereo/coarse/visual_hull.h"
 #include "diffustereo/fusion/fusion.h"
+#include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/geometry/rig.h"
 #include "diffustereo/io/capture.h"
 
@@ -79,9 +80,9 @@ struct CoarseOptions {
   double min_consistent_share = 0.15;
   int completion_min_views = 0;
   double completion_min_cos = 0.3;
-  std::string coarse_mesh;  // use this mesh (world frame) instead
-  double beta_m = 0.01;     // depth step for the epipolar direction
-  double visibility_tolerance_m = 0.005;
+  std::string coarse_mesh;         // use this mesh (world frame) instead
+  double beta_m = kEpipolarBetaM;  // depth step for the epipolar direction
+  double visibility_tolerance_m = kVisibilityToleranceM;
   bool write_pair_maps = true;
   std::function<void(const std::string&)> progress;
   void Check() const;

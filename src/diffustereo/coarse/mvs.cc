@@ -96,6 +96,9 @@ void DepthBands(const std::vector<cv::Mat>& depth_m, double half_width_m,
 
 namespace {
 
+// The value stored in MvsResult::status (CV_8U).
+constexpr uint8_t Code(MatchStatus s) { return static_cast<uint8_t>(s); }
+
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
@@ -286,7 +289,8 @@ cv::Mat TextureVariance(const cv::Mat& img, const cv::Mat& mean,
 ViewMatch MatchOneView(const ViewSearch& s, const MvsOptions& o) {
   ViewMatch out;
   out.depth = cv::Mat(s.near.size(), CV_32F, cv::Scalar(0));
-  out.status = cv::Mat(s.near.size(), CV_8U, cv::Scalar(kNoSearch));
+  out.status =
+      cv::Mat(s.near.size(), CV_8U, cv::Scalar(Code(MatchStatus::kNoSearch)));
   const cv::Mat full_valid = (s.near > 0) & (s.far > s.near);
   if (cv::countNonZero(full_valid) == 0) return out;
   const int r = o.window_radius;
@@ -354,20 +358,21 @@ ViewMatch MatchOneView(const ViewSearch& s, const MvsOptions& o) {
       // A winner at the band's ends means the surface may lie outside it.
       uint8_t& status = out.status.at<uint8_t>(y + roi.y, x + roi.x);
       if (texture.at<float>(y, x) < tau2) {
-        status = kPlain;
+        status = Code(MatchStatus::kPlain);
       } else if (k == 0 || k >= last) {
-        status = kBandEnd;
+        status = Code(MatchStatus::kBandEnd);
       } else if (volume.At(y, x)[k] > o.max_match_cost) {
-        status = kPoorMatch;
+        status = Code(MatchStatus::kPoorMatch);
       } else {
-        status = kSpeckle;  // until it survives the speckle filter
+        status = Code(
+            MatchStatus::kSpeckle);  // until it survives the speckle filter
         out.depth.at<float>(y + roi.y, x + roi.x) =
             s.near.at<float>(y + roi.y, x + roi.x) +
             static_cast<float>(f * step);
       }
     }
   RemoveSpeckles(o, &out.depth);
-  out.status.setTo(kInconsistent, out.depth > 0);
+  out.status.setTo(Code(MatchStatus::kInconsistent), out.depth > 0);
   out.matched = cv::countNonZero(out.depth > 0);
   return out;
 }
@@ -518,7 +523,7 @@ MvsResult MatchViews(const Rig& rig, const std::vector<cv::Mat>& images,
       options.num_threads);
   for (int v = 0; v < nv; ++v) {
     res.stats.consistent += cv::countNonZero(res.depth_m[v] > 0);
-    res.status[v].setTo(kConsistent, res.depth_m[v] > 0);
+    res.status[v].setTo(Code(MatchStatus::kConsistent), res.depth_m[v] > 0);
   }
   res.stats.check_s = Since(t0);
   return res;

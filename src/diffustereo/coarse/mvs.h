@@ -68,7 +68,7 @@ struct MvsStats {
 };
 
 // Why a pixel has or has no depth (the status maps).
-enum MatchStatus : uint8_t {
+enum class MatchStatus : uint8_t {
   kNoSearch = 0,      // outside the band (not the person)
   kPlain = 1,         // no texture in the window
   kBandEnd = 2,       // best depth at the band's end: outside it?

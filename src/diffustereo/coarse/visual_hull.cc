@@ -110,12 +110,11 @@ double HullVoxel(const Rig& rig, const VisualHullOptions& options) {
                   options.voxel_footprints * footprints[footprints.size() / 2]);
 }
 
-TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
-                        const VisualHullOptions& options,
-                        VisualHullStats* stats) {
-  const auto start = std::chrono::steady_clock::now();
-  options.Check();
-  DS_CHECK(rig.cameras.size() == masks.size());
+namespace {
+
+// The views' projection data, after checking each mask against its camera.
+std::vector<View> MakeViews(const Rig& rig, const std::vector<cv::Mat>& masks,
+                            const VisualHullOptions& options) {
   const int n = static_cast<int>(rig.cameras.size());
   if (n < 2) Fail("visual hull: needs at least 2 views, got {}", n);
   if (options.allowed_disagreeing_views >= n - 1)
@@ -132,9 +131,16 @@ TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
       Fail("camera '{}': the mask is empty (no person pixels)", camera.name);
     views[i] = MakeView(camera, masks[i], options.tolerance_px);
   }
-  const int k = options.allowed_disagreeing_views;
+  return views;
+}
 
-  // 1. Coarse search for the common volume around the subject.
+// Step 1: a coarse search for the volume the silhouettes share around the
+// subject; its bounding box, grown by two coarse cells.
+void CommonBox(const Rig& rig, const std::vector<View>& views,
+               const VisualHullOptions& options, Eigen::Vector3d* lo,
+               Eigen::Vector3d* hi) {
+  const int n = static_cast<int>(views.size());
+  const int k = options.allowed_disagreeing_views;
   const RingLayout layout = ComputeRingLayout(rig);
   double reach = 0;
   for (const Camera& c : rig.cameras)
@@ -171,16 +177,22 @@ TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
     Fail(
         "visual hull: the silhouettes have no volume in common (masks that "
         "do not overlap in space, or a wrong calibration)");
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e30),
-                  hi = Eigen::Vector3d::Constant(-1e30);
+  *lo = Eigen::Vector3d::Constant(1e30);
+  *hi = Eigen::Vector3d::Constant(-1e30);
   for (size_t t = 0; t < lo_t.size(); ++t) {
-    lo = lo.cwiseMin(lo_t[t]);
-    hi = hi.cwiseMax(hi_t[t]);
+    *lo = lo->cwiseMin(lo_t[t]);
+    *hi = hi->cwiseMax(hi_t[t]);
   }
-  lo -= Eigen::Vector3d::Constant(2 * coarse);
-  hi += Eigen::Vector3d::Constant(2 * coarse);
+  *lo -= Eigen::Vector3d::Constant(2 * coarse);
+  *hi += Eigen::Vector3d::Constant(2 * coarse);
+}
 
-  // 2. Fine grid: the hull value at every node, exact near the surface.
+// Step 2: the hull value at every node of a fine grid over the box, exact
+// near the surface; the border stays outside so that the surface closes.
+ScalarGrid HullGrid(const Rig& rig, const std::vector<View>& views,
+                    const VisualHullOptions& options, const Eigen::Vector3d& lo,
+                    const Eigen::Vector3d& hi) {
+  const int k = options.allowed_disagreeing_views;
   ScalarGrid grid;
   grid.voxel_m = HullVoxel(rig, options);
   grid.origin = lo;
@@ -196,6 +208,8 @@ TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
         grid.nx, grid.ny, grid.nz, grid.voxel_m);
   grid.values.assign(static_cast<size_t>(nodes), 0.0f);
   const double stop = -2 * grid.voxel_m;
+  std::vector<std::vector<double>> scratch(NumThreads(options.num_threads),
+                                           std::vector<double>(views.size()));
   ParallelFor(
       grid.nz,
       [&](int64_t kz) {
@@ -205,7 +219,6 @@ TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
             const bool border = i == 0 || j == 0 || kz == 0 ||
                                 i == grid.nx - 1 || j == grid.ny - 1 ||
                                 kz == grid.nz - 1;
-            // The border stays outside so that the surface closes.
             grid.values[grid.Index(i, j, static_cast<int>(kz))] =
                 border ? -1.0f
                        : static_cast<float>(HullValue(
@@ -214,8 +227,24 @@ TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
           }
       },
       options.num_threads);
+  return grid;
+}
 
-  // Surface nets would join sheets that touch diagonally.
+}  // namespace
+
+TriangleMesh VisualHull(const Rig& rig, const std::vector<cv::Mat>& masks,
+                        const VisualHullOptions& options,
+                        VisualHullStats* stats) {
+  const auto start = std::chrono::steady_clock::now();
+  options.Check();
+  DS_CHECK(rig.cameras.size() == masks.size());
+  const std::vector<View> views = MakeViews(rig, masks, options);
+  Eigen::Vector3d lo, hi;
+  CommonBox(rig, views, options, &lo, &hi);
+  ScalarGrid grid = HullGrid(rig, views, options, lo, hi);
+
+  // Step 3: the surface. Surface nets would join sheets that touch
+  // diagonally.
   MakeWellComposed(&grid, 0.0f);
   TriangleMesh mesh = ExtractIsosurface(grid, 0.0f);
   if (mesh.NumFaces() == 0)

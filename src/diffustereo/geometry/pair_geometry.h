@@ -12,6 +12,12 @@
 
 namespace diffustereo {
 
+// Defaults shared by every stage that builds pair maps: the depth step that
+// gives the epipolar direction, and how far two depths of one surface may
+// differ for a view to see it.
+inline constexpr double kEpipolarBetaM = 0.01;
+inline constexpr double kVisibilityToleranceM = 0.005;
+
 // pi_n(pi_m^-1(o, depth)) - o.
 Eigen::Vector2d FlowAt(const Camera& m, const Camera& n,
                        const Eigen::Vector2d& o, double depth_m);
@@ -41,7 +47,8 @@ struct PairMaps {
 // Flow of `depth_m` (H x W CV_32F of view m, 0 = none) and the epipolar
 // direction e = normalize(flow(depth + beta) - flow(depth)).
 PairMaps ComputePairMaps(const Camera& m, const Camera& n,
-                         const cv::Mat& depth_m, double beta_m = 0.01);
+                         const cv::Mat& depth_m,
+                         double beta_m = kEpipolarBetaM);
 
 // Inverse of the flow map: depth from flow where `valid`.
 cv::Mat DepthFromFlow(const Camera& m, const Camera& n, const cv::Mat& flow,
@@ -50,7 +57,8 @@ cv::Mat DepthFromFlow(const Camera& m, const Camera& n, const cv::Mat& flow,
 // 255 where the surface point of pixel (m, depth_m) is seen by n: it
 // projects inside n and n's depth there agrees within `tolerance_m`.
 cv::Mat VisibilityMask(const Camera& m, const cv::Mat& depth_m, const Camera& n,
-                       const cv::Mat& depth_n, double tolerance_m = 0.005);
+                       const cv::Mat& depth_n,
+                       double tolerance_m = kVisibilityToleranceM);
 
 // Depth of n at subpixel q: bilinear over the 4 neighbours when all have
 // depth, else the nearest pixel's; 0 outside or where there is none.

@@ -393,8 +393,16 @@ void ImportColmapSequence(const fs::path& src, const fs::path& out,
   });
 }
 
+void ImportOptions::Check() const {
+  if (subject.find('/') != std::string::npos ||
+      subject.find('\\') != std::string::npos || subject == ".." ||
+      subject == ".")
+    Fail("import: subject '{}' must be a folder name of SRC/img", subject);
+}
+
 RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
                                 const ImportOptions& options) {
+  options.Check();
   const fs::path img_root = src / "img";
   if (!IsDirectory(img_root))
     Fail(

@@ -40,6 +40,7 @@ struct ImportOptions {
   // one; Error listing them if there are several.
   std::string subject;
   RowConvention rows = RowConvention::kAuto;
+  void Check() const;  // Error on a subject name with a path separator
 };
 
 // Parses "auto" | "opencv" | "rows-up"; Error otherwise.

@@ -376,5 +376,12 @@ TEST(DiffuStereoLayout, RowsBottomUpIntrinsicsAreDetectedFromTheMasks) {
   EXPECT_THROW(ParseRowConvention("upside-down"), Error);
 }
 
+TEST(DiffuStereoLayout, ASubjectThatIsAPathIsRefused) {
+  ImportOptions o;
+  o.subject = "../elsewhere";
+  EXPECT_TRUE(Contains(ErrorOf([&] { ImportDiffuStereo("src", "out", o); }),
+                       "folder name"));
+}
+
 }  // namespace
 }  // namespace diffustereo

@@ -1225,7 +1225,13 @@ bool AssimpReads(const std::string& extension) {
 
 }  // namespace
 
+void MeshReadOptions::Check() const {
+  for (const std::string& g : obj_groups)
+    if (g.empty()) Fail("mesh: an OBJ group name is empty");
+}
+
 TriangleMesh ReadMesh(const fs::path& path, const MeshReadOptions& options) {
+  options.Check();
   const std::string ext = LowerExtension(path);
   if (!options.obj_groups.empty() && ext != ".obj")
     Fail("{}: group filtering (obj_groups) needs an .obj file", path.string());

@@ -39,6 +39,7 @@ struct MeshReadOptions {
   // Load the texture image (OBJ map_Kd, PLY TextureFile comment, assimp base
   // colour / diffuse texture). A missing texture file is only a warning.
   bool load_texture = true;
+  void Check() const;  // Error on an empty group name
 };
 
 // Reads a mesh; see the format list above. The result passes

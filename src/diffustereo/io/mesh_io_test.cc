@@ -18,6 +18,7 @@
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
 #include "diffustereo/util/log.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
@@ -703,6 +704,13 @@ TEST_F(MeshIoAssimp, ReadsGlbWithEmbeddedTexture) {
   EXPECT_TRUE(ReadMesh(path, no_texture).texture.empty());
   ExpectError([&] { ReadMesh(WriteText("bad.glb", "glTF garbage")); },
               {"bad.glb", "cannot read mesh"});
+}
+
+TEST(MeshRead, AnEmptyGroupNameIsRefused) {
+  MeshReadOptions o;
+  o.obj_groups = {"body", ""};
+  EXPECT_TRUE(Contains(ErrorOf([&] { ReadMesh("any.obj", o); }),
+                       "group name is empty"));
 }
 
 }  // namespace

@@ -274,6 +274,7 @@ void BindStageOptions(py::module_& m) {
       .Field("gate", &StereoStageOptions::gate)
       .Field("agreement_m", &StereoStageOptions::agreement_m)
       .Field("agreement_scale_m", &StereoStageOptions::agreement_scale_m)
+      .Field("seen_tolerance_m", &StereoStageOptions::seen_tolerance_m)
       .Field("views", &StereoStageOptions::views)
       .Field("resume", &StereoStageOptions::resume)
       .Check();

@@ -363,9 +363,14 @@ RayHit RayCaster::Cast(const Eigen::Vector3d& origin,
                       smooth_normal);
 }
 
+void RenderOptions::Check() const {
+  if (num_threads < 0) Fail("render: threads must not be negative");
+}
+
 RenderedView RayCaster::Render(const Camera& camera,
                                const RenderOptions& options) const {
   camera.Check();
+  options.Check();
   const int w = camera.width, h = camera.height;
   RenderedView view;
   view.depth_m = cv::Mat::zeros(h, w, CV_32F);

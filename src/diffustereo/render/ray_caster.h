@@ -31,6 +31,7 @@ struct RenderOptions {
   // normals.
   bool smooth_normals = false;
   int num_threads = 0;  // 0 = all cores
+  void Check() const;
 };
 
 // Maps of one camera view, all H x W (the camera's size).

@@ -7,10 +7,10 @@
 
 #include "diffustereo/stereo/distributed.h"
 #include "diffustereo/stereo/model_impl.h"
-#include "diffustereo/util/random.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
 #include "diffustereo/util/interrupt.h"
+#include "diffustereo/util/random.h"
 #include "diffustereo/util/threads.h"
 
 namespace diffustereo {
@@ -502,8 +502,25 @@ struct StereoTrainer::Impl {
   }
 };
 
+void TrainOptions::Check() const {
+  if (patch < 16) Fail("train: patch must be >= 16 pixels, got {}", patch);
+  if (batch < 1 || accumulate < 1)
+    Fail("train: batch and accumulate must be positive");
+  if (!(learning_rate > 0)) Fail("train: learning rate must be positive");
+  if (warmup_steps < 0 || total_steps < 0)
+    Fail("train: warm-up and total steps must not be negative");
+  if (!(final_lr_fraction >= 0 && final_lr_fraction <= 1))
+    Fail("train: final learning-rate fraction must be within [0, 1]");
+  if (!(ema_decay >= 0 && ema_decay < 1))
+    Fail("train: EMA decay must be within [0, 1), got {}", ema_decay);
+  if (!(global_weight >= 0 && hard_weight >= 0 && hard_threshold_px >= 0))
+    Fail("train: loss weights and the hard-pixel threshold must be >= 0");
+  if (num_threads < 0) Fail("train: threads must not be negative");
+}
+
 StereoTrainer::StereoTrainer(StereoModel* model, const TrainOptions& options)
     : impl_(std::make_unique<Impl>(model)) {
+  options.Check();
   impl_->options = options;
   std::vector<torch::Tensor> params;
   for (auto& p : model->impl()->NamedParameters()) params.push_back(p.second);

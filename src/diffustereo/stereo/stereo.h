@@ -17,6 +17,7 @@
 
 #include "diffustereo/coarse/mvs.h"
 #include "diffustereo/geometry/camera.h"
+#include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/stereo/model_file.h"
 
 namespace diffustereo {
@@ -46,8 +47,8 @@ struct PairData {
 PairData MakePairData(const Camera& m, const Camera& n, const cv::Mat& image_m,
                       const cv::Mat& image_n, const cv::Mat& mask_m,
                       const cv::Mat& coarse_depth_m, const cv::Mat& gt_depth_m,
-                      const cv::Mat& gt_depth_n, double beta_m = 0.01,
-                      double visibility_tolerance_m = 0.005);
+                      const cv::Mat& gt_depth_n, double beta_m = kEpipolarBetaM,
+                      double visibility_tolerance_m = kVisibilityToleranceM);
 
 // The networks F_g and F_theta with their weights. Move-only.
 class StereoModel {
@@ -155,6 +156,7 @@ struct TrainOptions {
   int accumulate = 1;
   // Ranks to average the gradients with (not owned); null: this process alone.
   DistributedGroup* group = nullptr;
+  void Check() const;
 };
 
 // Diffusion times are reported in three bands: t <= T/3, <= 2T/3, above.

@@ -42,7 +42,17 @@ nlohmann::json FlowErrorStats::ToJson() const {
           {"pixels", count}};
 }
 
+void StereoEvalOptions::Check() const {
+  if (data.empty()) Fail("eval-stereo: no --data");
+  if (methods.empty()) Fail("eval-stereo: no --methods");
+  for (const std::string& m : methods) ParseStereoMethod(m);
+  if (!(hull_voxel_m > 0))
+    Fail("eval-stereo: hull voxel must be positive, got {}", hull_voxel_m);
+  if (reference.empty()) Fail("eval-stereo: no reference camera");
+}
+
 nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
+  options.Check();
   const auto captures = FindTrainingCaptures(options.data);
   std::map<std::string, std::optional<StereoModel>> models;
   for (const std::string& method : options.methods) {

@@ -36,6 +36,7 @@ struct StereoEvalOptions {
   // Reference camera and the partners: every camera named extra<angle>.
   std::string reference = "cam00";
   std::function<void(const std::string&)> progress;
+  void Check() const;  // Error on no data, no or unknown methods, bad sizes
 };
 
 // {"rows": {method: {angle: stats}}, "seconds_per_pair": {method: s}}.

@@ -63,5 +63,16 @@ TEST(StereoEval, ClassicalBeatsCoarseOnASyntheticCapture) {
   EXPECT_THROW(EvaluateStereo(options), Error);
 }
 
+TEST(StereoEval, BadOptionsAreRefusedBeforeAnyWork) {
+  StereoEvalOptions o;
+  EXPECT_TRUE(Contains(ErrorOf([&] { o.Check(); }), "no --data"));
+  o.data = {"/nonexistent"};
+  o.methods = {"coarse", "magic"};
+  EXPECT_TRUE(Contains(ErrorOf([&] { EvaluateStereo(o); }), "magic"));
+  o.methods = {"coarse"};
+  o.hull_voxel_m = 0;
+  EXPECT_TRUE(Contains(ErrorOf([&] { o.Check(); }), "hull voxel"));
+}
+
 }  // namespace
 }  // namespace diffustereo

@@ -21,8 +21,8 @@ void StereoStageOptions::Check() const {
       model_path.empty())
     Fail("stereo: method '{}' needs a model (--model)",
          StereoMethodName(method));
-  if (!(agreement_m > 0 && agreement_scale_m > 0))
-    Fail("stereo: agreement thresholds must be positive");
+  if (!(agreement_m > 0 && agreement_scale_m > 0 && seen_tolerance_m > 0))
+    Fail("stereo: agreement and visibility tolerances must be positive");
   classical.Check();
   gate.Check();
 }
@@ -155,6 +155,31 @@ nlohmann::json PairsJson(const Rig& rig, const std::vector<CameraPair>& pairs) {
   return out;
 }
 
+namespace {
+
+// stereo.json before its views: the method, the pairs and those left out.
+nlohmann::json StereoSummary(const Rig& rig, const StereoPartners& partners,
+                             const StereoStageOptions& options, double min_deg,
+                             double max_deg, const nlohmann::json& gate) {
+  nlohmann::json info;
+  info["method"] = StereoMethodName(options.method);
+  info["steps"] = options.inference.steps;
+  info["model"] = options.model_path;
+  info["fusion"] =
+      "both partners; averaged where they agree within agreement_m";
+  info["pair_angles_deg"] = {min_deg, max_deg};
+  info["photo_gate"] = gate;
+  info["pairs"] = PairsJson(rig, partners.used);
+  info["rejected_pairs"] = PairsJson(rig, partners.rejected);
+  info["without_partner"] = nlohmann::json::array();
+  for (int m : partners.without_partner)
+    info["without_partner"].push_back(rig.cameras[m].name);
+  info["views"] = nlohmann::json::object();
+  return info;
+}
+
+}  // namespace
+
 void RunStereo(const Capture& capture, const fs::path& workdir,
                const StereoStageOptions& options) {
   std::optional<StereoModel> model = LoadStereoModel(options);
@@ -186,20 +211,8 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
       {"model", options.model_path},
       {"photo_gate",
        PhotoGateSettings(options.photo_gate, options.method, options.gate)}};
-  nlohmann::json info;
-  info["method"] = StereoMethodName(options.method);
-  info["steps"] = options.inference.steps;
-  info["model"] = options.model_path;
-  info["fusion"] =
-      "both partners; averaged where they agree within agreement_m";
-  info["pair_angles_deg"] = {min_deg, max_deg};
-  info["photo_gate"] = settings["photo_gate"];
-  info["pairs"] = PairsJson(rig, partners.used);
-  info["rejected_pairs"] = PairsJson(rig, partners.rejected);
-  info["without_partner"] = nlohmann::json::array();
-  for (int m : partners.without_partner)
-    info["without_partner"].push_back(rig.cameras[m].name);
-  info["views"] = nlohmann::json::object();
+  nlohmann::json info = StereoSummary(rig, partners, options, min_deg, max_deg,
+                                      settings["photo_gate"]);
   for (int m = 0; m < n; ++m) {
     const std::string& name = rig.cameras[m].name;
     if (!options.views.empty() &&
@@ -256,7 +269,8 @@ void RunStereo(const Capture& capture, const fs::path& workdir,
         kept += g.kept;
       }
       seen.push_back(VisibilityMask(rig.cameras[m], coarse[m],
-                                    rig.cameras[pair.n], coarse[pair.n], 0.02));
+                                    rig.cameras[pair.n], coarse[pair.n],
+                                    options.seen_tolerance_m));
     }
     FusedDepth fused;
     if (refined.empty()) {

@@ -37,6 +37,10 @@ struct StereoStageOptions {
   // exp(-|d1 - d2| / agreement_scale_m).
   double agreement_m = 0.01;
   double agreement_scale_m = 0.003;
+  // Where a neighbour sees a view's surface: their coarse depths agree
+  // within this. Looser than the 5 mm used with exact or matched depths,
+  // as the coarse surface may be a centimetre off.
+  double seen_tolerance_m = 0.02;
   std::vector<std::string> views;  // empty = all
   // Keep views an earlier, interrupted run finished with the same method,
   // steps and model (WORKDIR/stereo/<method>/views/<view>.json). false: start

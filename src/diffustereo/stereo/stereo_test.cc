@@ -567,5 +567,20 @@ TEST(PhotoGate, KeepsTrueMatchesAndRejectsWrongOnesAndFlatImages) {
   EXPECT_EQ(kept_share(flat, truth), 0.0);
 }
 
+TEST(StereoTrainer, BadTrainOptionsAreRefused) {
+  TrainOptions o;
+  EXPECT_EQ(ErrorOf([&] { o.Check(); }), "(no error)");
+  o.ema_decay = 1.0;
+  EXPECT_TRUE(Contains(ErrorOf([&] { o.Check(); }), "EMA decay"));
+  o = TrainOptions();
+  o.batch = 0;
+  EXPECT_TRUE(Contains(ErrorOf([&] { o.Check(); }), "batch"));
+  o = TrainOptions();
+  o.learning_rate = -1;
+  StereoModel model = StereoModel::Create(TinyConfig(), 1);
+  EXPECT_TRUE(
+      Contains(ErrorOf([&] { StereoTrainer(&model, o); }), "learning rate"));
+}
+
 }  // namespace
 }  // namespace diffustereo

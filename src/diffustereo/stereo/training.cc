@@ -11,10 +11,10 @@
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/render/ray_caster.h"
-#include "diffustereo/util/random.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
 #include "diffustereo/util/interrupt.h"
+#include "diffustereo/util/random.h"
 
 namespace diffustereo {
 
@@ -34,7 +34,7 @@ void TrainingOptions::Check() const {
     Fail("train: --coarse must be mvs or hull, got '{}'", coarse);
   if (validate_every < 1 || validation_pairs < 0 || validation_patches < 1)
     Fail("train: validation intervals and counts must be positive");
-  if (train.accumulate < 1) Fail("train: --accumulate must be positive");
+  train.Check();
   distributed.Check();
   if (distributed.Enabled() && prepare_only)
     Fail("train: --prepare runs in one process, not with --world-size > 1");
