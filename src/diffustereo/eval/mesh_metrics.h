@@ -1,4 +1,4 @@
-// Mesh accuracy against ground truth (DESIGN.md §4): points sampled
+// Mesh accuracy against ground truth (docs/cli.md#eval-mesh): points sampled
 // uniformly on both surfaces, point-to-surface distances.
 #pragma once
 

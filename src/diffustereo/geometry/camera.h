@@ -1,6 +1,6 @@
 // Pinhole camera with optional OpenCV distortion (k1 k2 p1 p2 k3).
 //
-// Conventions (DESIGN.md §2): world->camera is x_cam = R * x_world + t
+// Conventions (docs/formats.md): world->camera is x_cam = R * x_world + t
 // (OpenCV), camera looks along +z, x right, y down. Pixel centres sit at
 // integer coordinates: pixel (0, 0) covers [-0.5, 0.5]^2. Depth is camera-z in
 // metres.

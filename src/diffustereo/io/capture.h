@@ -1,4 +1,4 @@
-// The capture directory, the unit every command reads (DESIGN.md §2):
+// The capture directory, the unit every command reads (docs/formats.md):
 //
 //   CAPTURE/cameras.json          the rig (schema in the README)
 //   CAPTURE/images/<name>.png|jpg colour images

@@ -1,5 +1,5 @@
 // Importers: build a capture directory (capture.h) from the formats users
-// bring (DESIGN.md §2): a COLMAP text model, or the DiffuStereo /
+// bring (docs/formats.md): a COLMAP text model, or the DiffuStereo /
 // DeepMultiCap dataset layout
 //
 //   SRC/img/<subject>/<view>.jpg|png

@@ -1,5 +1,5 @@
 // Colour rendering (supersampled Lambert + optional Blinn-Phong) and writing
-// a rendered rig as a capture directory (DESIGN.md §2): images, masks,
+// a rendered rig as a capture directory (docs/formats.md): images, masks,
 // ground-truth depth and mesh, cameras.json last.
 #pragma once
 

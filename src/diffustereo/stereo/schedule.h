@@ -1,4 +1,4 @@
-// The paper's diffusion kernel (DESIGN.md §1), torch-free:
+// The paper's diffusion kernel (Shao et al., ECCV 2022, Sec. 3), torch-free:
 //   q(y_t | y_{t-1}) = N(y_{t-1} - alpha_t y_0, alpha_t I),
 //   gamma_t = sum_{i<=t} alpha_i, gamma_T = 1,
 //   q(y_t | y_0) = N((1 - gamma_t) y_0, gamma_t I),

@@ -1,7 +1,7 @@
 // The paper's stereo table (Table 1): per method and pair angle, the mean
 // end-point error of the flow (pixels of view n) and the share of pixels
 // under 0.5 / 1 / 3 px, over pixels that are the person in m, visible in n
-// (GT depth test) and covered by the coarse surface (DESIGN.md §4).
+// (GT depth test) and covered by the coarse surface (docs/cli.md#eval-stereo).
 #pragma once
 
 #include <filesystem>
