@@ -68,6 +68,19 @@ fs::path PairDir(const fs::path& workdir, const std::string& m,
 
 namespace {
 
+// Names each camera the refinement of the given rig could not fit.
+void WarnOfSuspectCameras(const Rig& rig, const RigRefinementReport& r) {
+  for (const std::string& name : r.suspect_cameras) {
+    const int i = rig.Find(name);
+    if (i < 0 || i >= static_cast<int>(r.camera_observations.size())) continue;
+    LogWarning(
+        "camera '{}': {} correspondences reach it (RMS {:.1f} px), far fewer "
+        "or far worse than the other cameras': its calibration is off by "
+        "more than the refinement corrects; check it, or leave the camera out",
+        name, r.camera_observations[i], r.camera_rms_px[i]);
+  }
+}
+
 void WriteVectorMap(const fs::path& dir, const std::string& name,
                     const cv::Mat& map2) {
   cv::Mat channels[2];
@@ -290,7 +303,10 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
                                   refinement, &rep)
             : RefineRig(out.rig, images, masks, refinement, &rep);
     rig_s += Seconds(start);
-    if (round == 0) first = rep;
+    if (round == 0) {
+      first = rep;
+      WarnOfSuspectCameras(out.rig, rep);
+    }
     if (!rep.refined) break;
     HullMatches again;
     run(refined, &again);
@@ -410,7 +426,9 @@ nlohmann::json RefinementJson(const RigRefinementReport& r) {
           {"rms_before_px", r.rms_before_px},
           {"rms_after_px", r.rms_after_px},
           {"max_rotation_deg", r.max_rotation_deg},
-          {"max_center_m", r.max_center_m}};
+          {"max_center_m", r.max_center_m},
+          {"camera_observations", r.camera_observations},
+          {"suspect_cameras", r.suspect_cameras}};
 }
 
 }  // namespace

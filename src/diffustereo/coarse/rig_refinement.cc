@@ -5,6 +5,7 @@
 
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <opencv2/features2d.hpp>
@@ -144,6 +145,43 @@ double ReprojectionRms(const Rig& rig, const std::vector<Eigen::Vector3d>& X,
   return obs.empty() ? 0 : std::sqrt(sum / obs.size());
 }
 
+// Per-camera observation counts, RMS and the suspects among them (see
+// RigRefinementReport).
+void AssessCameras(const Rig& rig, const std::vector<Eigen::Vector3d>& X,
+                   const std::vector<Observation>& obs,
+                   RigRefinementReport* rep) {
+  const int n = static_cast<int>(rig.cameras.size());
+  std::vector<double> sum(n, 0);
+  rep->camera_observations.assign(n, 0);
+  for (const Observation& o : obs) {
+    ++rep->camera_observations[o.camera];
+    sum[o.camera] +=
+        (rig.cameras[o.camera].Project(X[o.point]) - o.pixel).squaredNorm();
+  }
+  rep->camera_rms_px.assign(n, 0);
+  std::vector<double> counts, rms;
+  for (int i = 0; i < n; ++i) {
+    const int k = rep->camera_observations[i];
+    if (k > 0) rep->camera_rms_px[i] = std::sqrt(sum[i] / k);
+    counts.push_back(k);
+    if (k > 0) rms.push_back(rep->camera_rms_px[i]);
+  }
+  auto median = [](std::vector<double> v) {
+    if (v.empty()) return 0.0;
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  const double median_count = median(counts), median_rms = median(rms);
+  rep->suspect_cameras.clear();
+  if (median_count == 0) return;
+  for (int i = 0; i < n; ++i) {
+    const int k = rep->camera_observations[i];
+    if (k < 0.25 * median_count ||
+        (k > 0 && rep->camera_rms_px[i] > std::max(3 * median_rms, 1.5)))
+      rep->suspect_cameras.push_back(rig.cameras[i].name);
+  }
+}
+
 // The bundle adjustment of every camera's pose on 2-view points `points`
 // (triangulated under `rig`) and their observations; keeps `rig` when there
 // are too few pairs or it is already consistent.
@@ -155,6 +193,7 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
   rep.observations = static_cast<int>(obs.size());
   rep.rms_before_px = ReprojectionRms(rig, points, obs);
   rep.rms_after_px = rep.rms_before_px;
+  AssessCameras(rig, points, obs, &rep);
   if (report) *report = rep;
   if (rep.pairs < n || rep.rms_before_px < keep_below_px) return rig;
 
@@ -247,6 +286,16 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
     if (keep[o.point]) inliers.push_back(o);
   rep.rms_after_px = ReprojectionRms(out, points, inliers);
   rep.inliers = static_cast<int>(inliers.size());
+  // The counts stay those of every observation: a camera whose
+  // observations were all rejected as outliers is still a suspect.
+  const std::vector<int> observed = rep.camera_observations;
+  const std::vector<std::string> suspects = rep.suspect_cameras;
+  AssessCameras(out, points, inliers, &rep);
+  rep.camera_observations = observed;
+  for (const std::string& name : suspects)
+    if (std::find(rep.suspect_cameras.begin(), rep.suspect_cameras.end(),
+                  name) == rep.suspect_cameras.end())
+      rep.suspect_cameras.push_back(name);
   rep.refined = true;
   if (report) *report = rep;
   return out;

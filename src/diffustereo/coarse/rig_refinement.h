@@ -9,6 +9,7 @@
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <string>
 #include <vector>
 
 #include "diffustereo/geometry/rig.h"
@@ -55,6 +56,15 @@ struct RigRefinementReport {
   double rms_before_px = 0, rms_after_px = 0;
   double max_rotation_deg = 0, max_center_m = 0;  // largest change
   bool refined = false;  // false: the given rig was kept
+  // Per camera, in rig order: its observations, and the RMS of its
+  // observations (of its inliers once refined).
+  std::vector<int> camera_observations;
+  std::vector<double> camera_rms_px;
+  // Cameras that the correspondences hardly reach (fewer than a quarter of
+  // the median camera's observations) or fit far worse than the others
+  // (RMS above 3 x the median camera's and 1.5 px): a calibration off by
+  // more than the refinement corrects.
+  std::vector<std::string> suspect_cameras;
 };
 
 // `rig` in ring order with its undistorted images (BGR8) and masks (CV_8U,

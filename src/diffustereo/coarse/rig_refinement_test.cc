@@ -115,6 +115,28 @@ TEST(RigRefinement, DenseCorrespondencesRecoverTheRigToAFractionOfAPixel) {
   EXPECT_GT(before, 1.0);
   // Measured 1.30 -> 0.10 px (SIFT on the same scene: 0.4).
   EXPECT_LT(after, 0.2) << before << " -> " << after;
+  // Small errors everywhere: no camera stands out.
+  EXPECT_TRUE(report.suspect_cameras.empty()) << report.suspect_cameras.front();
+}
+
+// One camera aimed 2 degrees off (18 px at 256 px, beyond the alignment's
+// reach) among cameras off by 0.15: it is named, not absorbed.
+TEST(RigRefinement, AWildlyWrongCameraIsNamed) {
+  const TestScene scene = MakeRingScene(256);
+  Rig noisy = Perturb(scene.rig, 0.15, 0.002, 3);
+  Camera& wrong = noisy.cameras[3];
+  const Eigen::Vector3d center = wrong.Center();
+  wrong.R = Eigen::AngleAxisd(2 * M_PI / 180, Eigen::Vector3d::UnitY())
+                .toRotationMatrix() *
+            wrong.R;
+  wrong.t = -wrong.R * center;
+  RigRefinementReport report;
+  RefineRigFromDepths(noisy, scene.images, scene.masks, scene.depth_m, {},
+                      &report);
+  ASSERT_EQ(report.camera_observations.size(), 8u);
+  EXPECT_EQ(report.suspect_cameras, std::vector<std::string>{"cam03"})
+      << "cam03 observations " << report.camera_observations[3] << ", cam02 "
+      << report.camera_observations[2];
 }
 
 TEST(RigRefinement, NothingToMatchKeepsTheRig) {
