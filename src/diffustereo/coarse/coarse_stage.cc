@@ -455,6 +455,101 @@ TriangleMesh RingCoarseMesh(const Capture& capture,
   return CoarseFromMatches(hm.rig, hm.match, hm.hull, options, nullptr, &prior);
 }
 
+namespace {
+
+// The coarse mesh's depth in every view, written with the mesh; Error when
+// no camera sees it.
+std::vector<cv::Mat> WriteCoarseDepths(const Rig& rig, const TriangleMesh& mesh,
+                                       const fs::path& workdir,
+                                       const CoarseOptions& options) {
+  const int n = static_cast<int>(rig.cameras.size());
+  const RayCaster caster(mesh);
+  RenderOptions render;
+  render.normals = false;
+  render.ids = false;
+  std::vector<cv::Mat> depth(n);
+  int seeing = 0;
+  for (int i = 0; i < n; ++i) {
+    depth[i] = caster.Render(rig.cameras[i], render).depth_m;
+    if (cv::countNonZero(depth[i] > 0) > 0) {
+      ++seeing;
+    } else {
+      LogWarning("camera '{}' does not see the coarse mesh",
+                 rig.cameras[i].name);
+    }
+  }
+  if (seeing == 0)
+    Fail(
+        "{}: no camera sees the coarse mesh (is it in the rig's world "
+        "frame, in metres?)",
+        options.coarse_mesh.empty() ? std::string("visual hull")
+                                    : options.coarse_mesh);
+  WriteMesh(workdir / "coarse.ply", mesh);
+  for (int i = 0; i < n; ++i)
+    WriteImageAtomic(CoarseDepthPath(workdir, rig.cameras[i].name), depth[i]);
+  return depth;
+}
+
+// The ring neighbour pairs into `result` and `info`, and (unless
+// options.write_pair_maps is off) their maps, with ground truth where the
+// capture has it.
+void WritePairMaps(const Capture& capture, const Rig& rig,
+                   const std::vector<cv::Mat>& depth, const fs::path& workdir,
+                   const CoarseOptions& options, CoarseResult* result_out,
+                   nlohmann::json* info_out) {
+  const int n = static_cast<int>(rig.cameras.size());
+  CoarseResult& result = *result_out;
+  nlohmann::json& info = *info_out;
+  auto say = [&](const std::string& s) {
+    if (options.progress) options.progress(s);
+  };
+  const RingLayout layout = ComputeRingLayout(rig);
+  result.pairs = NeighbourPairs(rig, layout);
+  std::vector<cv::Mat> gt_depth(n);
+  for (int i = 0; i < n; ++i)
+    if (!capture.FindGtDepth(rig.cameras[i].name).empty())
+      gt_depth[i] = capture.LoadGtDepth(i);
+  info["pairs"] = nlohmann::json::array();
+  for (const CameraPair& pair : result.pairs) {
+    const std::string& m = rig.cameras[pair.m].name;
+    const std::string& nb = rig.cameras[pair.n].name;
+    info["pairs"].push_back(
+        {{"m", m},
+         {"n", nb},
+         {"angle_deg", pair.angle_deg},
+         {"baseline_m", pair.baseline_m},
+         {"dir", fs::relative(PairDir(workdir, m, nb), workdir).string()}});
+  }
+  if (options.write_pair_maps) {
+    say(fmt::format("maps of {} pairs", result.pairs.size()));
+    // Pairs in parallel: the per-pixel loops inside then run serially.
+    ParallelFor(static_cast<int64_t>(result.pairs.size()), [&](int64_t p) {
+      const CameraPair& pair = result.pairs[p];
+      const Camera& m = rig.cameras[pair.m];
+      const Camera& nb = rig.cameras[pair.n];
+      const fs::path dir = PairDir(workdir, m.name, nb.name);
+      const PairMaps maps =
+          ComputePairMaps(m, nb, depth[pair.m], options.beta_m);
+      WriteVectorMap(dir, "flow", maps.flow);
+      WriteVectorMap(dir, "epipolar", maps.epipolar);
+      WriteImageAtomic(dir / "visible.png",
+                       VisibilityMask(m, depth[pair.m], nb, depth[pair.n],
+                                      options.visibility_tolerance_m));
+      if (!gt_depth[pair.m].empty() && !gt_depth[pair.n].empty()) {
+        const PairMaps gt =
+            ComputePairMaps(m, nb, gt_depth[pair.m], options.beta_m);
+        WriteVectorMap(dir, "gt_flow", gt.flow);
+        WriteImageAtomic(
+            dir / "gt_visible.png",
+            VisibilityMask(m, gt_depth[pair.m], nb, gt_depth[pair.n],
+                           options.visibility_tolerance_m));
+      }
+    });
+  }
+}
+
+}  // namespace
+
 CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
                        const CoarseOptions& options) {
   options.Check();
@@ -524,78 +619,12 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
     info["source"] = "multi-view matching in the visual hull";
   }
 
-  // Coarse depth per view.
+  // Coarse depth per view, then the pair maps.
   start = std::chrono::steady_clock::now();
   say("coarse depth and pair maps");
-  const RayCaster caster(result.mesh);
-  RenderOptions render;
-  render.normals = false;
-  render.ids = false;
-  std::vector<cv::Mat> depth(n);
-  int seeing = 0;
-  for (int i = 0; i < n; ++i) {
-    depth[i] = caster.Render(rig.cameras[i], render).depth_m;
-    if (cv::countNonZero(depth[i] > 0) > 0) {
-      ++seeing;
-    } else {
-      LogWarning("camera '{}' does not see the coarse mesh",
-                 rig.cameras[i].name);
-    }
-  }
-  if (seeing == 0)
-    Fail(
-        "{}: no camera sees the coarse mesh (is it in the rig's world "
-        "frame, in metres?)",
-        options.coarse_mesh.empty() ? std::string("visual hull")
-                                    : options.coarse_mesh);
-  WriteMesh(workdir / "coarse.ply", result.mesh);
-  for (int i = 0; i < n; ++i)
-    WriteImageAtomic(CoarseDepthPath(workdir, rig.cameras[i].name), depth[i]);
-
-  // Pair maps, with ground truth where the capture has it.
-  const RingLayout layout = ComputeRingLayout(rig);
-  result.pairs = NeighbourPairs(rig, layout);
-  std::vector<cv::Mat> gt_depth(n);
-  for (int i = 0; i < n; ++i)
-    if (!capture.FindGtDepth(rig.cameras[i].name).empty())
-      gt_depth[i] = capture.LoadGtDepth(i);
-  info["pairs"] = nlohmann::json::array();
-  for (const CameraPair& pair : result.pairs) {
-    const std::string& m = rig.cameras[pair.m].name;
-    const std::string& nb = rig.cameras[pair.n].name;
-    info["pairs"].push_back(
-        {{"m", m},
-         {"n", nb},
-         {"angle_deg", pair.angle_deg},
-         {"baseline_m", pair.baseline_m},
-         {"dir", fs::relative(PairDir(workdir, m, nb), workdir).string()}});
-  }
-  if (options.write_pair_maps) {
-    say(fmt::format("maps of {} pairs", result.pairs.size()));
-    // Pairs in parallel: the per-pixel loops inside then run serially.
-    ParallelFor(static_cast<int64_t>(result.pairs.size()), [&](int64_t p) {
-      const CameraPair& pair = result.pairs[p];
-      const Camera& m = rig.cameras[pair.m];
-      const Camera& nb = rig.cameras[pair.n];
-      const fs::path dir = PairDir(workdir, m.name, nb.name);
-      const PairMaps maps =
-          ComputePairMaps(m, nb, depth[pair.m], options.beta_m);
-      WriteVectorMap(dir, "flow", maps.flow);
-      WriteVectorMap(dir, "epipolar", maps.epipolar);
-      WriteImageAtomic(dir / "visible.png",
-                       VisibilityMask(m, depth[pair.m], nb, depth[pair.n],
-                                      options.visibility_tolerance_m));
-      if (!gt_depth[pair.m].empty() && !gt_depth[pair.n].empty()) {
-        const PairMaps gt =
-            ComputePairMaps(m, nb, gt_depth[pair.m], options.beta_m);
-        WriteVectorMap(dir, "gt_flow", gt.flow);
-        WriteImageAtomic(
-            dir / "gt_visible.png",
-            VisibilityMask(m, gt_depth[pair.m], nb, gt_depth[pair.n],
-                           options.visibility_tolerance_m));
-      }
-    });
-  }
+  const std::vector<cv::Mat> depth =
+      WriteCoarseDepths(rig, result.mesh, workdir, options);
+  WritePairMaps(capture, rig, depth, workdir, options, &result, &info);
   result.maps_seconds = Seconds(start);
   info["beta_m"] = options.beta_m;
   info["visibility_tolerance_m"] = options.visibility_tolerance_m;
