@@ -51,7 +51,7 @@ TEST(StereoEval, ClassicalBeatsCoarseOnASyntheticCapture) {
     // 0.36 px at 20 degrees, 0.62 at 45), and the classical refinement of
     // it is better still (0.31 and 0.52: 0.87 x and 0.84 x).
     const double coarse_px = coarse["avg_err_px"].get<double>();
-    EXPECT_GT(coarse_px, 0.1);
+    EXPECT_GT(coarse_px, 0.2);
     EXPECT_LT(coarse_px, 1.0);
     EXPECT_LT(classical["avg_err_px"].get<double>(), 0.93 * coarse_px);
     EXPECT_GT(classical["lt_1"].get<double>(), coarse["lt_1"].get<double>());
