@@ -14,7 +14,11 @@
 #include "bench_capture.h"
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/io/image.h"
-#include "diffustereo/stereo/stereo.h"
+#include "diffustereo/stereo/classical.h"
+#include "diffustereo/stereo/inference.h"
+#include "diffustereo/stereo/inference_testing.h"
+#include "diffustereo/stereo/model.h"
+#include "diffustereo/stereo/trainer.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/data_dir.h"
 

@@ -26,7 +26,7 @@
 #include "diffustereo/fusion/fusion.h"
 #include "diffustereo/segment/capture_masks.h"
 #include "diffustereo/stereo/photo_gate.h"
-#include "diffustereo/stereo/stereo.h"
+#include "diffustereo/stereo/stereo_method.h"
 
 namespace diffustereo {
 

@@ -6,11 +6,11 @@ if(DIFFUSTEREO_FUZZ)
   return()
 endif()
 
-# The only module that includes torch; the rest sees stereo.h.
+# The only module that includes torch (model_impl.h, in its .cc files only).
 find_package(Torch REQUIRED)
-add_library(ds_stereo schedule.cc pair_data.cc classical.cc model.cc diffusion.cc
-            stereo_stage.cc training.cc distributed.cc
-            photo_gate.cc stereo_eval.cc)
+add_library(ds_stereo schedule.cc stereo_method.cc pair_data.cc classical.cc
+            model.cc inference.cc trainer.cc training.cc distributed.cc
+            stereo_stage.cc photo_gate.cc stereo_eval.cc)
 target_link_libraries(ds_stereo
   PUBLIC ds_geometry ds_io ds_model_file ds_coarse nlohmann_json::nlohmann_json opencv_core
   PRIVATE ds_synth ds_render ${TORCH_LIBRARIES} opencv_imgproc)

@@ -3,11 +3,12 @@
 // depth band around the coarse depth it is given. Pixels without a
 // confident match keep the coarse flow; the stage's merge of both
 // neighbours is the consistency check.
+#include "diffustereo/stereo/classical.h"
+
 #include <cmath>
 
 #include "diffustereo/coarse/mvs.h"
 #include "diffustereo/geometry/pair_geometry.h"
-#include "diffustereo/stereo/stereo.h"
 #include "diffustereo/util/error.h"
 
 namespace diffustereo {

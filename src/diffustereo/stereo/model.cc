@@ -1,4 +1,6 @@
-// The stereo networks, their configuration and the model file.
+// The stereo networks, their inputs, the model file and weight utilities.
+#include "diffustereo/stereo/model.h"
+
 #include <cstring>
 #include <opencv2/imgproc.hpp>
 
@@ -105,7 +107,7 @@ torch::Tensor FeatureNetImpl::forward(const torch::Tensor& image) {
   return h / h.norm(2, 1, true).clamp_min(1e-4);
 }
 
-StereoModel::Impl::Impl(const StereoModelConfig& c)
+StereoNets::StereoNets(const StereoModelConfig& c)
     : config(c), schedule(DiffusionSchedule::Quadratic(c.T)) {
   global = UNet(kGlobalInputs, 1, c.base_channels, c.levels, 0);
   global_features = torch::nn::Conv2d(torch::nn::Conv2dOptions(
@@ -124,8 +126,8 @@ StereoModel::Impl::Impl(const StereoModelConfig& c)
   }
 }
 
-std::vector<std::pair<std::string, torch::Tensor>>
-StereoModel::Impl::NamedParameters() const {
+std::vector<std::pair<std::string, torch::Tensor>> StereoNets::NamedParameters()
+    const {
   std::vector<std::pair<std::string, torch::Tensor>> out;
   for (const auto& item : root->named_parameters(true))
     out.push_back({item.key(), item.value()});
@@ -133,6 +135,9 @@ StereoModel::Impl::NamedParameters() const {
 }
 
 // ---------------------------------------------------------------- model
+
+const StereoNets& NetsOf(const StereoModel& model) { return *model.nets_; }
+StereoNets& NetsOf(StereoModel* model) { return *model->nets_; }
 
 StereoModel::StereoModel() = default;
 StereoModel::StereoModel(StereoModel&&) noexcept = default;
@@ -144,39 +149,39 @@ StereoModel StereoModel::Create(const StereoModelConfig& config,
   config.Check();
   torch::manual_seed(seed);
   StereoModel model;
-  model.impl_ = std::make_unique<Impl>(config);
+  model.nets_ = std::make_unique<StereoNets>(config);
   return model;
 }
 
-const StereoModelConfig& StereoModel::config() const { return impl_->config; }
-StereoModelConfig& StereoModel::mutable_config() { return impl_->config; }
+const StereoModelConfig& StereoModel::config() const { return nets_->config; }
+StereoModelConfig& StereoModel::mutable_config() { return nets_->config; }
 
 int64_t StereoModel::NumParameters() const {
   int64_t n = 0;
-  for (const auto& p : impl_->NamedParameters()) n += p.second.numel();
+  for (const auto& p : nets_->NamedParameters()) n += p.second.numel();
   return n;
 }
 
 int StereoModel::ReceptiveRadius() const {
   // stem 1; two 3x3 convs per block at scale 2^l, encoder and decoder;
   // pooling/upsampling misalignment up to 2^(L-1).
-  const int L = impl_->config.levels;
+  const int L = nets_->config.levels;
   int r = 1;
   for (int l = 0; l < L; ++l) r += 2 << l;
   for (int l = 0; l + 1 < L; ++l) r += 2 << l;
-  return r + (1 << (L - 1)) + impl_->config.zncc_window / 2;
+  return r + (1 << (L - 1)) + nets_->config.zncc_window / 2;
 }
 
 void StereoModel::Save(const std::filesystem::path& path) const {
   std::string payload;
   std::vector<ModelFileTensor> tensors;
-  for (const auto& [name, tensor] : impl_->NamedParameters()) {
+  for (const auto& [name, tensor] : nets_->NamedParameters()) {
     const torch::Tensor t = tensor.detach().contiguous().to(torch::kFloat);
     tensors.push_back({name, t.sizes().vec(), t.numel()});
     payload.append(reinterpret_cast<const char*>(t.data_ptr<float>()),
                    t.numel() * sizeof(float));
   }
-  WriteFileAtomic(path, SerializeModelFile(impl_->config, NumParameters(),
+  WriteFileAtomic(path, SerializeModelFile(nets_->config, NumParameters(),
                                            tensors, payload));
 }
 
@@ -185,7 +190,7 @@ StereoModel StereoModel::Load(const std::filesystem::path& path) {
   const std::string bytes = ReadFile(path);
   const ModelFile file = ParseModelFile(bytes, what);
   StereoModel model = Create(file.config, 0);
-  const auto params = model.impl_->NamedParameters();
+  const auto params = model.nets_->NamedParameters();
   if (file.tensors.size() != params.size())
     Fail("{}: {} tensors in the file, the architecture has {}", what,
          file.tensors.size(), params.size());
@@ -265,8 +270,7 @@ cv::Mat ToGlobal(const cv::Mat& full, const GlobalFrame& f, int interpolation) {
 
 }  // namespace
 
-GlobalInputs MakeGlobalInputs(const StereoModel::Impl& model,
-                              const PairData& pair) {
+GlobalInputs MakeGlobalInputs(const StereoNets& model, const PairData& pair) {
   const int G = model.config.global_size;
   const GlobalFrame frame = MakeGlobalFrame(pair, G);
   GlobalInputs g;
@@ -309,8 +313,7 @@ GlobalInputs MakeGlobalInputs(const StereoModel::Impl& model,
   return g;
 }
 
-torch::Tensor RunGlobal(const StereoModel::Impl& model,
-                        const GlobalInputs& in) {
+torch::Tensor RunGlobal(const StereoNets& model, const GlobalInputs& in) {
   auto [residual, features] = model.global->forward(in.input, torch::Tensor());
   return torch::cat({residual, model.global_features(features)}, 1);
 }
@@ -339,7 +342,7 @@ torch::Tensor GlobalOverRegion(const GlobalInputs& in,
       .squeeze(0);
 }
 
-torch::Tensor ImageFeatures(const StereoModel::Impl& model,
+torch::Tensor ImageFeatures(const StereoNets& model,
                             const torch::Tensor& image) {
   DS_CHECK(model.features);
   return model.features->forward(image.unsqueeze(0)).squeeze(0);
@@ -359,7 +362,7 @@ namespace {
 // (qx, qy) + o e for every offset o of the config, one C x H x W at a time.
 template <typename Body>
 void ForEachOffsetSample(
-    const StereoModel::Impl& model, const torch::Tensor& source, int x0, int y0,
+    const StereoNets& model, const torch::Tensor& source, int x0, int y0,
     const RegionTensors& r, const torch::Tensor& qx, const torch::Tensor& qy,
     torch::nn::functional::GridSampleFuncOptions::padding_mode_t padding,
     Body body) {
@@ -382,9 +385,8 @@ void ForEachOffsetSample(
 
 }  // namespace
 
-torch::Tensor Correlation(const StereoModel::Impl& model,
-                          const RegionTensors& r, const torch::Tensor& qx,
-                          const torch::Tensor& qy) {
+torch::Tensor Correlation(const StereoNets& model, const RegionTensors& r,
+                          const torch::Tensor& qx, const torch::Tensor& qy) {
   DS_CHECK(r.feat_m.defined() && r.feat_n.defined());
   std::vector<torch::Tensor> out;
   // One offset at a time: memory stays at one F x H x W sample.
@@ -411,7 +413,7 @@ torch::Tensor BoxMean(const torch::Tensor& x, int window) {  // 1 x H x W
 
 }  // namespace
 
-torch::Tensor Zncc(const StereoModel::Impl& model, const RegionTensors& r,
+torch::Tensor Zncc(const StereoNets& model, const RegionTensors& r,
                    const torch::Tensor& qx, const torch::Tensor& qy) {
   const int w = model.config.zncc_window;
   DS_CHECK(w > 0);
@@ -435,9 +437,9 @@ torch::Tensor Zncc(const StereoModel::Impl& model, const RegionTensors& r,
   return torch::cat(out, 0);
 }
 
-std::pair<torch::Tensor, torch::Tensor> SamplePoints(
-    const StereoModel::Impl& model, const RegionTensors& r,
-    const torch::Tensor& y) {
+std::pair<torch::Tensor, torch::Tensor> SamplePoints(const StereoNets& model,
+                                                     const RegionTensors& r,
+                                                     const torch::Tensor& y) {
   const int h = r.height, w = r.width;
   const torch::Tensor xs =
       torch::arange(r.x0, r.x0 + w, torch::kFloat).unsqueeze(0).expand({h, w});
@@ -448,8 +450,8 @@ std::pair<torch::Tensor, torch::Tensor> SamplePoints(
           ys + r.flow[1] + r.epipolar[1] * shift};
 }
 
-torch::Tensor DiffusionInput(const StereoModel::Impl& model,
-                             const RegionTensors& r, const torch::Tensor& y) {
+torch::Tensor DiffusionInput(const StereoNets& model, const RegionTensors& r,
+                             const torch::Tensor& y) {
   const auto [qx, qy] = SamplePoints(model, r, y);
   const int64_t wn = r.image_n.size(3), hn = r.image_n.size(2);
   const torch::Tensor grid =
@@ -470,6 +472,185 @@ torch::Tensor DiffusionInput(const StereoModel::Impl& model,
     parts.push_back(Correlation(model, r, qx, qy) * v);
   if (model.config.zncc_window > 0) parts.push_back(Zncc(model, r, qx, qy) * v);
   return torch::cat(parts, 0);
+}
+
+// ---------------------------------------------------------------- regions
+
+torch::Tensor CropPad(const torch::Tensor& full, int x0, int y0, int w, int h) {
+  const int64_t H = full.size(1), W = full.size(2);
+  torch::Tensor out = torch::zeros({full.size(0), h, w}, full.options());
+  const int sx0 = std::max(0, x0), sy0 = std::max(0, y0);
+  const int sx1 = std::min<int>(W, x0 + w), sy1 = std::min<int>(H, y0 + h);
+  if (sx1 > sx0 && sy1 > sy0)
+    out.index_put_(
+        {torch::indexing::Slice(), torch::indexing::Slice(sy0 - y0, sy1 - y0),
+         torch::indexing::Slice(sx0 - x0, sx1 - x0)},
+        full.index({torch::indexing::Slice(), torch::indexing::Slice(sy0, sy1),
+                    torch::indexing::Slice(sx0, sx1)}));
+  return out;
+}
+
+FullTensors MakeFull(const PairData& pair) {
+  FullTensors f;
+  f.image_m = ImageTensor(pair.image_m);
+  f.flow = MatTensor(pair.flow);
+  f.epipolar = MatTensor(pair.epipolar);
+  cv::Mat v;
+  pair.valid.convertTo(v, CV_32F, 1.0 / 255);
+  f.valid = MatTensor(v);
+  f.image_n = ImageTensor(pair.image_n).unsqueeze(0);
+  return f;
+}
+
+FullTensors MakeFullWithFeatures(const StereoNets& model,
+                                 const PairData& pair) {
+  FullTensors f = MakeFull(pair);
+  if (model.features) {
+    f.feat_m = ImageFeatures(model, f.image_m);
+    f.feat_n = ImageFeatures(model, f.image_n[0]).unsqueeze(0);
+  }
+  if (model.config.zncc_window > 0) f.grey_n = GreyImage(f.image_n);
+  return f;
+}
+
+void PatchFeatures(const StereoNets& model, const FullTensors& full,
+                   const torch::Tensor& y, RegionTensors* r) {
+  const int R = FeatureNetImpl::kRadius;
+  const int P = r->width, Q = r->height;
+  r->feat_m = ImageFeatures(model, CropPad(full.image_m, r->x0 - R, r->y0 - R,
+                                           P + 2 * R, Q + 2 * R))
+                  .narrow(1, R, Q)
+                  .narrow(2, R, P);
+  const auto [qx, qy] = SamplePoints(model, *r, y);
+  double reach = 0;
+  for (double o : CorrelationOffsets(model.config))
+    reach = std::max(reach, std::abs(o));
+  const int64_t wn = full.image_n.size(3), hn = full.image_n.size(2);
+  // Samples outside n read zeros: the window need not extend past n's
+  // border by more than the feature net's radius.
+  auto span = [&](const torch::Tensor& q, int64_t size, int* lo, int* hi) {
+    const double a = q.min().item<double>() - reach,
+                 b = q.max().item<double>() + reach;
+    const double lo_limit = -R - 1.0, hi_limit = size + R + 1.0;
+    *lo = static_cast<int>(
+        std::clamp(std::floor(a) - R - 1, lo_limit, hi_limit - 4));
+    *hi =
+        static_cast<int>(std::clamp(std::ceil(b) + R + 2, *lo + 4.0, hi_limit));
+  };
+  int x0, x1, y0, y1;
+  span(qx, wn, &x0, &x1);
+  span(qy, hn, &y0, &y1);
+  r->feat_n =
+      ImageFeatures(model, CropPad(full.image_n[0], x0, y0, x1 - x0, y1 - y0))
+          .unsqueeze(0);
+  r->feat_n_x0 = x0;
+  r->feat_n_y0 = y0;
+}
+
+RegionTensors MakeRegion(const FullTensors& full, const GlobalInputs& global,
+                         const torch::Tensor& global_low_res, int x0, int y0,
+                         int w, int h) {
+  RegionTensors r;
+  r.x0 = x0;
+  r.y0 = y0;
+  r.width = w;
+  r.height = h;
+  r.image_m = CropPad(full.image_m, x0, y0, w, h);
+  r.flow = CropPad(full.flow, x0, y0, w, h);
+  r.epipolar = CropPad(full.epipolar, x0, y0, w, h);
+  r.valid = CropPad(full.valid, x0, y0, w, h);
+  r.image_n = full.image_n;
+  r.grey_n = full.grey_n;
+  r.global = GlobalOverRegion(global, global_low_res, x0, y0, w, h);
+  if (full.feat_m.defined()) {
+    r.feat_m = CropPad(full.feat_m, x0, y0, w, h);
+    r.feat_n = full.feat_n;
+  }
+  return r;
+}
+
+RegionTensors SliceRegion(const RegionTensors& r, int dx, int dy, int w,
+                          int h) {
+  using torch::indexing::Slice;
+  auto s = [&](const torch::Tensor& t) {
+    return t.index({Slice(), Slice(dy, dy + h), Slice(dx, dx + w)});
+  };
+  RegionTensors out = r;
+  out.x0 = r.x0 + dx;
+  out.y0 = r.y0 + dy;
+  out.width = w;
+  out.height = h;
+  out.image_m = s(r.image_m);
+  out.flow = s(r.flow);
+  out.epipolar = s(r.epipolar);
+  out.valid = s(r.valid);
+  out.global = s(r.global);
+  if (r.feat_m.defined()) out.feat_m = s(r.feat_m);
+  return out;
+}
+
+// ---------------------------------------------------------------- weights
+
+void CopyWeights(const StereoModel& from, StereoModel* to) {
+  torch::NoGradGuard no_grad;
+  const auto a = NetsOf(from).NamedParameters();
+  const auto b = NetsOf(to).NamedParameters();
+  DS_CHECK(a.size() == b.size());
+  for (size_t i = 0; i < a.size(); ++i) b[i].second.copy_(a[i].second);
+}
+
+double WeightDistance(const StereoModel& a, const StereoModel& b,
+                      bool largest) {
+  torch::NoGradGuard no_grad;
+  const auto pa = NetsOf(a).NamedParameters();
+  const auto pb = NetsOf(b).NamedParameters();
+  DS_CHECK(pa.size() == pb.size());
+  double sum = 0, max = 0;
+  for (size_t i = 0; i < pa.size(); ++i) {
+    const torch::Tensor d = (pa[i].second - pb[i].second).abs();
+    sum += d.sum().item<double>();
+    max = std::max(max, d.max().item<double>());
+  }
+  return largest ? max : sum;
+}
+
+std::vector<double> CorrelationOffsetsPx(const StereoModelConfig& config) {
+  return CorrelationOffsets(config);
+}
+
+std::vector<cv::Mat> CorrelationMaps(const StereoModel& model,
+                                     const PairData& pair,
+                                     const cv::Mat& residual_px) {
+  const StereoNets& m = NetsOf(model);
+  if (!m.features && m.config.zncc_window == 0) return {};
+  DS_CHECK(residual_px.type() == CV_32F &&
+           residual_px.size() == pair.valid.size());
+  torch::NoGradGuard no_grad;
+  const FullTensors full = MakeFullWithFeatures(m, pair);
+  RegionTensors r;
+  r.width = pair.valid.cols;
+  r.height = pair.valid.rows;
+  r.flow = full.flow;
+  r.epipolar = full.epipolar;
+  r.image_m = full.image_m;
+  r.image_n = full.image_n;
+  r.grey_n = full.grey_n;
+  r.feat_m = full.feat_m;
+  r.feat_n = full.feat_n;
+  const torch::Tensor y = MatTensor(residual_px) / m.config.residual_scale_px;
+  const auto [qx, qy] = SamplePoints(m, r, y);
+  std::vector<torch::Tensor> parts;
+  if (m.features) parts.push_back(Correlation(m, r, qx, qy));
+  if (m.config.zncc_window > 0) parts.push_back(Zncc(m, r, qx, qy));
+  const torch::Tensor c = (torch::cat(parts, 0) * full.valid).contiguous();
+  std::vector<cv::Mat> out;
+  for (int64_t k = 0; k < c.size(0); ++k) {
+    cv::Mat map(r.height, r.width, CV_32F);
+    std::memcpy(map.data, c[k].data_ptr<float>(),
+                sizeof(float) * r.width * r.height);
+    out.push_back(map);
+  }
+  return out;
 }
 
 }  // namespace diffustereo

@@ -7,8 +7,9 @@
 #include <utility>
 #include <vector>
 
+#include "diffustereo/stereo/model.h"
+#include "diffustereo/stereo/pair_data.h"
 #include "diffustereo/stereo/schedule.h"
-#include "diffustereo/stereo/stereo.h"
 
 namespace diffustereo {
 
@@ -57,7 +58,8 @@ constexpr int kGlobalInputs = 12;  // Im 3, In warped 3, diff 3, e 2, valid 1
 constexpr int kDiffusionBase =
     14;  // Im 3, Iw 3, diff 3, y 1, e 2, valid 1, Rg 1
 
-struct StereoModel::Impl {
+// The networks behind a StereoModel.
+struct StereoNets {
   StereoModelConfig config;
   DiffusionSchedule schedule;
   // Inference is logically const; torch modules are not.
@@ -69,9 +71,13 @@ struct StereoModel::Impl {
   mutable FeatureNet features{nullptr};     // only if config.feature_channels
   std::shared_ptr<torch::nn::Module> root;  // every module, named, for saving
 
-  explicit Impl(const StereoModelConfig& c);
+  explicit StereoNets(const StereoModelConfig& c);
   std::vector<std::pair<std::string, torch::Tensor>> NamedParameters() const;
 };
+
+// The networks of a model: read-only for inference, writable for training.
+const StereoNets& NetsOf(const StereoModel& model);
+StereoNets& NetsOf(StereoModel* model);
 
 // Per-pair tensors of a rectangular region of view m (#C x H x W).
 struct RegionTensors {
@@ -91,21 +97,20 @@ struct RegionTensors {
 };
 
 // Features of an image (3 x H x W in [-1, 1]) -> F x H x W.
-torch::Tensor ImageFeatures(const StereoModel::Impl& model,
+torch::Tensor ImageFeatures(const StereoNets& model,
                             const torch::Tensor& image);
 
 // Correlations of m's features with n's at (qx, qy) + o e for every offset
 // o of the config: #C x H x W (C = config.CorrelationChannels()).
-torch::Tensor Correlation(const StereoModel::Impl& model,
-                          const RegionTensors& r, const torch::Tensor& qx,
-                          const torch::Tensor& qy);
+torch::Tensor Correlation(const StereoNets& model, const RegionTensors& r,
+                          const torch::Tensor& qx, const torch::Tensor& qy);
 
 // Mean of the colour channels: ... x 3 x H x W -> ... x 1 x H x W.
 torch::Tensor GreyImage(const torch::Tensor& image);
 
 // ZNCC of grey windows of m with n warped to (qx, qy) + o e, for every offset
 // o of the config: #O x H x W (needs image_m, image_n, epipolar).
-torch::Tensor Zncc(const StereoModel::Impl& model, const RegionTensors& r,
+torch::Tensor Zncc(const StereoNets& model, const RegionTensors& r,
                    const torch::Tensor& qx, const torch::Tensor& qy);
 
 // Offsets (pixels along e) at which Correlation samples, in channel order.
@@ -123,25 +128,50 @@ struct GlobalInputs {
   torch::Tensor weight;  // 1 x 1 x G x G (if GT)
   double scale = 1, offset_x = 0, offset_y = 0;
 };
-GlobalInputs MakeGlobalInputs(const StereoModel::Impl& model,
-                              const PairData& pair);
+GlobalInputs MakeGlobalInputs(const StereoNets& model, const PairData& pair);
 
 // Runs the global net and returns its outputs: `low_res` (1 x (1 + Cg) x G x
 // G) and, sampled at the full-res pixels of the region [x0, x0 + w) x [y0,
 // y0 + h), a (1 + Cg) x h x w map.
-torch::Tensor RunGlobal(const StereoModel::Impl& model, const GlobalInputs& in);
+torch::Tensor RunGlobal(const StereoNets& model, const GlobalInputs& in);
 torch::Tensor GlobalOverRegion(const GlobalInputs& in,
                                const torch::Tensor& low_res, int x0, int y0,
                                int w, int h);
 
 // Where n is sampled for the region's pixels at noisy residual y
 // (1 x H x W): x + x_c + e * y * scale, as (qx, qy), each H x W.
-std::pair<torch::Tensor, torch::Tensor> SamplePoints(
-    const StereoModel::Impl& model, const RegionTensors& r,
-    const torch::Tensor& y);
+std::pair<torch::Tensor, torch::Tensor> SamplePoints(const StereoNets& model,
+                                                     const RegionTensors& r,
+                                                     const torch::Tensor& y);
 
 // Diffusion-net input for the region at noisy residual y (1 x H x W).
-torch::Tensor DiffusionInput(const StereoModel::Impl& model,
-                             const RegionTensors& r, const torch::Tensor& y);
+torch::Tensor DiffusionInput(const StereoNets& model, const RegionTensors& r,
+                             const torch::Tensor& y);
+
+// A whole pair as tensors (#C x H x W of m; image_n 1 x 3 x Hn x Wn).
+struct FullTensors {
+  torch::Tensor image_m, flow, epipolar, valid, image_n;
+  torch::Tensor grey_n;          // inference with ZNCC evidence
+  torch::Tensor feat_m, feat_n;  // inference with matching evidence
+};
+FullTensors MakeFull(const PairData& pair);
+// Inference: features of both whole images, once per pair.
+FullTensors MakeFullWithFeatures(const StereoNets& model, const PairData& pair);
+
+// Crop of a full-size tensor (C x H x W) to [x0, x0+w) x [y0, y0+h), zero
+// outside.
+torch::Tensor CropPad(const torch::Tensor& full, int x0, int y0, int w, int h);
+
+// The region [x0, x0 + w) x [y0, y0 + h) of a pair, with the global level's
+// output over it.
+RegionTensors MakeRegion(const FullTensors& full, const GlobalInputs& global,
+                         const torch::Tensor& global_low_res, int x0, int y0,
+                         int w, int h);
+// A sub-rectangle of a region (offset dx, dy in the region's pixels).
+RegionTensors SliceRegion(const RegionTensors& r, int dx, int dy, int w, int h);
+// Training: features of m's patch and of the window of n that the patch's
+// correlations sample at noisy residual y (with gradients).
+void PatchFeatures(const StereoNets& model, const FullTensors& full,
+                   const torch::Tensor& y, RegionTensors* r);
 
 }  // namespace diffustereo

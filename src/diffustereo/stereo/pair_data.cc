@@ -1,37 +1,14 @@
-// Torch-free parts of the stereo module: pair preparation, flow -> depth,
-// method names.
+// Pair preparation and flow -> depth (torch-free).
+#include "diffustereo/stereo/pair_data.h"
+
 #include <atomic>
 #include <cmath>
 
 #include "diffustereo/geometry/pair_geometry.h"
-#include "diffustereo/stereo/stereo.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/threads.h"
 
 namespace diffustereo {
-
-StereoMethod ParseStereoMethod(const std::string& name) {
-  if (name == "coarse") return StereoMethod::kCoarse;
-  if (name == "classical") return StereoMethod::kClassical;
-  if (name == "nodiff") return StereoMethod::kNoDiff;
-  if (name == "diffusion") return StereoMethod::kDiffusion;
-  Fail("unknown stereo method '{}' (diffusion, nodiff, classical, coarse)",
-       name);
-}
-
-const char* StereoMethodName(StereoMethod method) {
-  switch (method) {
-    case StereoMethod::kCoarse:
-      return "coarse";
-    case StereoMethod::kClassical:
-      return "classical";
-    case StereoMethod::kNoDiff:
-      return "nodiff";
-    case StereoMethod::kDiffusion:
-      return "diffusion";
-  }
-  return "?";
-}
 
 PairData MakePairData(const Camera& m, const Camera& n, const cv::Mat& image_m,
                       const cv::Mat& image_n, const cv::Mat& mask_m,

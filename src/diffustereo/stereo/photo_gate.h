@@ -7,7 +7,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "diffustereo/stereo/stereo.h"
+#include "diffustereo/stereo/pair_data.h"
+#include "diffustereo/stereo/stereo_method.h"
 
 namespace diffustereo {
 

@@ -10,6 +10,8 @@
 #include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/render/ray_caster.h"
+#include "diffustereo/stereo/classical.h"
+#include "diffustereo/stereo/stereo_method.h"
 #include "diffustereo/stereo/training.h"
 #include "diffustereo/util/error.h"
 

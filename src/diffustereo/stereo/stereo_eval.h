@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "diffustereo/stereo/stereo.h"
+#include "diffustereo/stereo/inference.h"
 
 namespace diffustereo {
 

@@ -19,8 +19,11 @@
 
 #include "diffustereo/geometry/rig.h"
 #include "diffustereo/io/capture.h"
+#include "diffustereo/stereo/classical.h"
+#include "diffustereo/stereo/inference.h"
+#include "diffustereo/stereo/model.h"
 #include "diffustereo/stereo/photo_gate.h"
-#include "diffustereo/stereo/stereo.h"
+#include "diffustereo/stereo/stereo_method.h"
 
 namespace diffustereo {
 

@@ -1,5 +1,3 @@
-#include "diffustereo/stereo/stereo.h"
-
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
@@ -14,9 +12,14 @@
 
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/ray_caster.h"
+#include "diffustereo/stereo/classical.h"
 #include "diffustereo/stereo/distributed.h"
+#include "diffustereo/stereo/inference.h"
+#include "diffustereo/stereo/inference_testing.h"
+#include "diffustereo/stereo/model.h"
 #include "diffustereo/stereo/photo_gate.h"
 #include "diffustereo/stereo/stereo_stage.h"
+#include "diffustereo/stereo/trainer.h"
 #include "diffustereo/stereo/training.h"
 #include "diffustereo/synth/test_scene.h"
 #include "diffustereo/util/error.h"

@@ -18,7 +18,8 @@
 #include <vector>
 
 #include "diffustereo/stereo/distributed.h"
-#include "diffustereo/stereo/stereo.h"
+#include "diffustereo/stereo/model_file.h"
+#include "diffustereo/stereo/trainer.h"
 
 namespace diffustereo {
 

@@ -1,0 +1,31 @@
+// The network's refinement of a pair: the paper's strided reverse process
+// (diffusion) or the deterministic iterative refiner (nodiff), tiled so that
+// memory is bounded by the tile and tiles agree with whole-image inference.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+
+#include "diffustereo/stereo/model.h"
+#include "diffustereo/stereo/pair_data.h"
+
+namespace diffustereo {
+
+struct InferenceOptions {
+  int steps = 10;       // 30, 10 or 5: strided reverse process
+  int tile = 512;       // tile side (pixels); memory is bounded by it
+  int num_threads = 0;  // 0 = all cores
+  uint64_t seed = 0;    // noise of the reverse process
+  // false: the DDPM posterior step with fresh noise (the paper); true: the
+  // deterministic DDIM step (eta = 0) from the same start noise.
+  bool deterministic = false;
+  // Called after each reverse step with (steps done, steps in all).
+  std::function<void(int, int)> on_step;
+  void Check(int T) const;
+};
+
+// The method comes from the model: diffusion or nodiff.
+PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
+                               const InferenceOptions& options);
+
+}  // namespace diffustereo

@@ -1,0 +1,15 @@
+// The stereo stage's refinement methods (paper Sec. 3.2): `coarse` (the
+// coarse flow, r = 0), `classical` (ZNCC search along the epipolar line),
+// `nodiff` (the network as a deterministic iterative refiner, trained
+// without noise) and `diffusion` (the paper's reverse process).
+#pragma once
+
+#include <string>
+
+namespace diffustereo {
+
+enum class StereoMethod { kCoarse, kClassical, kNoDiff, kDiffusion };
+StereoMethod ParseStereoMethod(const std::string& name);  // throws Error
+const char* StereoMethodName(StereoMethod method);
+
+}  // namespace diffustereo
