@@ -2,8 +2,11 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
 #include "diffustereo/coarse/coarse_stage.h"
 #include "diffustereo/coarse/visual_hull.h"
@@ -293,85 +296,41 @@ fs::path BestModelPath(const fs::path& model_path) {
                                      model_path.extension().string());
 }
 
-}  // namespace
+// Losses over the steps since the last progress line.
+struct LossWindow {
+  double sum = 0, band_sum[kTimeBands] = {};
+  int n = 0, band_n[kTimeBands] = {};
 
-int64_t TrainStereoModel(const TrainingOptions& options) {
-  options.Check();
-  const int rank = options.distributed.rank;
-  const bool lead = rank == 0;  // writes checkpoints, validates, reports
-  const auto say = [&](const std::string& s) {
-    if (options.progress && lead) options.progress(s);
-  };
-  std::unique_ptr<DistributedGroup> group;
-  if (options.distributed.Enabled()) {
-    if (options.progress)
-      options.progress(fmt::format("rank {} of {}: joining at {}:{}", rank,
-                                   options.distributed.world_size,
-                                   options.distributed.master_addr,
-                                   options.distributed.master_port));
-    group = std::make_unique<DistributedGroup>(options.distributed);
+  void Add(const TrainStepResult& r) {
+    sum += r.loss;
+    ++n;
+    for (int k = 0; k < kTimeBands; ++k)
+      if (r.band_count[k]) {
+        band_sum[k] += r.band_loss[k] * r.band_count[k];
+        band_n[k] += r.band_count[k];
+      }
   }
-  PairSource source{FindTrainingCaptures(options.data),
-                    fs::path(options.model_path.string() + ".cache"), &options};
-  const fs::path state_path = options.model_path.string() + ".adam";
-  const fs::path raw_path = options.model_path.string() + ".raw";
-  const fs::path log_path = options.model_path.string() + ".train.json";
-  const fs::path best_path = BestModelPath(options.model_path);
-  const bool resuming = options.resume && fs::exists(options.model_path);
-  // The raw weights continue training; MODEL.dsm holds their average.
-  StereoModel model = [&] {
-    if (resuming)
-      return StereoModel::Load(fs::exists(raw_path) ? raw_path
-                                                    : options.model_path);
-    StereoModelConfig config = options.config;
-    config.method = options.method;
-    return StereoModel::Create(config, options.seed);
-  }();
-  TrainOptions train = options.train;
-  train.total_steps = options.steps;
-  train.group = group.get();
-  StereoTrainer trainer(&model, train);
-  int64_t step = 0;
-  nlohmann::json log = {{"losses", nlohmann::json::array()},
-                        {"validation", nlohmann::json::array()}};
-  double best = std::numeric_limits<double>::infinity();
-  if (resuming) {
-    step = model.config().train_steps;
-    if (fs::exists(raw_path))
-      trainer.SetEma(StereoModel::Load(options.model_path));
-    if (fs::exists(state_path)) trainer.LoadState(state_path);
-    if (fs::exists(log_path)) {
-      log = nlohmann::json::parse(ReadFile(log_path), nullptr, false);
-      if (!log.is_object())
-        Fail(
-            "{}: not a training log (broken JSON); move it away to start "
-            "a new one",
-            log_path.string());
-      if (!log.contains("losses") || !log["losses"].is_array())
-        log["losses"] = nlohmann::json::array();
-      if (!log.contains("validation") || !log["validation"].is_array())
-        log["validation"] = nlohmann::json::array();
-      if (log.contains("best_avg_err_px") && log["best_avg_err_px"].is_number())
-        best = log["best_avg_err_px"].get<double>();
-    }
-    say(fmt::format("resuming {} at step {}", options.model_path.string(),
-                    step));
+  double Mean() const { return sum / n; }
+  std::vector<double> Bands() const {  // -1 where no patch fell
+    std::vector<double> bands;
+    for (int k = 0; k < kTimeBands; ++k)
+      bands.push_back(band_n[k] ? band_sum[k] / band_n[k] : -1.0);
+    return bands;
   }
-  if (group) CheckRanksAgree(group.get(), trainer.WeightChecksum(), step);
-  model.mutable_config().trained_on = {
-      {"captures", source.captures.size()},
-      {"data",
-       [&] {
-         std::vector<std::string> d;
-         for (const auto& p : options.data) d.push_back(p.string());
-         return d;
-       }()},
-      {"validation",
-       [&] {
-         std::vector<std::string> d;
-         for (const auto& p : options.validation) d.push_back(p.string());
-         return d;
-       }()},
+};
+
+std::vector<std::string> PathStrings(const std::vector<fs::path>& paths) {
+  std::vector<std::string> out;
+  for (const auto& p : paths) out.push_back(p.string());
+  return out;
+}
+
+// What a model was trained on, for its header.
+nlohmann::json TrainedOn(const TrainingOptions& options, size_t captures) {
+  return {
+      {"captures", captures},
+      {"data", PathStrings(options.data)},
+      {"validation", PathStrings(options.validation)},
       {"pair_angles_deg", {options.min_angle_deg, options.max_angle_deg}},
       {"coarse",
        fmt::format("{} on the ring cameras (hull {} m), perturbed on half "
@@ -390,143 +349,266 @@ int64_t TrainStereoModel(const TrainingOptions& options) {
       {"hard_threshold_px", options.train.hard_threshold_px},
       {"ranks", options.distributed.world_size},
       {"accumulate", options.train.accumulate}};
-  say(fmt::format("{} captures; {} parameters; filling a pool of {} pairs",
-                  source.captures.size(), model.NumParameters(), options.pool));
-  const std::vector<ValidationPair> validation =
-      lead ? MakeValidationPairs(options, source.cache)
-           : std::vector<ValidationPair>();
-  std::vector<const PairData*> validation_pointers;
-  for (const ValidationPair& v : validation)
-    validation_pointers.push_back(&v.pair);
-  if (!validation.empty()) {
+}
+
+// One training run (TrainStereoModel), as named steps over its state.
+class TrainingRun {
+ public:
+  explicit TrainingRun(const TrainingOptions& options)
+      : options_(options),
+        rank_(options.distributed.rank),
+        lead_(rank_ == 0),
+        state_path_(options.model_path.string() + ".adam"),
+        raw_path_(options.model_path.string() + ".raw"),
+        log_path_(options.model_path.string() + ".train.json"),
+        best_path_(BestModelPath(options.model_path)),
+        resuming_(options.resume && fs::exists(options.model_path)) {}
+
+  int64_t Run() {
+    JoinRanks();
+    source_ = PairSource{FindTrainingCaptures(options_.data),
+                         fs::path(options_.model_path.string() + ".cache"),
+                         &options_};
+    LoadOrCreateModel();
+    if (resuming_) Resume();
+    if (group_)
+      CheckRanksAgree(group_.get(), trainer_->WeightChecksum(), step_);
+    model_->mutable_config().trained_on =
+        TrainedOn(options_, source_.captures.size());
+    Say(fmt::format("{} captures; {} parameters; filling a pool of {} pairs",
+                    source_.captures.size(), model_->NumParameters(),
+                    options_.pool));
+    PrepareValidation();
+    if (options_.prepare_only) {
+      FillCoarseCaches();
+      return step_;
+    }
+    FillPool();
+    TrainSteps();
+    Finish();
+    return step_;
+  }
+
+ private:
+  void Say(const std::string& s) const {
+    if (options_.progress && lead_) options_.progress(s);
+  }
+
+  void JoinRanks() {
+    if (!options_.distributed.Enabled()) return;
+    if (options_.progress)
+      options_.progress(fmt::format("rank {} of {}: joining at {}:{}", rank_,
+                                    options_.distributed.world_size,
+                                    options_.distributed.master_addr,
+                                    options_.distributed.master_port));
+    group_ = std::make_unique<DistributedGroup>(options_.distributed);
+  }
+
+  // The raw weights continue training; MODEL.dsm holds their average.
+  void LoadOrCreateModel() {
+    if (resuming_) {
+      model_.emplace(StereoModel::Load(
+          fs::exists(raw_path_) ? raw_path_ : options_.model_path));
+    } else {
+      StereoModelConfig config = options_.config;
+      config.method = options_.method;
+      model_.emplace(StereoModel::Create(config, options_.seed));
+    }
+    TrainOptions train = options_.train;
+    train.total_steps = options_.steps;
+    train.group = group_.get();
+    trainer_ = std::make_unique<StereoTrainer>(&*model_, train);
+  }
+
+  void Resume() {
+    step_ = model_->config().train_steps;
+    if (fs::exists(raw_path_))
+      trainer_->SetEma(StereoModel::Load(options_.model_path));
+    if (fs::exists(state_path_)) trainer_->LoadState(state_path_);
+    if (fs::exists(log_path_)) ReadLog();
+    Say(fmt::format("resuming {} at step {}", options_.model_path.string(),
+                    step_));
+  }
+
+  void ReadLog() {
+    log_ = nlohmann::json::parse(ReadFile(log_path_), nullptr, false);
+    if (!log_.is_object())
+      Fail(
+          "{}: not a training log (broken JSON); move it away to start "
+          "a new one",
+          log_path_.string());
+    if (!log_.contains("losses") || !log_["losses"].is_array())
+      log_["losses"] = nlohmann::json::array();
+    if (!log_.contains("validation") || !log_["validation"].is_array())
+      log_["validation"] = nlohmann::json::array();
+    if (log_.contains("best_avg_err_px") && log_["best_avg_err_px"].is_number())
+      best_ = log_["best_avg_err_px"].get<double>();
+  }
+
+  // Rank 0 scores the validation pairs, first with the coarse flow.
+  void PrepareValidation() {
+    if (lead_) validation_ = MakeValidationPairs(options_, source_.cache);
+    for (const ValidationPair& v : validation_)
+      validation_pointers_.push_back(&v.pair);
+    if (validation_.empty()) return;
     const ValidationScore coarse =
-        ScoreValidation(nullptr, validation, options.train.num_threads);
-    say(fmt::format(
+        ScoreValidation(nullptr, validation_, options_.train.num_threads);
+    Say(fmt::format(
         "validation: {} pairs; the coarse flow: AvgErr {:.3f} px, "
         "{:.1f} % < 1 px",
-        validation.size(), coarse.avg_err_px, 100 * coarse.below_1px));
-    log["validation_coarse"] = {{"avg_err_px", coarse.avg_err_px},
-                                {"below_1px", coarse.below_1px}};
+        validation_.size(), coarse.avg_err_px, 100 * coarse.below_1px));
+    log_["validation_coarse"] = {{"avg_err_px", coarse.avg_err_px},
+                                 {"below_1px", coarse.below_1px}};
   }
-  if (options.prepare_only) {
-    for (size_t i = 0; i < source.captures.size(); ++i) {
+
+  void FillCoarseCaches() {
+    for (size_t i = 0; i < source_.captures.size(); ++i) {
       ThrowIfInterrupted();
-      const Capture capture = ReadCapture(source.captures[i]);
+      const Capture capture = ReadCapture(source_.captures[i]);
       CoarseDepths(capture, capture.UndistortedRig(),
-                   source.cache / source.captures[i].filename(), options);
-      say(fmt::format("coarse cache {}/{}", i + 1, source.captures.size()));
+                   source_.cache / source_.captures[i].filename(), options_);
+      Say(fmt::format("coarse cache {}/{}", i + 1, source_.captures.size()));
     }
-    return step;
   }
+
   // Every rank draws its own pairs.
-  Random rng(options.seed * 7777 + step + 104729 * rank);
-  std::vector<PairData> pool;
-  for (int i = 0; i < options.pool; ++i) {
-    ThrowIfInterrupted();
-    pool.push_back(source.Make(rng));
-    say(fmt::format("pool {}/{}", i + 1, options.pool));
+  void FillPool() {
+    rng_ = Random(options_.seed * 7777 + step_ + 104729 * rank_);
+    for (int i = 0; i < options_.pool; ++i) {
+      ThrowIfInterrupted();
+      pool_.push_back(source_.Make(rng_));
+      Say(fmt::format("pool {}/{}", i + 1, options_.pool));
+    }
   }
-  StereoModel ema_out = StereoModel::Create(model.config(), 0);
-  auto save_ema = [&](const fs::path& path) {
-    CopyWeights(trainer.ema(), &ema_out);
-    ema_out.mutable_config() = model.config();
-    ema_out.Save(path);
-  };
-  auto checkpoint = [&] {
-    if (!lead) return;
-    model.mutable_config().train_steps = step;
-    model.Save(raw_path);
-    save_ema(options.model_path);
-    trainer.SaveState(state_path);
-    log["steps"] = step;
-    if (std::isfinite(best)) log["best_avg_err_px"] = best;
-    WriteFileAtomic(log_path, log.dump() + "\n");
-  };
-  auto validate = [&] {
-    if (validation.empty()) return;
-    const std::vector<double> bands = trainer.ValidationLoss(
-        validation_pointers, 424242, options.validation_patches);
-    const ValidationScore score =
-        ScoreValidation(&trainer.ema(), validation, options.train.num_threads);
-    const bool improved = score.avg_err_px < best;
-    say(fmt::format(
+
+  void SaveEma(const fs::path& path) {
+    CopyWeights(trainer_->ema(), &*ema_out_);
+    ema_out_->mutable_config() = model_->config();
+    ema_out_->Save(path);
+  }
+
+  void Checkpoint() {
+    if (!lead_) return;
+    model_->mutable_config().train_steps = step_;
+    model_->Save(raw_path_);
+    SaveEma(options_.model_path);
+    trainer_->SaveState(state_path_);
+    log_["steps"] = step_;
+    if (std::isfinite(best_)) log_["best_avg_err_px"] = best_;
+    WriteFileAtomic(log_path_, log_.dump() + "\n");
+  }
+
+  void Validate() {
+    if (validation_.empty()) return;
+    const std::vector<double> bands = trainer_->ValidationLoss(
+        validation_pointers_, 424242, options_.validation_patches);
+    const ValidationScore score = ScoreValidation(&trainer_->ema(), validation_,
+                                                  options_.train.num_threads);
+    const bool improved = score.avg_err_px < best_;
+    Say(fmt::format(
         "validation at step {}: loss per t band {:.4f} {:.4f} {:.4f}, "
         "AvgErr {:.3f} px, {:.1f} % < 1 px{}",
-        step, bands[0], bands[1], bands[2], score.avg_err_px,
+        step_, bands[0], bands[1], bands[2], score.avg_err_px,
         100 * score.below_1px, improved ? " (best)" : ""));
-    log["validation"].push_back({{"step", step},
-                                 {"loss_bands", bands},
-                                 {"avg_err_px", score.avg_err_px},
-                                 {"below_1px", score.below_1px}});
+    log_["validation"].push_back({{"step", step_},
+                                  {"loss_bands", bands},
+                                  {"avg_err_px", score.avg_err_px},
+                                  {"below_1px", score.below_1px}});
     if (improved) {
-      best = score.avg_err_px;
-      model.mutable_config().train_steps = step;
-      save_ema(best_path);
-      log["best_step"] = step;
+      best_ = score.avg_err_px;
+      model_->mutable_config().train_steps = step_;
+      SaveEma(best_path_);
+      log_["best_step"] = step_;
     }
-  };
-  const auto start = std::chrono::steady_clock::now();
-  const int64_t first = step;
-  double window = 0, band_sum[kTimeBands] = {};
-  int window_n = 0, band_n[kTimeBands] = {};
-  bool stopped = false;  // some rank was asked to stop
-  while (step < options.steps && !stopped) {
-    // Alone: stop at once. With ranks: all stop after the same step.
-    if (!group && InterruptRequested()) break;
-    std::vector<const PairData*> pointers;
-    for (const PairData& p : pool) pointers.push_back(&p);
-    const TrainStepResult r =
-        trainer.Step(pointers, options.seed * 1000003 + step, step);
-    ++step;
-    stopped = group && r.stop_requested;
-    window += r.loss;
-    ++window_n;
-    for (int k = 0; k < kTimeBands; ++k)
-      if (r.band_count[k]) {
-        band_sum[k] += r.band_loss[k] * r.band_count[k];
-        band_n[k] += r.band_count[k];
-      }
-    if (step % options.refresh_every == 0)
-      pool[rng.Index(static_cast<int>(pool.size()))] = source.Make(rng);
-    if (step % 20 == 0) {
-      const double elapsed = std::chrono::duration<double>(
-                                 std::chrono::steady_clock::now() - start)
-                                 .count();
-      const double rate = (step - first) / elapsed;
-      std::vector<double> bands;
-      for (int k = 0; k < kTimeBands; ++k)
-        bands.push_back(band_n[k] ? band_sum[k] / band_n[k] : -1.0);
-      say(fmt::format(
-          "step {}/{}  loss {:.4f}  t bands {:.3f} {:.3f} {:.3f}  lr {:.2e}  "
-          "{:.2f} steps/s  ETA {:.0f} min",
-          step, options.steps, window / window_n, bands[0], bands[1], bands[2],
-          trainer.LearningRate(step), rate,
-          (options.steps - step) / rate / 60));
-      log["losses"].push_back({step, window / window_n, bands});
-      window = 0;
-      window_n = 0;
-      for (int k = 0; k < kTimeBands; ++k) band_sum[k] = band_n[k] = 0;
-    }
-    if (step % options.validate_every == 0 && !stopped) {
-      // A stop during the validation still saves the checkpoint below.
-      try {
-        validate();
-      } catch (const Interrupted&) {
-        break;
-      }
-      if (group) group->Barrier(step);  // the others wait for rank 0
-    }
-    if (step % options.checkpoint_every == 0) checkpoint();
   }
-  checkpoint();
-  if (group) group->Barrier(step);  // rank 0's files are complete
-  if (stopped && !InterruptRequested())
-    say(fmt::format("stopped at step {}: another rank was interrupted", step));
-  if (InterruptRequested()) {
-    say(fmt::format("checkpoint saved at step {}; --resume continues", step));
-    ThrowIfInterrupted();
+
+  void ReportProgress(const LossWindow& window, double steps_per_s) {
+    const std::vector<double> bands = window.Bands();
+    Say(fmt::format(
+        "step {}/{}  loss {:.4f}  t bands {:.3f} {:.3f} {:.3f}  lr {:.2e}  "
+        "{:.2f} steps/s  ETA {:.0f} min",
+        step_, options_.steps, window.Mean(), bands[0], bands[1], bands[2],
+        trainer_->LearningRate(step_), steps_per_s,
+        (options_.steps - step_) / steps_per_s / 60));
+    log_["losses"].push_back({step_, window.Mean(), bands});
   }
-  return step;
+
+  void TrainSteps() {
+    ema_out_.emplace(StereoModel::Create(model_->config(), 0));
+    const auto start = std::chrono::steady_clock::now();
+    const int64_t first = step_;
+    LossWindow window;
+    while (step_ < options_.steps && !stopped_) {
+      // Alone: stop at once. With ranks: all stop after the same step.
+      if (!group_ && InterruptRequested()) break;
+      std::vector<const PairData*> pointers;
+      for (const PairData& p : pool_) pointers.push_back(&p);
+      const TrainStepResult r =
+          trainer_->Step(pointers, options_.seed * 1000003 + step_, step_);
+      ++step_;
+      stopped_ = group_ && r.stop_requested;
+      window.Add(r);
+      if (step_ % options_.refresh_every == 0)
+        pool_[rng_.Index(static_cast<int>(pool_.size()))] = source_.Make(rng_);
+      if (step_ % 20 == 0) {
+        const double elapsed = std::chrono::duration<double>(
+                                   std::chrono::steady_clock::now() - start)
+                                   .count();
+        ReportProgress(window, (step_ - first) / elapsed);
+        window = LossWindow();
+      }
+      if (step_ % options_.validate_every == 0 && !stopped_) {
+        // A stop during the validation still saves the checkpoint below.
+        try {
+          Validate();
+        } catch (const Interrupted&) {
+          break;
+        }
+        if (group_) group_->Barrier(step_);  // the others wait for rank 0
+      }
+      if (step_ % options_.checkpoint_every == 0) Checkpoint();
+    }
+  }
+
+  void Finish() {
+    Checkpoint();
+    if (group_) group_->Barrier(step_);  // rank 0's files are complete
+    if (stopped_ && !InterruptRequested())
+      Say(fmt::format("stopped at step {}: another rank was interrupted",
+                      step_));
+    if (InterruptRequested()) {
+      Say(fmt::format("checkpoint saved at step {}; --resume continues",
+                      step_));
+      ThrowIfInterrupted();
+    }
+  }
+
+  const TrainingOptions& options_;
+  const int rank_;
+  const bool lead_;  // writes checkpoints, validates, reports
+  const fs::path state_path_, raw_path_, log_path_, best_path_;
+  const bool resuming_;
+  std::unique_ptr<DistributedGroup> group_;
+  PairSource source_;
+  std::optional<StereoModel> model_;
+  std::optional<StereoModel> ema_out_;  // the EMA weights, as saved
+  std::unique_ptr<StereoTrainer> trainer_;
+  int64_t step_ = 0;
+  nlohmann::json log_ = {{"losses", nlohmann::json::array()},
+                         {"validation", nlohmann::json::array()}};
+  double best_ = std::numeric_limits<double>::infinity();
+  std::vector<ValidationPair> validation_;
+  std::vector<const PairData*> validation_pointers_;
+  Random rng_{0};
+  std::vector<PairData> pool_;
+  bool stopped_ = false;  // some rank was asked to stop
+};
+
+}  // namespace
+
+int64_t TrainStereoModel(const TrainingOptions& options) {
+  options.Check();
+  return TrainingRun(options).Run();
 }
 
 }  // namespace diffustereo
