@@ -360,81 +360,106 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
                    rep, report);
 }
 
-Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
-                        const std::vector<cv::Mat>& masks,
-                        const std::vector<cv::Mat>& depth_m,
-                        const RigRefinementOptions& options,
-                        RigRefinementReport* report) {
-  options.Check();
-  const int n = static_cast<int>(rig.cameras.size());
-  DS_CHECK(static_cast<int>(images.size()) == n &&
-           static_cast<int>(masks.size()) == n &&
-           static_cast<int>(depth_m.size()) == n);
-  RigRefinementReport rep;
-  if (report) *report = rep;
-  if (n < 3) return rig;
-  std::vector<cv::Mat> gray(n), inner(n);
-  ParallelFor(
-      n,
-      [&](int64_t i) {
-        cv::cvtColor(images[i], gray[i], cv::COLOR_BGR2GRAY);
-        cv::erode(masks[i], inner[i], cv::Mat(), cv::Point(-1, -1), 4);
-      },
-      options.num_threads);
+namespace {
+
+// Where a view's pixels are seen by the others, through the coarse depth: a
+// local affine warp predicted by the depth, refined by ECC.
+class DepthGuidedAligner {
+ public:
+  DepthGuidedAligner(const Rig& rig, const std::vector<cv::Mat>& images,
+                     const std::vector<cv::Mat>& masks,
+                     const std::vector<cv::Mat>& depth_m,
+                     const RigRefinementOptions& options)
+      : rig_(rig),
+        depth_m_(depth_m),
+        options_(options),
+        gray_(rig.cameras.size()),
+        inner_(rig.cameras.size()),
+        h_(options.patch_px / 2),
+        margin_(h_ + static_cast<int>(std::ceil(options.max_shift_px)) + 2) {
+    ParallelFor(
+        static_cast<int64_t>(rig.cameras.size()),
+        [&](int64_t i) {
+          cv::cvtColor(images[i], gray_[i], cv::COLOR_BGR2GRAY);
+          cv::erode(masks[i], inner_[i], cv::Mat(), cv::Point(-1, -1), 4);
+        },
+        options.num_threads);
+  }
+
+  // Pixels from a sample to the image border that sampling must keep.
+  int border() const { return h_ + kReach; }
+  bool Inside(int i, int x, int y) const {
+    return inner_[i].at<uint8_t>(y, x) != 0;
+  }
+
   // Depth of camera i at full-size pixel p (0: none).
-  auto depth_at = [&](int i, const Eigen::Vector2d& p) -> double {
-    const cv::Mat& d = depth_m[i];
-    const double s = static_cast<double>(d.cols) / rig.cameras[i].width;
+  double DepthAt(int i, const Eigen::Vector2d& p) const {
+    const cv::Mat& d = depth_m_[i];
+    const double s = static_cast<double>(d.cols) / rig_.cameras[i].width;
     const int x = static_cast<int>(std::lround((p.x() + 0.5) * s - 0.5));
     const int y = static_cast<int>(std::lround((p.y() + 0.5) * s - 0.5));
     if (x < 0 || y < 0 || x >= d.cols || y >= d.rows) return 0;
     return d.at<float>(y, x);
-  };
-  const int h = options.patch_px / 2;
-  const int margin = h + static_cast<int>(std::ceil(options.max_shift_px)) + 2;
-  const int reach = 6;  // pixels to the depth samples of the local warp
+  }
+
   // Where b sees a's pixel pa at depth d: predicted by the depth, aligned by
   // ECC; false when b cannot see it or the patches do not correlate.
-  auto align = [&](int a, int b, const Eigen::Vector2d& pa, double d,
-                   Eigen::Vector2d* found) {
-    const Camera &ca = rig.cameras[a], &cb = rig.cameras[b];
+  bool Align(int a, int b, const Eigen::Vector2d& pa, double d,
+             Eigen::Vector2d* found) const {
+    const Camera &ca = rig_.cameras[a], &cb = rig_.cameras[b];
     const Eigen::Vector3d X = ca.Unproject(pa, d);
     const double zb = cb.CamFromWorld(X).z();
     if (!(zb > 0.1)) return false;
     const Eigen::Vector2d pb = cb.Project(X);
-    if (!(pb.x() >= margin && pb.y() >= margin && pb.x() < cb.width - margin &&
-          pb.y() < cb.height - margin))
+    if (!(pb.x() >= margin_ && pb.y() >= margin_ &&
+          pb.x() < cb.width - margin_ && pb.y() < cb.height - margin_))
       return false;
-    if (!inner[b].at<uint8_t>(static_cast<int>(pb.y()),
-                              static_cast<int>(pb.x())))
+    if (!Inside(b, static_cast<int>(pb.x()), static_cast<int>(pb.y())))
       return false;
     // b matched another surface there (where b matched nothing, the
     // alignment decides).
-    const double db = depth_at(b, pb);
-    if (db > 0 && std::abs(db - zb) > options.visibility_m) return false;
-    // The warp a -> b that the depth predicts (its local plane, from depth
-    // samples `reach` pixels away; the same depth where one is missing or
-    // across an edge).
+    const double db = DepthAt(b, pb);
+    if (db > 0 && std::abs(db - zb) > options_.visibility_m) return false;
     Eigen::Matrix2d J;
+    if (!PredictedWarp(a, b, pa, d, &J)) return false;
+    return RefineByEcc(a, b, pa, pb, J, found);
+  }
+
+ private:
+  static constexpr int kReach = 6;  // pixels to the depth samples of the warp
+
+  // The warp a -> b that the depth predicts (its local plane, from depth
+  // samples kReach pixels away; the same depth where one is missing or
+  // across an edge); false where it is grazing in one view.
+  bool PredictedWarp(int a, int b, const Eigen::Vector2d& pa, double d,
+                     Eigen::Matrix2d* J) const {
+    const Camera &ca = rig_.cameras[a], &cb = rig_.cameras[b];
     for (int k = 0; k < 2; ++k) {
       const Eigen::Vector2d off =
-          k == 0 ? Eigen::Vector2d(reach, 0) : Eigen::Vector2d(0, reach);
-      double d1 = depth_at(a, pa + off), d0 = depth_at(a, pa - off);
+          k == 0 ? Eigen::Vector2d(kReach, 0) : Eigen::Vector2d(0, kReach);
+      double d1 = DepthAt(a, pa + off), d0 = DepthAt(a, pa - off);
       if (!(d1 > 0) || std::abs(d1 - d) > 0.02) d1 = d;
       if (!(d0 > 0) || std::abs(d0 - d) > 0.02) d0 = d;
-      J.col(k) = (cb.Project(ca.Unproject(pa + off, d1)) -
-                  cb.Project(ca.Unproject(pa - off, d0))) /
-                 (2.0 * reach);
+      J->col(k) = (cb.Project(ca.Unproject(pa + off, d1)) -
+                   cb.Project(ca.Unproject(pa - off, d0))) /
+                  (2.0 * kReach);
     }
-    const double det = std::abs(J.determinant());
-    if (!(det > 0.25 && det < 4)) return false;  // grazing in one view
+    const double det = std::abs(J->determinant());
+    return det > 0.25 && det < 4;
+  }
+
+  // a's patch around pa aligned in b's window around pb, from the warp J.
+  bool RefineByEcc(int a, int b, const Eigen::Vector2d& pa,
+                   const Eigen::Vector2d& pb, const Eigen::Matrix2d& J,
+                   Eigen::Vector2d* found) const {
+    const int h = h_, margin = margin_;
     cv::Mat patch, region;
     const int x = static_cast<int>(pa.x()), y = static_cast<int>(pa.y());
-    gray[a](cv::Rect(x - h, y - h, 2 * h + 1, 2 * h + 1))
+    gray_[a](cv::Rect(x - h, y - h, 2 * h + 1, 2 * h + 1))
         .convertTo(patch, CV_32F);
     const int bx = static_cast<int>(std::lround(pb.x())) - margin,
               by = static_cast<int>(std::lround(pb.y())) - margin;
-    gray[b](cv::Rect(bx, by, 2 * margin + 1, 2 * margin + 1))
+    gray_[b](cv::Rect(bx, by, 2 * margin + 1, 2 * margin + 1))
         .convertTo(region, CV_32F);
     // Patch pixel (u, v) -> region pixel: pb + J (u - h, v - h).
     const Eigen::Vector2d shift =
@@ -451,56 +476,99 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
     } catch (const cv::Exception&) {
       return false;  // flat patch, or no convergence
     }
-    if (!(rho >= options.min_correlation)) return false;
+    if (!(rho >= options_.min_correlation)) return false;
     *found =
         Eigen::Vector2d(warp.at<float>(0, 0) * h + warp.at<float>(0, 1) * h +
                             warp.at<float>(0, 2) + bx,
                         warp.at<float>(1, 0) * h + warp.at<float>(1, 1) * h +
                             warp.at<float>(1, 2) + by);
-    return (*found - pb).norm() <= options.max_shift_px;
-  };
-  // Tracks: each sample of view a with its aligned pixels in a's ring
-  // neighbours on both sides (a point seen by 3-5 views pins the poses far
-  // better than independent 2-view points).
-  struct Track {
-    Eigen::Vector3d X;
-    std::vector<std::pair<int, Eigen::Vector2d>> seen;
-  };
+    return (*found - pb).norm() <= options_.max_shift_px;
+  }
+
+  const Rig& rig_;
+  const std::vector<cv::Mat>& depth_m_;
+  const RigRefinementOptions& options_;
+  std::vector<cv::Mat> gray_, inner_;  // grey images; eroded masks
+  const int h_;                        // patch half-size
+  const int margin_;  // from the predicted pixel to the search window's edge
+};
+
+// A surface sample of one view with its aligned pixels in other views
+// (seen[0] is the sample itself).
+struct Track {
+  Eigen::Vector3d X;
+  std::vector<std::pair<int, Eigen::Vector2d>> seen;
+};
+
+// Tracks: each sample of view a with its aligned pixels in a's ring
+// neighbours on both sides (a point seen by 3-5 views pins the poses far
+// better than independent 2-view points). Per view.
+std::vector<std::vector<Track>> DenseTracks(
+    const Rig& rig, const DepthGuidedAligner& aligner,
+    const RigRefinementOptions& options) {
+  const int n = static_cast<int>(rig.cameras.size());
   std::vector<std::vector<Track>> tracks(n);
   const int step = options.dense_step_px;
+  const int border = aligner.border();
   ParallelFor(
       n,
-      [&](int64_t a) {
+      [&](int64_t a64) {
+        const int a = static_cast<int>(a64);
         const Camera& ca = rig.cameras[a];
-        for (int y = step / 2 + h + reach; y < ca.height - h - reach; y += step)
-          for (int x = step / 2 + h + reach; x < ca.width - h - reach;
-               x += step) {
-            if (!inner[a].at<uint8_t>(y, x)) continue;
+        for (int y = step / 2 + border; y < ca.height - border; y += step)
+          for (int x = step / 2 + border; x < ca.width - border; x += step) {
+            if (!aligner.Inside(a, x, y)) continue;
             const Eigen::Vector2d pa(x, y);
-            const double d = depth_at(static_cast<int>(a), pa);
+            const double d = aligner.DepthAt(a, pa);
             if (!(d > 0)) continue;
-            Track t{ca.Unproject(pa, d), {{static_cast<int>(a), pa}}};
+            Track t{ca.Unproject(pa, d), {{a, pa}}};
             for (int k = 1; k <= options.dense_neighbours && 2 * k <= n; ++k)
-              for (int b : {static_cast<int>((a + k) % n),
-                            static_cast<int>((a - k + n) % n)}) {
+              for (int b : {(a + k) % n, (a - k + n) % n}) {
                 Eigen::Vector2d pb;
-                if (align(static_cast<int>(a), b, pa, d, &pb))
-                  t.seen.push_back({b, pb});
+                if (aligner.Align(a, b, pa, d, &pb)) t.seen.push_back({b, pb});
                 if (2 * k == n) break;  // the opposite camera, once
               }
             if (t.seen.size() >= 2) tracks[a].push_back(std::move(t));
           }
       },
       options.num_threads);
-  std::vector<Eigen::Vector3d> points;
-  std::vector<Observation> obs;
+  return tracks;
+}
+
+// View pairs that share at least min_matches tracks.
+int ConnectedPairs(const std::vector<std::vector<Track>>& tracks,
+                   int min_matches) {
   std::map<std::pair<int, int>, int> pair_count;
   for (const std::vector<Track>& view : tracks)
     for (const Track& t : view)
       for (size_t k = 1; k < t.seen.size(); ++k)
         ++pair_count[{t.seen[0].first, t.seen[k].first}];
-  for (const auto& [pair, count] : pair_count)
-    rep.pairs += count >= options.min_matches;
+  int pairs = 0;
+  for (const auto& [pair, count] : pair_count) pairs += count >= min_matches;
+  return pairs;
+}
+
+}  // namespace
+
+Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
+                        const std::vector<cv::Mat>& masks,
+                        const std::vector<cv::Mat>& depth_m,
+                        const RigRefinementOptions& options,
+                        RigRefinementReport* report) {
+  options.Check();
+  const int n = static_cast<int>(rig.cameras.size());
+  DS_CHECK(static_cast<int>(images.size()) == n &&
+           static_cast<int>(masks.size()) == n &&
+           static_cast<int>(depth_m.size()) == n);
+  RigRefinementReport rep;
+  if (report) *report = rep;
+  if (n < 3) return rig;
+  const DepthGuidedAligner aligner(rig, images, masks, depth_m, options);
+  const std::vector<std::vector<Track>> tracks =
+      DenseTracks(rig, aligner, options);
+  rep.pairs += ConnectedPairs(tracks, options.min_matches);
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Observation> obs;
   for (const std::vector<Track>& view : tracks)
     for (const Track& t : view) {
       const int id = static_cast<int>(points.size());
