@@ -1,5 +1,5 @@
 add_library(ds_io npy.cc image.cc float_tiff.cc capture.cc capture_info.cc colmap.cc diffustereo_layout.cc
-            mesh_io.cc)
+            mesh_io.cc ply_io.cc obj_io.cc assimp_io.cc)
 target_link_libraries(ds_io
   PUBLIC ds_geometry opencv_core nlohmann_json::nlohmann_json
   PRIVATE opencv_imgcodecs opencv_imgproc opencv_calib3d
