@@ -6,4 +6,5 @@ target_link_libraries(ds_io
           assimp::assimp TIFF::TIFF)
 
 ds_add_test(io_test SOURCES npy_test.cc capture_test.cc capture_info_test.cc colmap_test.cc
-            diffustereo_layout_test.cc mesh_io_test.cc image_test.cc LIBS ds_io)
+            diffustereo_layout_test.cc mesh_io_test.cc ply_io_test.cc obj_io_test.cc
+            assimp_io_test.cc image_test.cc LIBS ds_io)
