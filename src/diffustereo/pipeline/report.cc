@@ -270,156 +270,45 @@ std::string MeshScript(const TriangleMesh& mesh, const Rig& rig,
          ViewFramingJson(rig, center, radius) + "};\n";
 }
 
-constexpr const char* kHeadTemplate = R"(<!DOCTYPE html>
-<html lang="en" data-errors="0">
-<head>
-<meta charset="utf-8">
-<title>diffustereo report: {title}</title>
-<script>
-// Errors on this page (scripts that fail to load, exceptions, console
-// errors) are counted on <html data-errors>, which the browser test reads.
-window.dsErrors = [];
-function dsNote(message) {{
-  window.dsErrors.push(String(message));
-  document.documentElement.setAttribute('data-errors', window.dsErrors.length);
-}}
-window.addEventListener('error', function (e) {{
-  dsNote(e.message || (e.target && (e.target.src || e.target.href)) || 'error');
-}}, true);
-(function () {{
-  var original = console.error;
-  console.error = function () {{
-    dsNote(Array.prototype.join.call(arguments, ' '));
-    original.apply(console, arguments);
-  }};
-}})();
-</script>
-<style>
-body {{ font-family: system-ui, sans-serif; margin: 24px; color: #222; }}
-h1 {{ font-size: 22px; }} h2 {{ font-size: 18px; margin-top: 32px; }}
-table {{ border-collapse: collapse; margin: 8px 0; }}
-td, th {{ border: 1px solid #ccc; padding: 4px 10px; text-align: right; }}
-td:first-child, th:first-child {{ text-align: left; }}
-.grid {{ display: flex; flex-wrap: wrap; gap: 8px; }}
-figure {{ margin: 0; }} figcaption {{ font-size: 12px; color: #555; }}
-img {{ display: block; border: 1px solid #ddd; }}
-#viewer {{ width: 100%; height: 600px; border: 1px solid #ccc; }}
-.note {{ color: #555; font-size: 13px; }}
-.warn {{ color: #a40; font-weight: bold; }}
-</style>
-</head>
-<body>
-)";
+// A file of data/report/ (see its README.md), newline-terminated; Error
+// naming the file when it is missing.
+std::string ReportData(const std::string& name) {
+  std::string text = ReadFile(DataDir() / "report" / name);
+  if (!text.empty() && text.back() != '\n') text += '\n';
+  return text;
+}
 
-// dsViewer(M): a three.js view of the mesh M (DS_MESH's fields) in
-// #viewer, framed on M's bounding sphere; returns {draw, setGeometry,
-// drawnPixels}. Shared by the capture and the sequence reports.
-constexpr const char* kViewerLibrary = R"(<script>
-function dsDecode(b64, Type) {
-  var s = atob(b64), u = new Uint8Array(s.length);
-  for (var i = 0; i < s.length; ++i) u[i] = s.charCodeAt(i);
-  return new Type(u.buffer);
+// `page` (data/report/head.html) with its `slot` replaced by `text`.
+std::string FillSlot(std::string page, const std::string& slot,
+                     const std::string& text) {
+  const size_t at = page.find(slot);
+  if (at == std::string::npos)
+    Fail("{}: no {} in it", (DataDir() / "report" / "head.html").string(),
+         slot.substr(0, slot.find('\n')));
+  return page.replace(at, slot.size(), text);
 }
-function dsGeometry(M) {
-  var geometry = new THREE.BufferGeometry();
-  geometry.setAttribute('position',
-      new THREE.BufferAttribute(dsDecode(M.positions, Float32Array), 3));
-  if (M.colors)
-    geometry.setAttribute('color',
-        new THREE.BufferAttribute(dsDecode(M.colors, Uint8Array), 3, true));
-  geometry.setIndex(new THREE.BufferAttribute(dsDecode(M.indices, Uint32Array), 1));
-  geometry.computeVertexNormals();
-  return geometry;
-}
-function dsViewer(M) {
-  var material = new THREE.MeshStandardMaterial({
-    color: M.colors ? 0xffffff : 0xbbbbbb, vertexColors: !!M.colors,
-    roughness: 0.85, metalness: 0.0});
-  var el = document.getElementById('viewer');
-  var renderer = new THREE.WebGLRenderer({antialias: true});
-  renderer.setPixelRatio(window.devicePixelRatio || 1);
-  renderer.setSize(el.clientWidth, el.clientHeight);
-  el.appendChild(renderer.domElement);
-  var scene = new THREE.Scene();
-  scene.background = new THREE.Color(0xf4f4f4);
-  var mesh = new THREE.Mesh(dsGeometry(M), material);
-  scene.add(mesh);
-  scene.add(new THREE.HemisphereLight(0xffffff, 0x555555, 0.8));
-  var camera = new THREE.PerspectiveCamera(
-      35, el.clientWidth / el.clientHeight, 0.01, 100);
-  var light = new THREE.DirectionalLight(0xffffff, 0.7);
-  light.position.set(0.3, 1, 1);
-  camera.add(light);
-  scene.add(camera);
-  camera.up.set(M.up[0], M.up[1], M.up[2]);
-  // Far enough that the mesh's whole bounding sphere is in view, in the
-  // narrower of the two fields of view (a blob from a wide rig too).
-  var half = Math.PI / 360 * camera.fov;
-  var narrow = Math.min(half, Math.atan(Math.tan(half) * camera.aspect));
-  var d = 1.05 * M.radius / Math.sin(narrow);
-  camera.far = d + 4 * M.radius;
-  camera.updateProjectionMatrix();
-  camera.position.set(M.front[0] * d, M.front[1] * d, M.front[2] * d);
-  camera.lookAt(0, 0, 0);
-  var controls = new THREE.OrbitControls(camera, renderer.domElement);
-  function draw() { renderer.render(scene, camera); }
-  controls.addEventListener('change', draw);
-  window.addEventListener('resize', function () {
-    renderer.setSize(el.clientWidth, el.clientHeight);
-    camera.aspect = el.clientWidth / el.clientHeight;
-    camera.updateProjectionMatrix();
-    draw();
-  });
-  // Pixels that differ from the background: proof that the mesh drew.
-  function drawnPixels() {
-    draw();
-    var gl = renderer.getContext();
-    var w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
-    var px = new Uint8Array(w * h * 4);
-    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
-    var drawn = 0;
-    for (var i = 0; i < px.length; i += 4)
-      if (Math.abs(px[i] - 244) + Math.abs(px[i + 1] - 244) +
-          Math.abs(px[i + 2] - 244) > 24) ++drawn;
-    return drawn;
-  }
-  function setGeometry(geometry) {
-    mesh.geometry.dispose();
-    mesh.geometry = geometry;
-    draw();
-  }
-  draw();
-  return {draw: draw, setGeometry: setGeometry, drawnPixels: drawnPixels};
-}
-</script>
-)";
 
-constexpr const char* kViewerScript = R"(<script>
-(function () {
-  var status = document.getElementById('viewer-status');
-  try {
-    var M = window.DS_MESH;
-    if (!M) throw new Error('report/mesh.js did not load');
-    var view = dsViewer(M);
-    status.setAttribute('data-drawn-pixels', view.drawnPixels());
-    status.textContent = M.faces + ' faces (simplified for the browser); ' +
-        'drag to rotate, scroll to zoom, right-drag to pan.';
-  } catch (e) {
-    status.textContent = '3D view failed: ' + e;
-    console.error('3D view failed: ' + e);
-  }
-})();
-</script>
-)";
+// data/report/<name> as a <script> element.
+std::string ScriptElement(const std::string& name) {
+  return "<script>\n" + ReportData(name) + "</script>\n";
+}
 
 }  // namespace
 
 std::string ReportHead(const std::string& title) {
-  return fmt::format(fmt::runtime(kHeadTemplate),
-                     fmt::arg("title", HtmlEscape(title)));
+  std::string page = ReportData("head.html");
+  // A line {NAME} is the file NAME; the title goes in last, so that its text
+  // is never taken for a slot.
+  for (const char* file : {"errors.js", "report.css"})
+    page = FillSlot(std::move(page), fmt::format("{{{}}}\n", file),
+                    ReportData(file));
+  return FillSlot(std::move(page), "{title}", HtmlEscape(title));
 }
 
-std::string ViewerLibrary() { return kViewerLibrary; }
+// dsViewer(M): a three.js view of the mesh M (DS_MESH's fields) in
+// #viewer, framed on M's bounding sphere; returns {draw, setGeometry,
+// drawnPixels}. Shared by the capture and the sequence reports.
+std::string ViewerLibrary() { return ScriptElement("viewer.js"); }
 
 void CopyViewerAssets(const fs::path& assets) {
   for (const char* file : {"three.min.js", "OrbitControls.js", "LICENSE"}) {
@@ -432,6 +321,102 @@ void CopyViewerAssets(const fs::path& assets) {
 }
 
 namespace {
+
+// The heading: title, capture, cameras, image size, when it was written.
+std::string IntroSection(const Capture& capture, const Rig& rig,
+                         const std::string& title) {
+  const std::time_t now = std::time(nullptr);
+  char date[64];
+  std::strftime(date, sizeof(date), "%Y-%m-%d %H:%M", std::localtime(&now));
+  return fmt::format(
+      "<h1>diffustereo report: {}</h1>\n<p class=\"note\">Capture {} — {} "
+      "cameras, {}×{} px. Written {}.</p>\n",
+      HtmlEscape(title), HtmlEscape(capture.dir.string()), rig.cameras.size(),
+      rig.cameras[0].width, rig.cameras[0].height, date);
+}
+
+// The meshes' accuracy against gt/mesh.ply, or why there is none.
+std::string MetricsSection(const ReportInputs& in) {
+  std::ostringstream html;
+  html << "<h2>Accuracy against the ground truth</h2>\n";
+  if (in.mesh_metrics && in.coarse_metrics) {
+    html << "<table><tr><th>mesh</th><th>Chamfer (mm)</th><th>P2S (mm)</th>"
+            "<th>S2P (mm)</th><th>&lt; 1 mm (%)</th><th>&lt; 2 mm (%)</th>"
+            "<th>&lt; 5 mm (%)</th></tr>\n"
+         << (in.hull_metrics ? MetricsRow("visual hull", *in.hull_metrics)
+                             : std::string())
+         << MetricsRow(
+                in.hull_metrics ? "coarse (matching in the hull)" : "coarse",
+                *in.coarse_metrics)
+         << MetricsRow("final (refined + fused)", *in.mesh_metrics)
+         << "</table>\n<p class=\"note\">Points sampled uniformly on both "
+            "surfaces; P2S = predicted → ground truth, S2P = ground truth → "
+            "predicted; within = share of predicted samples.</p>\n";
+  } else {
+    html << "<p class=\"note\">This capture has no gt/mesh.ply: no mesh "
+            "metrics.</p>\n";
+  }
+  return html.str();
+}
+
+// Seconds per stage (timings.json), peak memory; "" without timings.
+std::string TimingsSection(const nlohmann::json& timings) {
+  if (!timings.is_object()) return "";
+  std::ostringstream html;
+  html << "<h2>Timings</h2>\n<table><tr><th>stage</th><th>seconds</th>"
+          "<th></th></tr>\n";
+  for (const auto& s : timings.value("stages", nlohmann::json::array()))
+    html << fmt::format(
+        "<tr><td>{}</td><td>{:.1f}</td><td>{}</td></tr>\n",
+        HtmlEscape(s.value("name", "")), s.value("seconds", 0.0),
+        s.value("skipped", false)
+            ? "skipped this time (already done): the time when it ran"
+            : "");
+  html << fmt::format(
+      "<tr><td>total</td><td>{:.1f}</td><td></td></tr></table>\n"
+      "<p class=\"note\">Peak memory {:.0f} MiB; {} reverse diffusion "
+      "steps.</p>\n",
+      timings.value("total_s", 0.0), timings.value("peak_memory_mib", 0.0),
+      timings.value("steps", 0));
+  return html.str();
+}
+
+// Stereo pairs (stereo.json): which views were refined against which, and
+// which not; "" without pairs.
+std::string StereoSection(const nlohmann::json& stereo) {
+  if (!stereo.is_object() || !stereo.contains("pairs")) return "";
+  std::ostringstream html;
+  const auto& range = stereo.value("pair_angles_deg", nlohmann::json());
+  html << "<h2>Stereo pairs</h2>\n";
+  if (range.is_array() && range.size() == 2)
+    html << fmt::format(
+        "<p class=\"note\">The model knows partners {:.0f}–{:.0f}° "
+        "apart.</p>\n",
+        range[0].get<double>(), range[1].get<double>());
+  html << "<table><tr><th>view</th><th>partner</th><th>angle</th>"
+          "<th></th></tr>\n";
+  auto rows = [&](const char* key, const char* what) {
+    for (const auto& p : stereo.value(key, nlohmann::json::array()))
+      html << fmt::format(
+          "<tr><td>{}</td><td>{}</td><td>{:.1f}°</td><td>{}</td></tr>\n",
+          HtmlEscape(p.value("m", "")), HtmlEscape(p.value("n", "")),
+          p.value("angle_deg", 0.0), what);
+  };
+  rows("pairs", "used");
+  rows("rejected_pairs", "not used: outside the range");
+  html << "</table>\n";
+  const auto without = stereo.value("without_partner", nlohmann::json::array());
+  if (!without.empty()) {
+    std::string names;
+    for (const auto& v : without)
+      names += (names.empty() ? "" : ", ") + v.get<std::string>();
+    html << fmt::format(
+        "<p class=\"warn\">No partner in range for {}: their coarse depth "
+        "was kept.</p>\n",
+        HtmlEscape(names));
+  }
+  return html.str();
+}
 
 // The body fit of the coarse stage (WORK/body.json, body.ply): whether it
 // was used and why not, its quality, its joint error against gt/body.json,
@@ -515,210 +500,167 @@ std::string BodyFitSection(const ReportInputs& in, const Rig& rig,
   return html.str();
 }
 
+// Shaded renders of the final and the coarse mesh from up to four ring
+// cameras, written to `assets`.
+std::string RendersSection(const ReportInputs& in, const Rig& rig,
+                           const fs::path& assets) {
+  std::ostringstream html;
+  html << "<h2>Final mesh and coarse mesh</h2>\n";
+  const int n = static_cast<int>(rig.cameras.size());
+  std::vector<int> picks;
+  for (int k = 0; k < 4; ++k) {
+    const int i = k * n / 4;
+    if (picks.empty() || picks.back() != i) picks.push_back(i);
+  }
+  for (const auto& [label, mesh, stem] :
+       {std::tuple{"final mesh", in.mesh, "render_mesh"},
+        std::tuple{"coarse mesh", in.coarse, "render_coarse"}}) {
+    if (mesh->NumFaces() == 0) continue;
+    TriangleMesh shaded = *mesh;
+    shaded.ComputeVertexNormals();
+    const RayCaster caster(shaded);
+    html << "<div class=\"grid\">\n";
+    for (int i : picks) {
+      const std::string file =
+          fmt::format("{}_{}.jpg", stem, rig.cameras[i].name);
+      WriteImageAtomic(assets / file,
+                       Shaded(caster, Scaled(rig.cameras[i], in.render_width)));
+      html << fmt::format(
+          "<figure><img src=\"report/{}\" width=\"{}\" alt=\"{}\">"
+          "<figcaption>{} from {}</figcaption></figure>\n",
+          file, in.render_width, label, label, rig.cameras[i].name);
+    }
+    html << "</div>\n";
+  }
+  return html.str();
+}
+
+struct ViewTiles {
+  std::string html;  // a grid of figures
+  double coarse_err = std::nan(""), refined_err = std::nan("");  // mm
+};
+
+// View i's tiles (`cam`: its undistorted camera), written to `assets`:
+// input, coarse and refined depth, and their errors against the ground truth
+// where there is one.
+ViewTiles WriteViewTiles(const ReportInputs& in, int i, const Camera& cam,
+                         const fs::path& assets) {
+  const Capture& capture = *in.capture;
+  const int tw = std::min(in.thumb_width, cam.width);
+  const std::string& name = cam.name;
+  ViewTiles out;
+  std::ostringstream tiles;
+  tiles << "<div class=\"grid\">\n";
+  auto tile = [&](const cv::Mat& image, const std::string& file,
+                  const std::string& caption) {
+    WriteImageAtomic(assets / file, Thumb(image, tw));
+    tiles << fmt::format(
+        "<figure><img src=\"report/{}\" width=\"{}\" alt=\"{}\">"
+        "<figcaption>{}</figcaption></figure>\n",
+        file, tw, HtmlEscape(caption), HtmlEscape(caption));
+  };
+  tile(capture.LoadImage(i), "view_" + name + ".jpg", name + ": input");
+  const fs::path coarse_path = in.work / "depth" / (name + ".tiff");
+  const fs::path refined_path = in.out / "depth" / (name + ".tiff");
+  const cv::Mat coarse =
+      fs::exists(coarse_path) ? ReadFloatMap(coarse_path) : cv::Mat();
+  const cv::Mat refined =
+      fs::exists(refined_path) ? ReadFloatMap(refined_path) : cv::Mat();
+  const auto [lo, hi] = DepthRange(!refined.empty() ? refined : coarse);
+  const std::string range = fmt::format(" ({:.2f}–{:.2f} m)", lo, hi);
+  if (!coarse.empty())
+    tile(ColorizeDepth(coarse, lo, hi), "depth_coarse_" + name + ".png",
+         "coarse depth" + range);
+  if (!refined.empty())
+    tile(ColorizeDepth(refined, lo, hi), "depth_refined_" + name + ".png",
+         "refined depth" + range);
+  if (!capture.FindGtDepth(name).empty()) {
+    const cv::Mat gt = capture.LoadGtDepth(i);
+    if (!coarse.empty() && coarse.size() == gt.size())
+      tile(ColorizeError(coarse, gt, 10.0, &out.coarse_err),
+           "error_coarse_" + name + ".png", "coarse error");
+    if (!refined.empty() && refined.size() == gt.size())
+      tile(ColorizeError(refined, gt, 10.0, &out.refined_err),
+           "error_refined_" + name + ".png", "refined error");
+  }
+  tiles << "</div>\n";
+  out.html = tiles.str();
+  return out;
+}
+
+// Per view: the mean depth errors as a table, then each view's tiles.
+std::string ViewsSection(const ReportInputs& in, const Rig& rig,
+                         const fs::path& assets) {
+  std::ostringstream html;
+  html << "<h2>Views: input, coarse depth, refined depth";
+  bool any_gt = false;
+  for (const Camera& c : rig.cameras)
+    any_gt = any_gt || !in.capture->FindGtDepth(c.name).empty();
+  if (any_gt) html << ", depth error (0–10 mm)";
+  html << "</h2>\n<table><tr><th>view</th><th>mean |error| coarse (mm)</th>"
+          "<th>refined (mm)</th></tr>\n";
+  auto cell = [](double v) {
+    return std::isnan(v) ? std::string("–") : fmt::format("{:.2f}", v);
+  };
+  std::string tiles;
+  for (int i = 0; i < static_cast<int>(rig.cameras.size()); ++i) {
+    const ViewTiles view = WriteViewTiles(in, i, rig.cameras[i], assets);
+    tiles += view.html;
+    html << fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+                        HtmlEscape(rig.cameras[i].name), cell(view.coarse_err),
+                        cell(view.refined_err));
+  }
+  html << "</table>\n<p class=\"note\">Errors are |depth − ground truth| "
+          "where both exist (grey: only one has depth).</p>\n"
+       << tiles;
+  return html.str();
+}
+
+// three.js and the mesh, copied next to the page; the script elements that
+// load them and run `viewer` (the page's viewer scripts), and the page's end.
+std::string ViewerScriptsSection(const ReportInputs& in, const Rig& rig,
+                                 const fs::path& assets,
+                                 const std::string& viewer) {
+  CopyViewerAssets(assets);
+  WriteFileAtomic(assets / "mesh.js",
+                  MeshScript(*in.mesh, rig, in.viewer_max_faces));
+  return "<script src=\"report/three.min.js\"></script>\n"
+         "<script src=\"report/OrbitControls.js\"></script>\n"
+         "<script src=\"report/mesh.js\"></script>\n" +
+         viewer +
+         "<p class=\"note\">3D view: three.js r147 (MIT, "
+         "report/three-LICENSE.txt).</p>\n</body>\n</html>\n";
+}
+
 }  // namespace
 
 fs::path WriteReport(const ReportInputs& in) {
   DS_CHECK(in.capture && in.mesh && in.coarse);
   const Capture& capture = *in.capture;
   const Rig rig = capture.UndistortedRig();
-  const int n = static_cast<int>(rig.cameras.size());
-  const fs::path assets = in.out / "report";
-  fs::create_directories(assets);
-  std::ostringstream html;
   const std::string title = capture.dir.empty()
                                 ? std::string("capture in memory")
                                 : capture.dir.filename().string();
-  html << ReportHead(title);
-  const std::time_t now = std::time(nullptr);
-  char date[64];
-  std::strftime(date, sizeof(date), "%Y-%m-%d %H:%M", std::localtime(&now));
-  html << fmt::format(
-      "<h1>diffustereo report: {}</h1>\n<p class=\"note\">Capture {} — {} "
-      "cameras, {}×{} px. Written {}.</p>\n",
-      HtmlEscape(title), HtmlEscape(capture.dir.string()), n,
-      rig.cameras[0].width, rig.cameras[0].height, date);
-
-  // Metrics.
-  html << "<h2>Accuracy against the ground truth</h2>\n";
-  if (in.mesh_metrics && in.coarse_metrics) {
-    html << "<table><tr><th>mesh</th><th>Chamfer (mm)</th><th>P2S (mm)</th>"
-            "<th>S2P (mm)</th><th>&lt; 1 mm (%)</th><th>&lt; 2 mm (%)</th>"
-            "<th>&lt; 5 mm (%)</th></tr>\n"
-         << (in.hull_metrics ? MetricsRow("visual hull", *in.hull_metrics)
-                             : std::string())
-         << MetricsRow(
-                in.hull_metrics ? "coarse (matching in the hull)" : "coarse",
-                *in.coarse_metrics)
-         << MetricsRow("final (refined + fused)", *in.mesh_metrics)
-         << "</table>\n<p class=\"note\">Points sampled uniformly on both "
-            "surfaces; P2S = predicted → ground truth, S2P = ground truth → "
-            "predicted; within = share of predicted samples.</p>\n";
-  } else {
-    html << "<p class=\"note\">This capture has no gt/mesh.ply: no mesh "
-            "metrics.</p>\n";
-  }
-
-  // Timings.
-  if (in.timings.is_object()) {
-    html << "<h2>Timings</h2>\n<table><tr><th>stage</th><th>seconds</th>"
-            "<th></th></tr>\n";
-    for (const auto& s : in.timings.value("stages", nlohmann::json::array()))
-      html << fmt::format(
-          "<tr><td>{}</td><td>{:.1f}</td><td>{}</td></tr>\n",
-          HtmlEscape(s.value("name", "")), s.value("seconds", 0.0),
-          s.value("skipped", false)
-              ? "skipped this time (already done): the time when it ran"
-              : "");
-    html << fmt::format(
-        "<tr><td>total</td><td>{:.1f}</td><td></td></tr></table>\n"
-        "<p class=\"note\">Peak memory {:.0f} MiB; {} reverse diffusion "
-        "steps.</p>\n",
-        in.timings.value("total_s", 0.0),
-        in.timings.value("peak_memory_mib", 0.0), in.timings.value("steps", 0));
-  }
-
-  // Stereo pairs: which views were refined against which, and which not.
-  if (in.stereo.is_object() && in.stereo.contains("pairs")) {
-    const auto& range = in.stereo.value("pair_angles_deg", nlohmann::json());
-    html << "<h2>Stereo pairs</h2>\n";
-    if (range.is_array() && range.size() == 2)
-      html << fmt::format(
-          "<p class=\"note\">The model knows partners {:.0f}–{:.0f}° "
-          "apart.</p>\n",
-          range[0].get<double>(), range[1].get<double>());
-    html << "<table><tr><th>view</th><th>partner</th><th>angle</th>"
-            "<th></th></tr>\n";
-    auto rows = [&](const char* key, const char* what) {
-      for (const auto& p : in.stereo.value(key, nlohmann::json::array()))
-        html << fmt::format(
-            "<tr><td>{}</td><td>{}</td><td>{:.1f}°</td><td>{}</td></tr>\n",
-            HtmlEscape(p.value("m", "")), HtmlEscape(p.value("n", "")),
-            p.value("angle_deg", 0.0), what);
-    };
-    rows("pairs", "used");
-    rows("rejected_pairs", "not used: outside the range");
-    html << "</table>\n";
-    const auto without =
-        in.stereo.value("without_partner", nlohmann::json::array());
-    if (!without.empty()) {
-      std::string names;
-      for (const auto& v : without)
-        names += (names.empty() ? "" : ", ") + v.get<std::string>();
-      html << fmt::format(
-          "<p class=\"warn\">No partner in range for {}: their coarse depth "
-          "was kept.</p>\n",
-          HtmlEscape(names));
-    }
-  }
-
-  html << BodyFitSection(in, rig, assets);
-
-  // Interactive view.
-  html << "<h2>3D view</h2>\n<div id=\"viewer\"></div>\n"
-          "<p id=\"viewer-status\" class=\"note\" data-drawn-pixels=\"0\">"
-          "loading…</p>\n";
-
-  // Shaded renders from several ring cameras.
-  html << "<h2>Final mesh and coarse mesh</h2>\n";
-  {
-    std::vector<int> picks;
-    for (int k = 0; k < 4; ++k) {
-      const int i = k * n / 4;
-      if (picks.empty() || picks.back() != i) picks.push_back(i);
-    }
-    for (const auto& [label, mesh, stem] :
-         {std::tuple{"final mesh", in.mesh, "render_mesh"},
-          std::tuple{"coarse mesh", in.coarse, "render_coarse"}}) {
-      if (mesh->NumFaces() == 0) continue;
-      TriangleMesh shaded = *mesh;
-      shaded.ComputeVertexNormals();
-      const RayCaster caster(shaded);
-      html << "<div class=\"grid\">\n";
-      for (int i : picks) {
-        const std::string file =
-            fmt::format("{}_{}.jpg", stem, rig.cameras[i].name);
-        WriteImageAtomic(
-            assets / file,
-            Shaded(caster, Scaled(rig.cameras[i], in.render_width)));
-        html << fmt::format(
-            "<figure><img src=\"report/{}\" width=\"{}\" alt=\"{}\">"
-            "<figcaption>{} from {}</figcaption></figure>\n",
-            file, in.render_width, label, label, rig.cameras[i].name);
-      }
-      html << "</div>\n";
-    }
-  }
-
-  // Per view: image, coarse depth, refined depth, errors.
-  html << "<h2>Views: input, coarse depth, refined depth";
-  bool any_gt = false;
-  for (const Camera& c : rig.cameras)
-    any_gt = any_gt || !capture.FindGtDepth(c.name).empty();
-  if (any_gt) html << ", depth error (0–10 mm)";
-  html << "</h2>\n<table><tr><th>view</th><th>mean |error| coarse (mm)</th>"
-          "<th>refined (mm)</th></tr>\n";
-  std::ostringstream tiles;
-  for (int i = 0; i < n; ++i) {
-    const Camera& cam = rig.cameras[i];
-    const int tw = std::min(in.thumb_width, cam.width);
-    const std::string& name = cam.name;
-    tiles << "<div class=\"grid\">\n";
-    auto tile = [&](const cv::Mat& image, const std::string& file,
-                    const std::string& caption) {
-      WriteImageAtomic(assets / file, Thumb(image, tw));
-      tiles << fmt::format(
-          "<figure><img src=\"report/{}\" width=\"{}\" alt=\"{}\">"
-          "<figcaption>{}</figcaption></figure>\n",
-          file, tw, HtmlEscape(caption), HtmlEscape(caption));
-    };
-    tile(capture.LoadImage(i), "view_" + name + ".jpg", name + ": input");
-    const fs::path coarse_path = in.work / "depth" / (name + ".tiff");
-    const fs::path refined_path = in.out / "depth" / (name + ".tiff");
-    const cv::Mat coarse =
-        fs::exists(coarse_path) ? ReadFloatMap(coarse_path) : cv::Mat();
-    const cv::Mat refined =
-        fs::exists(refined_path) ? ReadFloatMap(refined_path) : cv::Mat();
-    const auto [lo, hi] = DepthRange(!refined.empty() ? refined : coarse);
-    const std::string range = fmt::format(" ({:.2f}–{:.2f} m)", lo, hi);
-    if (!coarse.empty())
-      tile(ColorizeDepth(coarse, lo, hi), "depth_coarse_" + name + ".png",
-           "coarse depth" + range);
-    if (!refined.empty())
-      tile(ColorizeDepth(refined, lo, hi), "depth_refined_" + name + ".png",
-           "refined depth" + range);
-    double coarse_err = std::nan(""), refined_err = std::nan("");
-    if (!capture.FindGtDepth(name).empty()) {
-      const cv::Mat gt = capture.LoadGtDepth(i);
-      if (!coarse.empty() && coarse.size() == gt.size())
-        tile(ColorizeError(coarse, gt, 10.0, &coarse_err),
-             "error_coarse_" + name + ".png", "coarse error");
-      if (!refined.empty() && refined.size() == gt.size())
-        tile(ColorizeError(refined, gt, 10.0, &refined_err),
-             "error_refined_" + name + ".png", "refined error");
-    }
-    tiles << "</div>\n";
-    auto cell = [](double v) {
-      return std::isnan(v) ? std::string("–") : fmt::format("{:.2f}", v);
-    };
-    html << fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td></tr>\n",
-                        HtmlEscape(name), cell(coarse_err), cell(refined_err));
-  }
-  html << "</table>\n<p class=\"note\">Errors are |depth − ground truth| "
-          "where both exist (grey: only one has depth).</p>\n"
-       << tiles.str();
-
-  // Scripts: three.js and the mesh, copied next to the page.
-  CopyViewerAssets(assets);
-  WriteFileAtomic(assets / "mesh.js",
-                  MeshScript(*in.mesh, rig, in.viewer_max_faces));
-  html << "<script src=\"report/three.min.js\"></script>\n"
-          "<script src=\"report/OrbitControls.js\"></script>\n"
-          "<script src=\"report/mesh.js\"></script>\n"
-       << kViewerLibrary << kViewerScript
-       << "<p class=\"note\">3D view: three.js r147 (MIT, "
-          "report/three-LICENSE.txt).</p>\n</body>\n</html>\n";
+  // The page's data files first: a missing one fails before any asset is
+  // written.
+  const std::string head = ReportHead(title);
+  const std::string viewer = ViewerLibrary() + ScriptElement("viewer_start.js");
+  const fs::path assets = in.out / "report";
+  fs::create_directories(assets);
+  std::string html = head + IntroSection(capture, rig, title);
+  html += MetricsSection(in);
+  html += TimingsSection(in.timings);
+  html += StereoSection(in.stereo);
+  html += BodyFitSection(in, rig, assets);
+  html +=
+      "<h2>3D view</h2>\n<div id=\"viewer\"></div>\n"
+      "<p id=\"viewer-status\" class=\"note\" data-drawn-pixels=\"0\">"
+      "loading…</p>\n";
+  html += RendersSection(in, rig, assets);
+  html += ViewsSection(in, rig, assets);
+  html += ViewerScriptsSection(in, rig, assets, viewer);
   const fs::path page = in.out / "report.html";
-  WriteFileAtomic(page, html.str());
+  WriteFileAtomic(page, html);
   return page;
 }
 

@@ -61,10 +61,12 @@ std::string MeshArraysJson(const TriangleMesh& mesh,
 // JSON fields "up", "front" (towards the rig's first camera), "radius".
 std::string ViewFramingJson(const Rig& rig, const Eigen::Vector3d& center,
                             double radius);
-// The page's <head> (style, error counting on <html data-errors>), <body>.
+// The page's <head> (style, error counting on <html data-errors>), <body>,
+// from data/report/ (head.html, errors.js, report.css); Error naming a
+// missing file.
 std::string ReportHead(const std::string& title);
-// The script defining dsViewer(M) (needs report/three.min.js and
-// OrbitControls.js loaded before it).
+// The script defining dsViewer(M), data/report/viewer.js (needs
+// report/three.min.js and OrbitControls.js loaded before it).
 std::string ViewerLibrary();
 // three.js r147, OrbitControls and their licence into `assets`.
 void CopyViewerAssets(const std::filesystem::path& assets);

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <regex>
@@ -19,6 +20,7 @@
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/testing.h"
 
 namespace diffustereo {
 namespace {
@@ -63,6 +65,28 @@ TEST(Report, ClusteringSimplifiesAndKeepsTheShape) {
   EXPECT_GT(simple.NumFaces(), 500);
   for (int v = 0; v < simple.NumVertices(); ++v)
     EXPECT_NEAR(simple.vertices.row(v).norm(), 0.5, 0.01);
+}
+
+// The page's head from data/report/: slots filled, the title escaped; a
+// missing data file is an Error naming it.
+TEST(Report, HeadComesFromTheDataFilesAndAMissingOneIsNamed) {
+  const std::string head = ReportHead("a <b>");
+  EXPECT_NE(head.find("<title>diffustereo report: a &lt;b&gt;</title>"),
+            std::string::npos);
+  EXPECT_NE(head.find("window.dsErrors"), std::string::npos);  // errors.js
+  EXPECT_NE(head.find("#viewer {"), std::string::npos);        // report.css
+  EXPECT_EQ(head.find("{errors.js}"), std::string::npos);
+  EXPECT_NE(ViewerLibrary().find("function dsViewer(M)"), std::string::npos);
+
+  const fs::path data = TestDir();
+  fs::create_directories(data / "report");
+  for (const char* file : {"head.html", "errors.js"})
+    fs::copy_file(DataDir() / "report" / file, data / "report" / file);
+  ::setenv("DIFFUSTEREO_DATA", data.c_str(), 1);
+  const std::string error = ErrorOf([] { ReportHead("t"); });
+  ::unsetenv("DIFFUSTEREO_DATA");
+  EXPECT_TRUE(Contains(error, "report/report.css")) << error;
+  EXPECT_TRUE(Contains(error, "not found")) << error;
 }
 
 // A whole reconstruct of a tiny capture with the bundled model, run once for
