@@ -400,9 +400,21 @@ void ImportOptions::Check() const {
     Fail("import: subject '{}' must be a folder name of SRC/img", subject);
 }
 
-RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
-                                const ImportOptions& options) {
-  options.Check();
+namespace {
+
+constexpr char kIntrinsic[] = "_intrinsic.npy";
+
+// One subject's folders of the DiffuStereo layout.
+struct SubjectLayout {
+  std::string subject;
+  fs::path img_dir;    // SRC/img/<subject>
+  fs::path mask_dir;   // SRC/mask/<subject> (may be missing)
+  fs::path param_dir;  // SRC/parameter/<subject>
+};
+
+// The subject `wanted` (empty: the only one) of SRC/img; Error if there is
+// none, it is not there, or several are and none is chosen.
+std::string FindSubject(const fs::path& src, const std::string& wanted) {
   const fs::path img_root = src / "img";
   if (!IsDirectory(img_root))
     Fail(
@@ -418,7 +430,7 @@ RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
   if (subjects.empty())
     Fail("{}: no subject folders (expected img/<subject>/<view>.jpg|png)",
          img_root.string());
-  std::string subject = options.subject;
+  std::string subject = wanted;
   if (subject.empty()) {
     if (subjects.size() > 1)
       Fail("{}: {} subjects ({}); choose one with --subject", src.string(),
@@ -429,27 +441,38 @@ RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
     Fail("{}: no subject '{}' (found {})", img_root.string(), subject,
          JoinQuoted(subjects));
   }
+  return subject;
+}
 
-  const fs::path img_dir = img_root / subject;
-  const fs::path mask_dir = src / "mask" / subject;
-  const fs::path param_dir = src / "parameter" / subject;
-  if (!IsDirectory(param_dir))
+// The folders of `subject`; Error without parameters, a warning without
+// masks.
+SubjectLayout LocateSubject(const fs::path& src, const std::string& subject) {
+  SubjectLayout layout;
+  layout.subject = subject;
+  layout.img_dir = src / "img" / subject;
+  layout.mask_dir = src / "mask" / subject;
+  layout.param_dir = src / "parameter" / subject;
+  if (!IsDirectory(layout.param_dir))
     Fail(
         "{}: not found; expected <view>_intrinsic.npy and "
         "<view>_extrinsic.npy for subject '{}'",
-        param_dir.string(), subject);
-  if (!IsDirectory(mask_dir))
+        layout.param_dir.string(), subject);
+  if (!IsDirectory(layout.mask_dir))
     LogWarning("{}: no mask folder; importing without masks",
-               mask_dir.string());
+               layout.mask_dir.string());
+  return layout;
+}
 
-  const std::string kIntrinsic = "_intrinsic.npy";
+// The views: every <view>_intrinsic.npy of `param_dir`, in numeric order
+// when all names are integers, else lexicographic.
+std::vector<std::string> FindViews(const fs::path& param_dir) {
+  const std::string suffix = kIntrinsic;
   std::vector<std::string> views;
   for (const auto& entry : fs::directory_iterator(param_dir)) {
     const std::string file = entry.path().filename().string();
-    if (entry.is_regular_file() && file.size() > kIntrinsic.size() &&
-        file.compare(file.size() - kIntrinsic.size(), kIntrinsic.size(),
-                     kIntrinsic) == 0)
-      views.push_back(file.substr(0, file.size() - kIntrinsic.size()));
+    if (entry.is_regular_file() && file.size() > suffix.size() &&
+        file.compare(file.size() - suffix.size(), suffix.size(), suffix) == 0)
+      views.push_back(file.substr(0, file.size() - suffix.size()));
   }
   if (views.empty())
     Fail("{}: no <view>_intrinsic.npy files", param_dir.string());
@@ -458,77 +481,114 @@ RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
   } else {
     std::sort(views.begin(), views.end());
   }
+  return views;
+}
 
-  PrepareOutput(out_dir);
-  Rig rig;
-  int masks = 0;
-  std::vector<cv::Mat> mask_images;
-  for (const std::string& view : views) {
-    const fs::path intrinsic_path = param_dir / (view + kIntrinsic);
-    const fs::path extrinsic_path = param_dir / (view + "_extrinsic.npy");
-    RequireFile(extrinsic_path,
-                fmt::format("extrinsic of view '{}' (3x4 world->camera [R|t], "
-                            "beside {})",
-                            view, intrinsic_path.filename().string()));
-    const NpyArray intrinsic = ReadNpy(intrinsic_path);
-    if (intrinsic.shape != std::vector<size_t>{3, 3})
-      Fail("{}: expected a 3x3 intrinsic matrix, got shape {}",
-           intrinsic_path.string(), ShapeString(intrinsic.shape));
-    const NpyArray extrinsic = ReadNpy(extrinsic_path);
-    const bool is_3x4 = extrinsic.shape == std::vector<size_t>{3, 4};
-    const bool is_4x4 = extrinsic.shape == std::vector<size_t>{4, 4};
-    if (is_4x4) {
-      const double* last = extrinsic.data.data() + 12;
-      if (last[0] != 0 || last[1] != 0 || last[2] != 0 || last[3] != 1)
-        Fail(
-            "{}: expected a 3x4 world->camera [R|t] matrix, or 4x4 with "
-            "last row [0 0 0 1]; got shape (4, 4) with last row [{} {} {} "
-            "{}]",
-            extrinsic_path.string(), last[0], last[1], last[2], last[3]);
-    } else if (!is_3x4) {
+// A 3x3 K; Error naming the file for another shape.
+NpyArray ReadIntrinsic(const fs::path& intrinsic_path) {
+  const NpyArray intrinsic = ReadNpy(intrinsic_path);
+  if (intrinsic.shape != std::vector<size_t>{3, 3})
+    Fail("{}: expected a 3x3 intrinsic matrix, got shape {}",
+         intrinsic_path.string(), ShapeString(intrinsic.shape));
+  return intrinsic;
+}
+
+// A 3x4 world->camera [R|t], or 4x4 with last row [0 0 0 1]; Error naming
+// the file otherwise.
+NpyArray ReadExtrinsic(const fs::path& extrinsic_path) {
+  const NpyArray extrinsic = ReadNpy(extrinsic_path);
+  const bool is_3x4 = extrinsic.shape == std::vector<size_t>{3, 4};
+  const bool is_4x4 = extrinsic.shape == std::vector<size_t>{4, 4};
+  if (is_4x4) {
+    const double* last = extrinsic.data.data() + 12;
+    if (last[0] != 0 || last[1] != 0 || last[2] != 0 || last[3] != 1)
       Fail(
-          "{}: expected a 3x4 world->camera [R|t] matrix (or 4x4 with last "
-          "row [0 0 0 1]), got shape {}",
-          extrinsic_path.string(), ShapeString(extrinsic.shape));
-    }
-
-    const fs::path image_path = FindByStem(img_dir, view);
-    if (image_path.empty())
-      Fail("{}: no image for view '{}' (has {}; looked for {}.jpg|png)",
-           img_dir.string(), view, intrinsic_path.filename().string(), view);
-
-    Camera camera;
-    camera.name = view;
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) {
-        camera.K(r, c) = intrinsic.data[3 * r + c];
-        camera.R(r, c) = extrinsic.data[4 * r + c];
-      }
-    for (int r = 0; r < 3; ++r) camera.t[r] = extrinsic.data[4 * r + 3];
-    // The size comes from the image itself.
-    const cv::Mat image = ReadColorImage(image_path);
-    camera.width = image.cols;
-    camera.height = image.rows;
-    try {
-      camera.Check();
-    } catch (const Error& e) {
-      Fail("{} / {}: {}", intrinsic_path.string(),
-           extrinsic_path.filename().string(), e.what());
-    }
-    ImportImage(image_path, camera, nullptr, out_dir);
-    const fs::path mask_path = FindByStem(mask_dir, view);
-    const bool has_mask = ImportMask(mask_path, camera, out_dir,
-                                     (mask_dir / view).string() + ".jpg|png");
-    masks += has_mask ? 1 : 0;
-    mask_images.push_back(
-        has_mask ? ReadMaskImage(MaskWritePath(out_dir, camera.name))
-                 : cv::Mat());
-    rig.cameras.push_back(camera);
+          "{}: expected a 3x4 world->camera [R|t] matrix, or 4x4 with "
+          "last row [0 0 0 1]; got shape (4, 4) with last row [{} {} {} "
+          "{}]",
+          extrinsic_path.string(), last[0], last[1], last[2], last[3]);
+  } else if (!is_3x4) {
+    Fail(
+        "{}: expected a 3x4 world->camera [R|t] matrix (or 4x4 with last "
+        "row [0 0 0 1]), got shape {}",
+        extrinsic_path.string(), ShapeString(extrinsic.shape));
   }
+  return extrinsic;
+}
 
-  // Images without parameters are not cameras: say so rather than drop them
-  // silently.
-  for (const auto& entry : fs::directory_iterator(img_dir)) {
+// Camera `view` from its K and [R|t] (row-major), sized like its image;
+// Error naming the parameter files when it is not a valid camera.
+Camera ViewCamera(const std::string& view, const NpyArray& intrinsic,
+                  const NpyArray& extrinsic, const fs::path& image_path,
+                  const fs::path& intrinsic_path,
+                  const fs::path& extrinsic_path) {
+  Camera camera;
+  camera.name = view;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      camera.K(r, c) = intrinsic.data[3 * r + c];
+      camera.R(r, c) = extrinsic.data[4 * r + c];
+    }
+  for (int r = 0; r < 3; ++r) camera.t[r] = extrinsic.data[4 * r + 3];
+  // The size comes from the image itself.
+  const cv::Mat image = ReadColorImage(image_path);
+  camera.width = image.cols;
+  camera.height = image.rows;
+  try {
+    camera.Check();
+  } catch (const Error& e) {
+    Fail("{} / {}: {}", intrinsic_path.string(),
+         extrinsic_path.filename().string(), e.what());
+  }
+  return camera;
+}
+
+// A view as imported: its camera (K as stored) and its mask as written
+// (empty without one).
+struct ImportedView {
+  Camera camera;
+  bool has_mask = false;
+  cv::Mat mask;
+};
+
+// Reads and checks the parameters and image of `view`, and writes its image
+// and mask into `out_dir`.
+ImportedView ImportView(const SubjectLayout& layout, const std::string& view,
+                        const fs::path& out_dir) {
+  const fs::path intrinsic_path = layout.param_dir / (view + kIntrinsic);
+  const fs::path extrinsic_path = layout.param_dir / (view + "_extrinsic.npy");
+  RequireFile(extrinsic_path,
+              fmt::format("extrinsic of view '{}' (3x4 world->camera [R|t], "
+                          "beside {})",
+                          view, intrinsic_path.filename().string()));
+  const NpyArray intrinsic = ReadIntrinsic(intrinsic_path);
+  const NpyArray extrinsic = ReadExtrinsic(extrinsic_path);
+
+  const fs::path image_path = FindByStem(layout.img_dir, view);
+  if (image_path.empty())
+    Fail("{}: no image for view '{}' (has {}; looked for {}.jpg|png)",
+         layout.img_dir.string(), view, intrinsic_path.filename().string(),
+         view);
+
+  ImportedView imported;
+  imported.camera = ViewCamera(view, intrinsic, extrinsic, image_path,
+                               intrinsic_path, extrinsic_path);
+  const Camera& camera = imported.camera;
+  ImportImage(image_path, camera, nullptr, out_dir);
+  const fs::path mask_path = FindByStem(layout.mask_dir, view);
+  imported.has_mask =
+      ImportMask(mask_path, camera, out_dir,
+                 (layout.mask_dir / view).string() + ".jpg|png");
+  if (imported.has_mask)
+    imported.mask = ReadMaskImage(MaskWritePath(out_dir, camera.name));
+  return imported;
+}
+
+// Images without parameters are not cameras: say so rather than drop them
+// silently.
+void WarnImagesWithoutParameters(const SubjectLayout& layout,
+                                 const std::vector<std::string>& views) {
+  for (const auto& entry : fs::directory_iterator(layout.img_dir)) {
     const std::string stem = entry.path().stem().string();
     const std::string ext = LowerExtension(entry.path());
     if (entry.is_regular_file() &&
@@ -536,8 +596,30 @@ RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
             kCaptureExtensions.end() &&
         std::find(views.begin(), views.end(), stem) == views.end())
       LogWarning("{}: no {}{} in {}; ignored", entry.path().string(), stem,
-                 kIntrinsic, param_dir.string());
+                 kIntrinsic, layout.param_dir.string());
   }
+}
+
+}  // namespace
+
+RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
+                                const ImportOptions& options) {
+  options.Check();
+  const SubjectLayout layout =
+      LocateSubject(src, FindSubject(src, options.subject));
+  const std::vector<std::string> views = FindViews(layout.param_dir);
+
+  PrepareOutput(out_dir);
+  Rig rig;
+  int masks = 0;
+  std::vector<cv::Mat> mask_images;
+  for (const std::string& view : views) {
+    ImportedView imported = ImportView(layout, view, out_dir);
+    masks += imported.has_mask ? 1 : 0;
+    mask_images.push_back(imported.mask);
+    rig.cameras.push_back(imported.camera);
+  }
+  WarnImagesWithoutParameters(layout, views);
 
   rig.Check();
   RowConvention used = RowConvention::kOpenCv;
@@ -547,7 +629,8 @@ RowConvention ImportDiffuStereo(const fs::path& src, const fs::path& out_dir,
   LogInfo(
       "imported {} cameras ({} with masks) of subject '{}' from {} into "
       "{}",
-      rig.cameras.size(), masks, subject, src.string(), out_dir.string());
+      rig.cameras.size(), masks, layout.subject, src.string(),
+      out_dir.string());
   return used;
 }
 
