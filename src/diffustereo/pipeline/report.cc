@@ -288,12 +288,11 @@ std::string FillSlot(std::string page, const std::string& slot,
   return page.replace(at, slot.size(), text);
 }
 
-// data/report/<name> as a <script> element.
-std::string ScriptElement(const std::string& name) {
+}  // namespace
+
+std::string ReportScript(const std::string& name) {
   return "<script>\n" + ReportData(name) + "</script>\n";
 }
-
-}  // namespace
 
 std::string ReportHead(const std::string& title) {
   std::string page = ReportData("head.html");
@@ -308,7 +307,7 @@ std::string ReportHead(const std::string& title) {
 // dsViewer(M): a three.js view of the mesh M (DS_MESH's fields) in
 // #viewer, framed on M's bounding sphere; returns {draw, setGeometry,
 // drawnPixels}. Shared by the capture and the sequence reports.
-std::string ViewerLibrary() { return ScriptElement("viewer.js"); }
+std::string ViewerLibrary() { return ReportScript("viewer.js"); }
 
 void CopyViewerAssets(const fs::path& assets) {
   for (const char* file : {"three.min.js", "OrbitControls.js", "LICENSE"}) {
@@ -644,7 +643,7 @@ fs::path WriteReport(const ReportInputs& in) {
   // The page's data files first: a missing one fails before any asset is
   // written.
   const std::string head = ReportHead(title);
-  const std::string viewer = ViewerLibrary() + ScriptElement("viewer_start.js");
+  const std::string viewer = ViewerLibrary() + ReportScript("viewer_start.js");
   const fs::path assets = in.out / "report";
   fs::create_directories(assets);
   std::string html = head + IntroSection(capture, rig, title);

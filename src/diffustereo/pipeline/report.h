@@ -49,6 +49,10 @@ TriangleMesh SimplifyByClustering(const TriangleMesh& mesh, double cell_m);
 // Standard base64 (RFC 4648, with padding).
 std::string Base64(const void* data, size_t bytes);
 
+// data/report/<name> as a <script> element; Error naming the file when it
+// is missing.
+std::string ReportScript(const std::string& name);
+
 // Shared by the capture and the sequence reports:
 // `s` with & < > " as HTML entities.
 std::string HtmlEscape(const std::string& s);

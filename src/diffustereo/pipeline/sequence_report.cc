@@ -61,54 +61,6 @@ std::string BarChart(const std::vector<SequenceFrame>& frames,
   return svg.str();
 }
 
-// Plays window.DS_FRAMES (one DS_MESH-like object per frame, all framed
-// alike) at DS_FPS; a slider and a play button. data-frames and
-// data-drawn-pixels (first frame) / data-drawn-last (last frame) let the
-// browser test check what drew.
-constexpr const char* kPlayerScript = R"(<script>
-(function () {
-  var status = document.getElementById('viewer-status');
-  try {
-    var F = (window.DS_FRAMES || []).filter(function (f) { return !!f; });
-    if (!F.length) throw new Error('no frame script loaded');
-    var view = dsViewer(F[0]);
-    var geometries = F.map(function () { return null; });
-    var slider = document.getElementById('frame'), label =
-        document.getElementById('frame-label'), button =
-        document.getElementById('play');
-    slider.max = F.length - 1;
-    function show(i) {
-      if (!geometries[i]) geometries[i] = dsGeometry(F[i]);
-      view.setGeometry(geometries[i]);
-      slider.value = i;
-      label.textContent = F[i].name + ' (' + (i + 1) + '/' + F.length + ')';
-    }
-    status.setAttribute('data-frames', F.length);
-    show(F.length - 1);
-    status.setAttribute('data-drawn-last', view.drawnPixels());
-    show(0);
-    status.setAttribute('data-drawn-pixels', view.drawnPixels());
-    var timer = null;
-    function stop() { clearInterval(timer); timer = null; button.textContent = 'Play'; }
-    button.onclick = function () {
-      if (timer) return stop();
-      button.textContent = 'Pause';
-      timer = setInterval(function () {
-        show((Number(slider.value) + 1) % F.length);
-      }, 1000 / window.DS_FPS);
-    };
-    slider.oninput = function () { stop(); show(Number(slider.value)); };
-    status.textContent = F.length + ' frames, up to ' +
-        Math.max.apply(null, F.map(function (f) { return f.faces; })) +
-        ' faces each (simplified for the browser); drag to rotate.';
-  } catch (e) {
-    status.textContent = '3D view failed: ' + e;
-    console.error('3D view failed: ' + e);
-  }
-})();
-</script>
-)";
-
 // frame_<i>.js for every frame with a mesh, all centred on the first one's
 // bounding box so that the motion is not cancelled out; returns how many.
 int WriteFrameScripts(const SequenceReportInputs& in, const fs::path& assets,
@@ -215,7 +167,7 @@ fs::path WriteSequenceReport(const SequenceReportInputs& in) {
   html << "<script src=\"report/three.min.js\"></script>\n"
           "<script src=\"report/OrbitControls.js\"></script>\n"
        << tags << fmt::format("<script>window.DS_FPS = {};</script>\n", in.fps)
-       << ViewerLibrary() << (played ? kPlayerScript : "")
+       << ViewerLibrary() << (played ? ReportScript("player.js") : "")
        << "<p class=\"note\">3D view: three.js r147 (MIT, "
           "report/three-LICENSE.txt).</p>\n</body>\n</html>\n";
   const fs::path page = in.out / "report.html";

@@ -606,7 +606,7 @@ Person GeneratePerson(const BodyModel& body, uint64_t seed,
   const Outfit outfit = DrawOutfit(skeleton, scale, options.clothes, cloth_rng);
   person.vertex_region = DressMesh(outfit, attr, person.texture_points, &mesh);
 
-  // --- Faces take the outermost region of their vertices; place the person.
+  // --- Each face takes the majority region of its vertices; place the person.
   person.face_region = FaceRegions(mesh, person.vertex_region);
   const Eigen::RowVector3d placement = PlaceOnFloor(&mesh);
   truth.scale = scale;
