@@ -29,6 +29,12 @@ if(DIFFUSTEREO_SANITIZE OR DIFFUSTEREO_FUZZ)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
+if(DIFFUSTEREO_SANITIZE)
+  # -O1 (after the build type's -O3, so it wins): the sanitizers' usual level;
+  # GCC compiles the instrumented code 2.5x faster than at -O3 (geometry/rig.cc:
+  # 47 vs 117 s), which is most of CI's sanitizer phase.
+  add_compile_options(-O1)
+endif()
 if(DIFFUSTEREO_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "DIFFUSTEREO_FUZZ needs clang (CXX=clang++)")
