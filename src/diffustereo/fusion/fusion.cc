@@ -8,8 +8,8 @@
 #include <unordered_map>
 #include <unordered_set>
 
-#include "diffustereo/geometry/surface_sampling.h"
 #include "diffustereo/geometry/manifold.h"
+#include "diffustereo/geometry/surface_sampling.h"
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/util/error.h"
@@ -50,6 +50,8 @@ void FuseOptions::Check() const {
     Fail("fusion: Poisson depth must be within 5..12, got {}", poisson_depth);
   if (!(completion_radius_m > 0))
     Fail("fusion: completion radius must be positive");
+  if (!(stray_share >= 0 && stray_share <= 1 && stray_distance_m >= 0))
+    Fail("fusion: stray share must be within [0, 1], stray distance >= 0");
 }
 
 OrientedPoints DepthToPoints(const Camera& camera, const cv::Mat& depth,
@@ -242,28 +244,12 @@ TriangleMesh TrimInventedComponents(const TriangleMesh& mesh,
   DS_CHECK(distance_m > 0);
   VoxelHash hash(distance_m);
   for (int i = 0; i < points.rows(); ++i) hash.Insert(points.row(i));
-  // Union-find over vertices joined by faces.
-  std::vector<int> parent(mesh.NumVertices());
-  std::iota(parent.begin(), parent.end(), 0);
-  auto find = [&](int v) {
-    while (parent[v] != v) v = parent[v] = parent[parent[v]];
-    return v;
-  };
-  for (int f = 0; f < mesh.NumFaces(); ++f)
-    for (int k = 1; k < 3; ++k) {
-      const int a = find(mesh.faces(f, 0)), b = find(mesh.faces(f, k));
-      if (a != b) parent[a] = b;
-    }
-  std::vector<uint8_t> supported(mesh.NumVertices(), 0);
+  int n = 0;
+  const std::vector<int> label = ComponentLabels(mesh, &n);
+  std::vector<char> supported(n, 0);
   for (int v = 0; v < mesh.NumVertices(); ++v)
-    if (hash.Near(mesh.vertices.row(v).transpose())) supported[find(v)] = 1;
-  TriangleMesh out = mesh;
-  int kept = 0;
-  for (int f = 0; f < mesh.NumFaces(); ++f)
-    if (supported[find(mesh.faces(f, 0))])
-      out.faces.row(kept++) = mesh.faces.row(f);
-  out.faces.conservativeResize(kept, 3);
-  return RemoveUnreferencedVertices(out);
+    if (hash.Near(mesh.vertices.row(v).transpose())) supported[label[v]] = 1;
+  return KeepComponents(mesh, label, supported);
 }
 
 namespace {
@@ -400,6 +386,15 @@ TriangleMesh MeshPoints(const OrientedPoints& all,
     if (mesh.NumFaces() < before)
       say(fmt::format("removed {} faces of invented components",
                       before - mesh.NumFaces()));
+  }
+  if (options.remove_hidden_components) {
+    mesh = RemoveHiddenAndStrayComponents(
+        mesh, options.stray_share, options.stray_distance_m, &rep->hidden);
+    const HiddenComponentStats& h = rep->hidden;
+    if (h.voids + h.enclosed + h.strays > 0)
+      say(fmt::format(
+          "removed {} voids, {} enclosed and {} stray components ({:.0f} cm2)",
+          h.voids, h.enclosed, h.strays, 1e4 * h.removed_area_m2));
   }
   // Marching cubes leaves edges of four faces and zero-area faces.
   const ManifoldRepairStats repair = RepairManifold(&mesh);

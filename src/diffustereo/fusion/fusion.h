@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "diffustereo/fusion/components.h"
 #include "diffustereo/fusion/nonrigid_icp.h"
 #include "diffustereo/geometry/camera.h"
 #include "diffustereo/geometry/mesh.h"
@@ -65,6 +66,12 @@ struct FuseOptions {
   // the octree invented, e.g. between legs) are removed with their faces
   // when they form components of their own; 0 disables.
   double trim_distance_m = 0.02;
+  // Components no camera can see (voids, shells inside the largest) and
+  // small ones further than the stray distance from it are removed
+  // (components.h): a person is one surface.
+  bool remove_hidden_components = true;
+  double stray_share = 0.05;
+  double stray_distance_m = 0.02;
   void Check() const;
 };
 
@@ -72,6 +79,7 @@ struct FuseReport {
   int view_points = 0;
   int completion_points = 0;
   NonRigidIcpReport icp;
+  HiddenComponentStats hidden;
   double points_s = 0, icp_s = 0, poisson_s = 0;
 };
 

@@ -203,6 +203,9 @@ void BindLowLevel(py::module_& m) {
       .Field("poisson_depth", &FuseOptions::poisson_depth)
       .Field("poisson_scale", &FuseOptions::poisson_scale)
       .Field("trim_distance_m", &FuseOptions::trim_distance_m)
+      .Field("remove_hidden_components", &FuseOptions::remove_hidden_components)
+      .Field("stray_share", &FuseOptions::stray_share)
+      .Field("stray_distance_m", &FuseOptions::stray_distance_m)
       .Check();
   OptionsClass<PhotoGateOptions>(m, "PhotoGateOptions",
                                  "Which refined pixels the images confirm.")
