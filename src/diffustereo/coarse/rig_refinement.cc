@@ -27,9 +27,10 @@ void RigRefinementOptions::Check() const {
   if (neighbours < 1) Fail("rig refinement: neighbours must be >= 1");
   if (!(prior_rotation_deg > 0) || !(prior_center_m > 0))
     Fail("rig refinement: prior scales must be positive");
-  if (dense_step_px < 1 || dense_neighbours < 1 || patch_px < 5 ||
-      patch_px % 2 == 0 || !(min_correlation > 0 && min_correlation < 1) ||
-      !(max_shift_px > 0) || !(visibility_m > 0))
+  if (dense_step_px < 1 || dense_check_sparser < 1 || dense_neighbours < 1 ||
+      patch_px < 5 || patch_px % 2 == 0 ||
+      !(min_correlation > 0 && min_correlation < 1) || !(max_shift_px > 0) ||
+      !(visibility_m > 0))
     Fail("rig refinement: bad dense correspondence settings");
 }
 
@@ -503,12 +504,12 @@ struct Track {
 // Tracks: each sample of view a with its aligned pixels in a's ring
 // neighbours on both sides (a point seen by 3-5 views pins the poses far
 // better than independent 2-view points). Per view.
-std::vector<std::vector<Track>> DenseTracks(
-    const Rig& rig, const DepthGuidedAligner& aligner,
-    const RigRefinementOptions& options) {
+std::vector<std::vector<Track>> DenseTracks(const Rig& rig,
+                                            const DepthGuidedAligner& aligner,
+                                            const RigRefinementOptions& options,
+                                            int step) {
   const int n = static_cast<int>(rig.cameras.size());
   std::vector<std::vector<Track>> tracks(n);
-  const int step = options.dense_step_px;
   const int border = aligner.border();
   ParallelFor(
       n,
@@ -548,6 +549,27 @@ int ConnectedPairs(const std::vector<std::vector<Track>>& tracks,
   return pairs;
 }
 
+// Tracks as points and their observations for the bundle adjustment.
+struct TrackObservations {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Observation> obs;
+  int pairs = 0;  // view pairs sharing at least min_matches tracks
+};
+
+TrackObservations Flatten(const std::vector<std::vector<Track>>& tracks,
+                          int min_matches) {
+  TrackObservations out;
+  out.pairs = ConnectedPairs(tracks, min_matches);
+  for (const std::vector<Track>& view : tracks)
+    for (const Track& t : view) {
+      const int id = static_cast<int>(out.points.size());
+      out.points.push_back(t.X);
+      for (const auto& [camera, pixel] : t.seen)
+        out.obs.push_back({camera, id, pixel});
+    }
+  return out;
+}
+
 }  // namespace
 
 Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
@@ -564,19 +586,28 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
   if (report) *report = rep;
   if (n < 3) return rig;
   const DepthGuidedAligner aligner(rig, images, masks, depth_m, options);
-  const std::vector<std::vector<Track>> tracks =
-      DenseTracks(rig, aligner, options);
-  rep.pairs += ConnectedPairs(tracks, options.min_matches);
-  std::vector<Eigen::Vector3d> points;
-  std::vector<Observation> obs;
-  for (const std::vector<Track>& view : tracks)
-    for (const Track& t : view) {
-      const int id = static_cast<int>(points.size());
-      points.push_back(t.X);
-      for (const auto& [camera, pixel] : t.seen)
-        obs.push_back({camera, id, pixel});
+  // A good rig is kept after the sparse check; otherwise the full tracks.
+  if (options.dense_check_sparser > 1 && options.dense_keep_below_px > 0) {
+    const TrackObservations sparse = Flatten(
+        DenseTracks(rig, aligner, options,
+                    options.dense_step_px * options.dense_check_sparser),
+        options.min_matches / options.dense_check_sparser);
+    RigRefinementReport check = rep;
+    check.pairs = sparse.pairs;
+    check.observations = static_cast<int>(sparse.obs.size());
+    check.rms_before_px = check.rms_after_px =
+        ReprojectionRms(rig, sparse.points, sparse.obs);
+    if (check.pairs >= n && check.rms_before_px < options.dense_keep_below_px) {
+      AssessCameras(rig, sparse.points, sparse.obs, &check);
+      if (report) *report = check;
+      return rig;
     }
-  return AdjustRig(rig, std::move(points), obs, options,
+  }
+  TrackObservations all =
+      Flatten(DenseTracks(rig, aligner, options, options.dense_step_px),
+              options.min_matches);
+  rep.pairs += all.pairs;
+  return AdjustRig(rig, std::move(all.points), all.obs, options,
                    options.dense_keep_below_px, rep, report);
 }
 

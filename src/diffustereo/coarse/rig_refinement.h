@@ -41,6 +41,10 @@ struct RigRefinementOptions {
   // and unless the neighbour matched another surface there (its depth off
   // by more than visibility_m).
   int dense_step_px = 6;
+  // The keep test (dense_keep_below_px) runs first on samples this many
+  // times sparser (about 1/16 of the alignments at 4): a good rig costs
+  // little; 1 tests on the full tracks.
+  int dense_check_sparser = 4;
   int dense_neighbours = 2;
   int patch_px = 15;
   double min_correlation = 0.9;

@@ -139,6 +139,33 @@ TEST(RigRefinement, AWildlyWrongCameraIsNamed) {
       << report.camera_observations[2];
 }
 
+// The exact rig is kept after the sparse check, at a fraction of the
+// alignments of the full tracks, and the full tracks would keep it too.
+TEST(RigRefinement, AnExactRigIsKeptAfterTheSparseCheck) {
+  const TestScene scene = MakeRingScene(256);
+  RigRefinementReport sparse, full;
+  const Rig kept = RefineRigFromDepths(scene.rig, scene.images, scene.masks,
+                                       scene.depth_m, {}, &sparse);
+  RigRefinementOptions no_check;
+  no_check.dense_check_sparser = 1;
+  RefineRigFromDepths(scene.rig, scene.images, scene.masks, scene.depth_m,
+                      no_check, &full);
+  EXPECT_FALSE(sparse.refined);
+  EXPECT_FALSE(full.refined);
+  for (size_t i = 0; i < kept.cameras.size(); ++i)
+    EXPECT_EQ((kept.cameras[i].R - scene.rig.cameras[i].R).norm(), 0);
+  // About 1/16 of the observations (step 24 px instead of 6): measured 846
+  // of 13,563.
+  EXPECT_GT(sparse.observations, 500);
+  EXPECT_LT(sparse.observations, full.observations / 10)
+      << sparse.observations << " vs " << full.observations;
+  // The same residual from either sample: measured 0.26 and 0.32 px (the
+  // gate is at 1.2).
+  EXPECT_NEAR(sparse.rms_before_px, full.rms_before_px, 0.15)
+      << sparse.rms_before_px << " vs " << full.rms_before_px;
+  EXPECT_TRUE(sparse.suspect_cameras.empty());
+}
+
 TEST(RigRefinement, NothingToMatchKeepsTheRig) {
   TestScene scene = MakeRingScene(128);
   for (cv::Mat& image : scene.images) image.setTo(cv::Scalar(90, 90, 90));
