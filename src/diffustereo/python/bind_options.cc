@@ -124,6 +124,7 @@ void BindLowLevel(py::module_& m) {
       .Field("dense_keep_below_px", &RigRefinementOptions::dense_keep_below_px)
       .Field("num_threads", &RigRefinementOptions::num_threads)
       .Field("dense_step_px", &RigRefinementOptions::dense_step_px)
+      .Field("dense_check_sparser", &RigRefinementOptions::dense_check_sparser)
       .Field("dense_neighbours", &RigRefinementOptions::dense_neighbours)
       .Field("patch_px", &RigRefinementOptions::patch_px)
       .Field("min_correlation", &RigRefinementOptions::min_correlation)
