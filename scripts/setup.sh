@@ -11,7 +11,7 @@ PACKAGES=(
   libopencv-dev libtiff-dev
   libembree-dev
   libopen3d-dev
-  libassimp-dev
+  libassimp-dev libtinygltf-dev libstb-dev
   libtorch-dev libopenblas0-pthread libgloo-dev
   libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev chromium

@@ -2,7 +2,7 @@
 # before it (scripts/check_layers.py, run by ctest, reads this list).
 set(DIFFUSTEREO_LAYERS
   util geometry io render body synth segment eval fusion coarse stereo
-  pipeline exe python fuzz)
+  texture pipeline exe python fuzz)
 include_directories(${CMAKE_SOURCE_DIR}/src)
 add_subdirectory(util)
 add_subdirectory(geometry)
