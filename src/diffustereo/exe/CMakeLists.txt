@@ -1,8 +1,9 @@
 add_executable(diffustereo main.cc capture_commands.cc demo_command.cc
                synth_command.cc coarse_commands.cc body_commands.cc
                stereo_command.cc train_command.cc
-               fuse_command.cc reconstruct_command.cc batch_command.cc)
-target_link_libraries(diffustereo PRIVATE ds_io ds_segment ds_render ds_synth ds_body ds_coarse ds_eval ds_stereo ds_fusion ds_pipeline
+               fuse_command.cc texture_command.cc reconstruct_command.cc
+               batch_command.cc)
+target_link_libraries(diffustereo PRIVATE ds_io ds_segment ds_render ds_synth ds_body ds_coarse ds_eval ds_stereo ds_fusion ds_texture ds_pipeline
                       CLI11::CLI11)
 
 ds_add_test(cli_test SOURCES cli_test.cc LIBS ds_io opencv_imgcodecs opencv_imgproc)

@@ -346,5 +346,64 @@ TEST(Cli, ExportColmapRoundTrips) {
   }
 }
 
+// texture on a small generated capture with a held-out camera: the files,
+// eval-texture on the held-out view, and clean failures that write nothing.
+TEST(Cli, TextureWritesObjAndGlbAndFailsCleanly) {
+  const fs::path dir = TestDir("texture");
+  const fs::path cap = dir / "capture";
+  ASSERT_EQ(RunCli("-q synth --seed 4 --views 4 --resolution 128 "
+                   "--subdivisions 1 --extra-angles 30 -o " +
+                   cap.string())
+                .exit_code,
+            0);
+  const std::string mesh = (cap / "gt" / "mesh.ply").string();
+  Result r = RunCli("texture " + cap.string() + " " + mesh + " -o " +
+                    (dir / "out").string() +
+                    " --exclude-views extra30 --texture-faces 20000");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("from 4 views"), std::string::npos) << r.output;
+  for (const char* f :
+       {"mesh_textured.obj", "mesh_textured.mtl", "mesh_textured_texture.png",
+        "mesh.glb", "texture.json"})
+    EXPECT_TRUE(fs::exists(dir / "out" / f)) << f;
+  const auto summary =
+      nlohmann::json::parse(ReadFile(dir / "out" / "texture.json"));
+  EXPECT_LE(summary["faces"].get<int>(), 20000);
+  EXPECT_EQ(summary["views"].size(), 4u);
+
+  r = RunCli("eval-texture " + cap.string() + " " +
+             (dir / "out" / "mesh_textured.obj").string() +
+             " --views extra30 --json " + (dir / "eval.json").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto eval = nlohmann::json::parse(ReadFile(dir / "eval.json"));
+  // Measured 29.0 dB at 128^2 (the GT mesh decimated to 20 k faces).
+  EXPECT_GT(eval[0]["psnr_db"].get<double>(), 25.0) << r.output;
+
+  auto expect_nothing_written = [](const fs::path& out) {
+    EXPECT_FALSE(fs::exists(out / "mesh.glb")) << out;
+    EXPECT_FALSE(fs::exists(out / "mesh_textured.obj")) << out;
+    EXPECT_FALSE(fs::exists(out / "mesh_textured_texture.png")) << out;
+  };
+  ExpectCleanFailure(RunCli("texture " + cap.string() + " " + mesh + " -o " +
+                            (dir / "small").string() + " --atlas 16"),
+                     "do not fit a 16x16 atlas");
+  expect_nothing_written(dir / "small");
+  ExpectCleanFailure(RunCli("texture " + cap.string() + " " + mesh + " -o " +
+                            (dir / "bad_view").string() + " --views cam09"),
+                     "no camera named 'cam09'");
+  const fs::path far = dir / "far.ply";
+  WriteMesh(far, MakeIcosphere(2, 0.3, Eigen::Vector3d(0, 0, 80)));
+  ExpectCleanFailure(RunCli("texture " + cap.string() + " " + far.string() +
+                            " -o " + (dir / "far").string()),
+                     "none of the mesh's 320 faces");
+  expect_nothing_written(dir / "far");
+  fs::remove(cap / "images" / "cam02.png");
+  ExpectCleanFailure(RunCli("texture " + cap.string() + " " + mesh + " -o " +
+                            (dir / "missing").string()),
+                     "camera cam02 has no image");
+  expect_nothing_written(dir / "missing");
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace diffustereo

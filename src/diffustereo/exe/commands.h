@@ -21,6 +21,7 @@ void RegisterStereoCommand(CLI::App& app);
 void RegisterEvalStereoCommand(CLI::App& app);
 void RegisterTrainCommand(CLI::App& app);
 void RegisterFuseCommand(CLI::App& app);
+void RegisterTextureCommands(CLI::App& app);  // texture, eval-texture
 void RegisterReconstructCommand(CLI::App& app);
 void RegisterReconstructBatchCommand(CLI::App& app);
 
@@ -33,6 +34,13 @@ struct ReconstructCliOptions {
   void Finish();  // the strings into `reconstruct`
 };
 void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& options);
+
+struct TextureStageOptions;
+struct TextureStageResult;
+// --atlas, --texture-faces, --views, --exclude-views, ... (texture and
+// reconstruct --texture).
+void AddTextureOptions(CLI::App* cmd, TextureStageOptions& options);
+void PrintTextureSummary(const TextureStageResult& result);
 
 struct PhotoGateOptions;
 // --no-photo-gate and the --gate-* options.

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   RegisterEvalStereoCommand(app);
   RegisterTrainCommand(app);
   RegisterFuseCommand(app);
+  RegisterTextureCommands(app);
   RegisterReconstructCommand(app);
   RegisterReconstructBatchCommand(app);
   RegisterDemoCommand(app);

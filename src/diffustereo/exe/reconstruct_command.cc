@@ -31,6 +31,8 @@ void PrintReconstructSummary(const ReconstructResult& r) {
           m.within_5mm);
   }
   std::cout << fmt::format("\nmesh:   {}\n", r.mesh_path.string());
+  if (!r.textured_path.empty())
+    std::cout << fmt::format("textured: {}\n", r.textured_path.string());
   if (!r.report_path.empty())
     std::cout << fmt::format("report: {}\n", r.report_path.string());
 }
@@ -68,6 +70,20 @@ void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& o) {
   cmd->add_flag(
       "--no-report", [&o](int64_t) { o.reconstruct.report = false; },
       "Skip report.html");
+  cmd->add_flag("--texture", o.reconstruct.texture,
+                "Also texture the final mesh: mesh_textured.obj (+ .mtl, "
+                "_texture.png) and mesh.glb");
+  cmd->add_option("--atlas", o.reconstruct.texture_options.texture.atlas_size,
+                  "--texture: largest atlas side in texels (16..8192)")
+      ->capture_default_str();
+  cmd->add_option("--texture-faces", o.reconstruct.texture_options.target_faces,
+                  "--texture: decimate to about this many faces first (0 = "
+                  "keep)")
+      ->capture_default_str();
+  cmd->add_option("--texture-exclude-views",
+                  o.reconstruct.texture_options.exclude_views,
+                  "--texture: leave these cameras out (comma-separated)")
+      ->delimiter(',');
   cmd->add_option("--eval-samples", o.reconstruct.eval.samples,
                   "Surface samples per mesh for the evaluation against GT")
       ->capture_default_str();

@@ -14,6 +14,7 @@
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/pipeline/report.h"
 #include "diffustereo/stereo/stereo_stage.h"
+#include "diffustereo/texture/texture_stage.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
@@ -33,6 +34,7 @@ void ReconstructOptions::Check() const {
   eval.Check();
   if (!coarse_mesh.empty()) RequireFile(coarse_mesh, "coarse mesh");
   if (masks.Enabled()) masks.Check();
+  if (texture) texture_options.Check();
 }
 
 double PeakMemoryMiB() {
@@ -163,6 +165,7 @@ class ReconstructRun {
     Coarse();
     Stereo();
     Fusion();
+    if (options_.texture) Texture();
     progress_.Finish();
     Evaluate();
     WriteTimings();
@@ -240,7 +243,7 @@ class ReconstructRun {
   }
 
   void Coarse() {
-    progress_.Stage(1, 3,
+    progress_.Stage(1, NumStages(),
                     options_.coarse_method == CoarseMethod::kMvs &&
                             options_.coarse_mesh.empty()
                         ? "coarse (visual hull, matching, meshing, pair maps)"
@@ -319,7 +322,7 @@ class ReconstructRun {
 
   void Stereo() {
     progress_.Stage(
-        2, 3,
+        2, NumStages(),
         options_.method == StereoMethod::kDiffusion
             ? fmt::format("diffusion stereo ({} steps)", options_.steps)
             : fmt::format("{} stereo", method_name_));
@@ -352,7 +355,7 @@ class ReconstructRun {
   void Fusion() {
     result_.mesh_path = out_ / "mesh.ply";
     coarse_mesh_ = ReadMesh(out_ / "coarse.ply");
-    progress_.Stage(3, 3, "fusion (points, non-rigid ICP, Poisson)");
+    progress_.Stage(3, NumStages(), "fusion (points, non-rigid ICP, Poisson)");
     const auto start = Clock::now();
     StageTiming t{"fusion", 0, true};
     if (dirty_ || !fs::exists(result_.mesh_path)) {
@@ -374,6 +377,38 @@ class ReconstructRun {
       t.skipped = false;
     } else {
       mesh_ = ReadMesh(result_.mesh_path);
+    }
+    Finish(t, start);
+  }
+
+  int NumStages() const { return options_.texture ? 4 : 3; }
+
+  // The fused mesh textured from the photos (texture_stage.h), into OUT.
+  void Texture() {
+    progress_.Stage(4, 4, "texture (views, charts, levelling, atlas)");
+    const auto start = Clock::now();
+    StageTiming t{"texture", 0, true};
+    result_.textured_path = TexturedMeshFiles(out_).glb;
+    const fs::path summary = out_ / "texture.json";
+    const bool fused_now = result_.stages.back().name == "fusion" &&
+                           !result_.stages.back().skipped;
+    const auto done =
+        fs::exists(summary)
+            ? nlohmann::json::parse(ReadFile(summary), nullptr, false)
+            : nlohmann::json();
+    const bool same = done.is_object() && done.contains("options") &&
+                      done["options"] == options_.texture_options.ToJson();
+    if (dirty_ || fused_now || !same ||
+        !fs::exists(TexturedMeshFiles(out_).glb)) {
+      std::error_code ec;
+      fs::remove(summary, ec);  // the marker goes first
+      TextureStageOptions texture = options_.texture_options;
+      texture.texture.num_threads = options_.num_threads;
+      texture.texture.progress = [&](const std::string& s) {
+        progress_.Show(s, -1);
+      };
+      RunTexture(capture_, mesh_, out_, texture);
+      t.skipped = false;
     }
     Finish(t, start);
   }

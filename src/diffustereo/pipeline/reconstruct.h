@@ -10,6 +10,8 @@
 //   metrics.json           mesh metrics of coarse and final (with gt/mesh.ply)
 //   timings.json           seconds per stage, peak memory
 //   report.html, report/   the report (opens offline)
+//   mesh_textured.obj/.mtl/_texture.png, mesh.glb, texture.json
+//                          with `texture`: the mesh textured (texture_stage.h)
 //   work/                  the stages' working files (pair maps, ...)
 // A stage whose outputs exist is skipped unless `force`; a stage that runs
 // makes every later stage run too.
@@ -27,6 +29,7 @@
 #include "diffustereo/segment/capture_masks.h"
 #include "diffustereo/stereo/photo_gate.h"
 #include "diffustereo/stereo/stereo_method.h"
+#include "diffustereo/texture/texture_stage.h"
 
 namespace diffustereo {
 
@@ -43,6 +46,10 @@ struct ReconstructOptions {
   bool force = false;      // re-run finished stages
   bool report = true;
   FuseOptions fuse;
+  // Texture the final mesh (off by default: 6 s at 8 x 512^2 on 400 k faces,
+  // and the report, tests and batch runs do not need it).
+  bool texture = false;
+  TextureStageOptions texture_options;
   VisualHullOptions hull;
   MeshEvalOptions eval;  // against CAPTURE/gt/mesh.ply, when it exists
   // When enabled and the capture has no masks: make them first (`masks`).
@@ -62,6 +69,7 @@ struct StageTiming {
 
 struct ReconstructResult {
   std::filesystem::path mesh_path, report_path;
+  std::filesystem::path textured_path;  // mesh.glb, with `texture`
   std::vector<StageTiming> stages;
   double peak_memory_mib = 0;
   // With GT; hull_metrics when the coarse stage made a hull and refined it.

@@ -99,6 +99,44 @@ class ReconstructRigs : public ::testing::Test {
   fs::path root_;
 };
 
+// reconstruct --texture: the textured mesh next to mesh.ply; a second run
+// skips the stage, other texture options run it again.
+TEST_F(ReconstructRigs, TextureStageWritesTheTexturedMeshAndResumes) {
+  const fs::path capture = Synthesize(6, 128, 0, 0);
+  ReconstructOptions options;
+  options.method = StereoMethod::kCoarse;
+  options.coarse_method = CoarseMethod::kHull;
+  options.report = false;
+  options.fuse.poisson_depth = 7;
+  options.eval.samples = 5000;
+  options.texture = true;
+  options.texture_options.target_faces = 4000;
+  auto stage = [](const ReconstructResult& r) {
+    for (const StageTiming& t : r.stages)
+      if (t.name == "texture") return t;
+    ADD_FAILURE() << "no texture stage";
+    return StageTiming{};
+  };
+  ReconstructResult r = Reconstruct(capture, root_ / "out", options);
+  EXPECT_FALSE(stage(r).skipped);
+  EXPECT_EQ(r.textured_path, root_ / "out" / "mesh.glb");
+  const TriangleMesh obj = ReadMesh(root_ / "out" / "mesh_textured.obj");
+  EXPECT_LE(obj.NumFaces(), 4000);
+  EXPECT_FALSE(obj.texture.empty());
+  EXPECT_FALSE(ReadMesh(r.textured_path).texture.empty());
+  const auto summary =
+      nlohmann::json::parse(ReadFile(root_ / "out" / "texture.json"));
+  // Measured 2650 of 4000: a visual hull of 6 views at 128^2 has surface no
+  // camera sees within 84 degrees of its normal.
+  EXPECT_GT(summary["textured_faces"].get<int>(), obj.NumFaces() / 2);
+  r = Reconstruct(capture, root_ / "out", options);
+  EXPECT_TRUE(stage(r).skipped);
+  options.texture_options.target_faces = 3000;
+  r = Reconstruct(capture, root_ / "out", options);
+  EXPECT_FALSE(stage(r).skipped);
+  EXPECT_LE(ReadMesh(root_ / "out" / "mesh_textured.obj").NumFaces(), 3000);
+}
+
 // Rigs outside the 20-50 degrees between partners that the models know.
 TEST_F(ReconstructRigs, FourCamerasNinetyDegreesApartKeepTheCoarseDepth) {
   const fs::path capture = Synthesize(4, 128, 0, 0);

@@ -148,7 +148,7 @@ TEST(TextureMesh, UvsAtlasAndFlagsAreValid) {
     EXPECT_GE(v, -1);
     EXPECT_LT(v, static_cast<int>(scene.views.size()));
   }
-  // Measured: 635 of the 1280 faces untextured, 2 charts.
+  // Measured: 504 of the 1280 faces untextured, 2 charts.
   const int untextured = m.NumFaces() - textured.NumTextured();
   EXPECT_GT(untextured, m.NumFaces() / 4);
   EXPECT_LT(untextured, m.NumFaces() * 3 / 4);

@@ -21,6 +21,8 @@ void ViewSelectionOptions::Check() const {
     Fail("texture: mask erosion must be >= 0 px, got {}", mask_erode_px);
   if (!(smoothness >= 0))
     Fail("texture: smoothness must be >= 0, got {}", smoothness);
+  if (!(relaxed_weight >= 0 && relaxed_weight < 1))
+    Fail("texture: relaxed_weight must be in [0, 1), got {}", relaxed_weight);
   if (bp_iterations < 0 || icm_sweeps < 0)
     Fail("texture: iteration counts must be >= 0");
 }
@@ -109,23 +111,38 @@ std::vector<float> ComputeFaceViewQuality(const std::vector<TextureView>& views,
               0.5 * std::abs((px[1] - px[0]).x() * (px[2] - px[0]).y() -
                              (px[1] - px[0]).y() * (px[2] - px[0]).x());
           const double slope = std::sqrt(1 - cos * cos) / cos;
-          // The centroid and the corners pulled a third towards it: inside
-          // the face, so the depth test does not hit its neighbours' edges.
-          const Eigen::Vector3d samples[4] = {
-              c, (2 * p[0] + c) / 3, (2 * p[1] + c) / 3, (2 * p[2] + c) / 3};
-          for (const Eigen::Vector3d& s : samples) {
+          // Unoccluded and inside `m` at world point s.
+          auto passes = [&](const Eigen::Vector3d& s, const cv::Mat& m) {
             const Eigen::Vector3d s_cam = cam.CamFromWorld(s);
             const Eigen::Vector2d q = cam.Project(s);
             const int x = static_cast<int>(std::lround(q.x()));
             const int y = static_cast<int>(std::lround(q.y()));
-            if (x < 0 || y < 0 || x >= cam.width || y >= cam.height) return;
-            if (!mask.empty() && mask.at<uint8_t>(y, x) == 0) return;
+            if (x < 0 || y < 0 || x >= cam.width || y >= cam.height)
+              return false;
+            if (!m.empty() && m.at<uint8_t>(y, x) == 0) return false;
             const double d = depth.at<float>(y, x);
             const double tol =
                 options.depth_tolerance_m + s_cam.z() / focal * slope;
-            if (!(d > 0) || std::abs(d - s_cam.z()) > tol) return;
+            return d > 0 && std::abs(d - s_cam.z()) <= tol;
+          };
+          // Strict: the centroid and the corners pulled a third towards it
+          // (inside the face, so the depth test does not hit the
+          // neighbours' edges), in the eroded mask.
+          const Eigen::Vector3d samples[4] = {
+              c, (2 * p[0] + c) / 3, (2 * p[1] + c) / 3, (2 * p[2] + c) / 3};
+          bool strict = true;
+          for (const Eigen::Vector3d& s : samples)
+            strict = strict && passes(s, mask);
+          if (strict) {
+            quality[f * nv + v] = static_cast<float>(area * cos);
+          } else if (passes(c, view.mask)) {
+            // Relaxed: the centroid alone, in the mask as given. Thin parts
+            // (fingers, limbs at low resolution) and mesh borders beyond
+            // the silhouette get a colour instead of none, but any strict
+            // view wins.
+            quality[f * nv + v] =
+                static_cast<float>(options.relaxed_weight * area * cos);
           }
-          quality[f * nv + v] = static_cast<float>(area * cos);
         },
         options.num_threads);
   }

@@ -27,8 +27,14 @@ struct ViewSelectionOptions {
   // when its depth is within this of the rendered depth, plus one pixel
   // footprint times the slope of the face.
   double depth_tolerance_m = 0.01;
-  // The mask is eroded by this many pixels first (mixed silhouette pixels).
+  // A view sees a face strictly when its centroid and three inner points
+  // pass the depth test inside the mask eroded by this many pixels (mixed
+  // silhouette pixels); else, relaxed, when the centroid passes it inside
+  // the mask as given: its quality is then scaled by `relaxed_weight`, so
+  // that it only paints faces no view sees strictly (thin limbs at low
+  // resolution, a mesh larger than the silhouettes).
   int mask_erode_px = 2;
+  double relaxed_weight = 1e-3;
   // Potts weight per shared edge, against data costs in [0, 1].
   double smoothness = 0.5;
   int bp_iterations = 10;
@@ -47,8 +53,9 @@ struct FaceAdjacency {
 FaceAdjacency ComputeFaceAdjacency(const TriangleMesh& mesh);
 
 // #F x #V, row-major: the quality of view v for face f (projected area in
-// px^2 times the cosine of the viewing angle), 0 where v cannot paint f
-// (back-facing, occluded, outside the image or the mask).
+// px^2 times the cosine of the viewing angle; times relaxed_weight when
+// only the relaxed test passes), 0 where v cannot paint f (back-facing,
+// occluded, outside the image or the mask).
 std::vector<float> ComputeFaceViewQuality(const std::vector<TextureView>& views,
                                           const TriangleMesh& mesh,
                                           const ViewSelectionOptions& options);
