@@ -93,6 +93,7 @@ void RegisterEvalTexture(CLI::App& app) {
     std::string capture, json, renders;
     std::vector<std::string> meshes, views;
     int supersample = 2, decimate = 0;
+    bool recolor = false;
   };
   auto o = std::make_shared<Options>();
   CLI::App* cmd = app.add_subcommand(
@@ -115,9 +116,14 @@ void RegisterEvalTexture(CLI::App& app) {
                   "Decimate the vertex-coloured meshes to about this many "
                   "faces first (the baseline of a decimated textured mesh)")
       ->capture_default_str();
+  cmd->add_flag("--recolor", o->recolor,
+                "Give the vertex-coloured meshes new vertex colours from the "
+                "photos of every camera but --views (after --decimate)");
   cmd->callback([o] {
     const Capture capture = ReadCapture(o->capture);
     const Rig rig = capture.UndistortedRig();
+    std::vector<TextureView> paint;
+    if (o->recolor) paint = LoadTextureViews(capture, {}, o->views);
     std::vector<int> indices;
     for (const std::string& name : o->views) {
       int found = -1;
@@ -133,12 +139,13 @@ void RegisterEvalTexture(CLI::App& app) {
                              "PSNR dB");
     for (const std::string& path : o->meshes) {
       TriangleMesh mesh = ReadMesh(path);
-      if (o->decimate > 0 && mesh.HasColors())
-        mesh = DecimateMesh(mesh, o->decimate);
-      const std::string label =
-          path + (o->decimate > 0 && mesh.HasColors()
-                      ? fmt::format(" ({} faces)", mesh.NumFaces())
-                      : "");
+      const bool colored = mesh.HasColors();
+      if (o->decimate > 0 && colored) mesh = DecimateMesh(mesh, o->decimate);
+      if (o->recolor && colored) mesh = ColorVerticesFromViews(paint, mesh);
+      std::string label = path;
+      if (colored && o->decimate > 0)
+        label += fmt::format(" ({} faces)", mesh.NumFaces());
+      if (colored && o->recolor) label += " (recoloured)";
       double sum = 0;
       for (int i : indices) {
         const Camera& cam = rig.cameras[i];
@@ -150,7 +157,8 @@ void RegisterEvalTexture(CLI::App& app) {
                                  psnr);
         table.push_back({{"mesh", path},
                          {"faces", mesh.NumFaces()},
-                         {"textured", mesh.HasUvs() && !mesh.HasColors()},
+                         {"textured", !colored},
+                         {"recolored", colored && o->recolor},
                          {"view", cam.name},
                          {"psnr_db", psnr}});
         if (!o->renders.empty())

@@ -117,9 +117,18 @@ TEST(TextureMesh, HeldOutViewMatchesItsPhoto) {
       MaskedPsnr(RenderMeshColors(colored, scene.held_out.camera),
                  scene.held_out.image, scene.held_out.mask);
   EXPECT_GT(psnr, psnr_colors + 20.0);
+  // The same baseline from the photos instead of the albedo function
+  // (measured 13.5 dB).
+  const double psnr_photo_colors = MaskedPsnr(
+      RenderMeshColors(ColorVerticesFromViews(scene.views, scene.mesh),
+                       scene.held_out.camera),
+      scene.held_out.image, scene.held_out.mask);
+  EXPECT_NEAR(psnr_photo_colors, psnr_colors, 1.0);
   RecordProperty("psnr_db", std::to_string(psnr));
-  std::printf("held-out PSNR: textured %.2f dB, vertex colours %.2f dB\n", psnr,
-              psnr_colors);
+  std::printf(
+      "held-out PSNR: textured %.2f, vertex colours %.2f (from the photos "
+      "%.2f) dB\n",
+      psnr, psnr_colors, psnr_photo_colors);
 }
 
 // Two cameras 120 degrees apart, both 30 degrees up: the bottom and the
