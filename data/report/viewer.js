@@ -10,13 +10,27 @@ function dsGeometry(M) {
   if (M.colors)
     geometry.setAttribute('color',
         new THREE.BufferAttribute(dsDecode(M.colors, Uint8Array), 3, true));
+  if (M.uvs)
+    geometry.setAttribute('uv',
+        new THREE.BufferAttribute(dsDecode(M.uvs, Float32Array), 2));
   geometry.setIndex(new THREE.BufferAttribute(dsDecode(M.indices, Uint32Array), 1));
   geometry.computeVertexNormals();
   return geometry;
 }
+// The atlas of a textured mesh as a DataTexture: no image to load, so the
+// first frame is already textured.
+function dsTexture(T) {
+  var texture = new THREE.DataTexture(dsDecode(T.rgba, Uint8Array), T.width,
+                                      T.height, THREE.RGBAFormat);
+  texture.magFilter = THREE.LinearFilter;
+  texture.minFilter = THREE.LinearFilter;
+  texture.needsUpdate = true;
+  return texture;
+}
 function dsViewer(M) {
   var material = new THREE.MeshStandardMaterial({
-    color: M.colors ? 0xffffff : 0xbbbbbb, vertexColors: !!M.colors,
+    color: M.colors || M.texture ? 0xffffff : 0xbbbbbb,
+    vertexColors: !!M.colors, map: M.texture ? dsTexture(M.texture) : null,
     roughness: 0.85, metalness: 0.0});
   var el = document.getElementById('viewer');
   var renderer = new THREE.WebGLRenderer({antialias: true});
@@ -66,11 +80,26 @@ function dsViewer(M) {
           Math.abs(px[i + 2] - 244) > 24) ++drawn;
     return drawn;
   }
+  // Pixels of a clear hue (channels 40 levels apart): the grey shading of
+  // an uncoloured mesh has none, a texture's or vertex colours' do.
+  function colouredPixels() {
+    draw();
+    var gl = renderer.getContext();
+    var w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
+    var px = new Uint8Array(w * h * 4);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    var coloured = 0;
+    for (var i = 0; i < px.length; i += 4)
+      if (Math.max(px[i], px[i + 1], px[i + 2]) -
+          Math.min(px[i], px[i + 1], px[i + 2]) > 40) ++coloured;
+    return coloured;
+  }
   function setGeometry(geometry) {
     mesh.geometry.dispose();
     mesh.geometry = geometry;
     draw();
   }
   draw();
-  return {draw: draw, setGeometry: setGeometry, drawnPixels: drawnPixels};
+  return {draw: draw, setGeometry: setGeometry, drawnPixels: drawnPixels,
+          colouredPixels: colouredPixels};
 }

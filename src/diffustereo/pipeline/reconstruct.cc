@@ -463,6 +463,12 @@ class ReconstructRun {
     in.hull_metrics = result_.hull_metrics;
     in.mesh_metrics = result_.mesh_metrics;
     in.timings = timings_;
+    // The textured mesh, for the 3D view (what RunTexture wrote).
+    TriangleMesh textured;
+    if (options_.texture) {
+      textured = ReadMesh(TexturedMeshFiles(out_).obj);
+      in.textured = &textured;
+    }
     if (fs::exists(stereo_dir_ / "stereo.json"))
       in.stereo = nlohmann::json::parse(ReadFile(stereo_dir_ / "stereo.json"),
                                         nullptr, false);

@@ -244,6 +244,45 @@ std::string MeshArraysJson(const TriangleMesh& m,
       Base64(indices.data(), indices.size() * 4), colors);
 }
 
+std::string TexturedArraysJson(const TriangleMesh& m,
+                               const Eigen::Vector3d& center, int max_texels) {
+  DS_CHECK(m.HasUvs() && !m.texture.empty());
+  std::unordered_map<int64_t, uint32_t> index_of;
+  std::vector<float> positions, uvs;
+  std::vector<uint32_t> indices(3 * m.NumFaces());
+  for (int f = 0; f < m.NumFaces(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int v = m.faces(f, k), t = m.face_uvs(f, k);
+      const auto [it, added] = index_of.emplace(
+          int64_t(v) << 32 | t, static_cast<uint32_t>(index_of.size()));
+      if (added) {
+        for (int c = 0; c < 3; ++c)
+          positions.push_back(static_cast<float>(m.vertices(v, c) - center[c]));
+        uvs.push_back(static_cast<float>(m.uvs(t, 0)));
+        uvs.push_back(static_cast<float>(m.uvs(t, 1)));
+      }
+      indices[3 * f + k] = it->second;
+    }
+  cv::Mat atlas = m.texture;
+  const double scale =
+      std::min(1.0, double(max_texels) / std::max(atlas.cols, atlas.rows));
+  if (scale < 1)
+    cv::resize(atlas, atlas, cv::Size(), scale, scale, cv::INTER_AREA);
+  cv::Mat rgba;
+  cv::cvtColor(atlas, rgba, cv::COLOR_BGR2RGBA);
+  cv::flip(rgba, rgba, 0);  // GL's first row is v = 0
+  rgba = rgba.clone();
+  return fmt::format(
+      "\"vertices\": {}, \"faces\": {}, \"positions\": \"{}\", "
+      "\"indices\": \"{}\", \"colors\": null, \"uvs\": \"{}\", "
+      "\"texture\": {{\"width\": {}, \"height\": {}, \"rgba\": \"{}\"}}",
+      index_of.size(), m.NumFaces(),
+      Base64(positions.data(), positions.size() * 4),
+      Base64(indices.data(), indices.size() * 4),
+      Base64(uvs.data(), uvs.size() * 4), rgba.cols, rgba.rows,
+      Base64(rgba.data, rgba.total() * 4));
+}
+
 std::string ViewFramingJson(const Rig& rig, const Eigen::Vector3d& center,
                             double radius) {
   const RingLayout layout = ComputeRingLayout(rig);
@@ -261,8 +300,17 @@ namespace {
 
 // The simplified mesh as a script that sets window.DS_MESH (a <script src>
 // loads from file://, where fetch() is refused).
-std::string MeshScript(const TriangleMesh& mesh, const Rig& rig,
-                       int max_faces) {
+std::string MeshScript(const TriangleMesh& mesh, const Rig& rig, int max_faces,
+                       const TriangleMesh* textured) {
+  if (textured && textured->HasUvs() && !textured->texture.empty() &&
+      textured->NumFaces() <= max_faces) {
+    const Eigen::Vector3d center =
+        0.5 * (textured->MinCorner() + textured->MaxCorner());
+    const double radius =
+        0.5 * (textured->MaxCorner() - textured->MinCorner()).norm();
+    return "window.DS_MESH = {" + TexturedArraysJson(*textured, center) + ", " +
+           ViewFramingJson(rig, center, radius) + "};\n";
+  }
   const TriangleMesh m = SimplifyTo(mesh, max_faces);
   const Eigen::Vector3d center = 0.5 * (m.MinCorner() + m.MaxCorner());
   const double radius = 0.5 * (m.MaxCorner() - m.MinCorner()).norm();
@@ -622,7 +670,7 @@ std::string ViewerScriptsSection(const ReportInputs& in, const Rig& rig,
                                  const std::string& viewer) {
   CopyViewerAssets(assets);
   WriteFileAtomic(assets / "mesh.js",
-                  MeshScript(*in.mesh, rig, in.viewer_max_faces));
+                  MeshScript(*in.mesh, rig, in.viewer_max_faces, in.textured));
   return "<script src=\"report/three.min.js\"></script>\n"
          "<script src=\"report/OrbitControls.js\"></script>\n"
          "<script src=\"report/mesh.js\"></script>\n" +

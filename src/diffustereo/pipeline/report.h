@@ -27,6 +27,9 @@ struct ReportInputs {
   int thumb_width = 320;          // pixels of each image tile
   int render_width = 480;         // shaded renders of the mesh
   int viewer_max_faces = 150000;  // the 3D view gets a simplified mesh
+  // reconstruct --texture's mesh (UVs and atlas): the 3D view shows it
+  // textured when it has at most viewer_max_faces faces.
+  const TriangleMesh* textured = nullptr;
 };
 
 // Writes OUT/report.html and OUT/report/ (assets); returns the page's path.
@@ -60,6 +63,13 @@ std::string HtmlEscape(const std::string& s);
 TriangleMesh SimplifyTo(const TriangleMesh& mesh, int max_faces);
 // JSON fields (no braces) of a mesh for the 3D view: base64 positions
 // relative to `center` (float32), indices (uint32), colours (uint8 or null).
+// The 3D view's fields of a textured mesh: one vertex per distinct (vertex,
+// uv) pair, "uvs" (v up) and "texture" {width, height, rgba}: the atlas at
+// most `max_texels` a side, bottom row first (a three.js DataTexture, ready
+// for the first frame).
+std::string TexturedArraysJson(const TriangleMesh& mesh,
+                               const Eigen::Vector3d& center,
+                               int max_texels = 1024);
 std::string MeshArraysJson(const TriangleMesh& mesh,
                            const Eigen::Vector3d& center);
 // JSON fields "up", "front" (towards the rig's first camera), "radius".

@@ -208,6 +208,31 @@ TEST_F(Reconstructed, WritesOutputsSkipsStagesIsClosedAndTheReportLoads) {
     SCOPED_TRACE("report in Chromium");
     CheckReportInChromium(root_);
   }
+  {
+    // --texture on the finished run: only the texture stage runs, and the
+    // 3D view shows the textured mesh.
+    SCOPED_TRACE("textured report in Chromium");
+    ReconstructOptions options;
+    options.steps = 3;
+    options.fuse.poisson_depth = 7;
+    options.eval.samples = 20000;
+    options.texture = true;
+    const ReconstructResult r =
+        Reconstruct(root_ / "capture", root_ / "out", options);
+    ASSERT_EQ(r.stages.size(), 4u);
+    EXPECT_FALSE(r.stages[3].skipped);
+    const std::string mesh_js = ReadFile(root_ / "out" / "report" / "mesh.js");
+    EXPECT_NE(mesh_js.find("\"texture\": {"), std::string::npos);
+    if (!fs::exists("/usr/bin/chromium")) GTEST_SKIP() << "no chromium";
+    const std::string page =
+        DomInChromium(root_ / "out" / "report.html", root_);
+    EXPECT_EQ(Attribute(page, "data-errors"), 0) << page.substr(0, 500);
+    EXPECT_GT(Attribute(page, "data-drawn-pixels"), 1000);
+    // An untextured white material shades in grey only.
+    EXPECT_GT(Attribute(page, "data-coloured-pixels"), 1000)
+        << "no textured pixels";
+    EXPECT_NE(page.find("faces, textured"), std::string::npos);
+  }
 }
 
 }  // namespace
