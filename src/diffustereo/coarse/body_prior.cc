@@ -68,7 +68,6 @@ BodyPrior FitBodyPrior(
   input.up = ComputeRingLayout(rig).up;
   BodyPrior prior;
   prior.matched_points = input.points;
-  prior.matched_normals = input.normals;
   if (input.points.rows() < 20) {
     prior.fit.reason = "too few consistent matches to fit a body to";
     LogWarning("body prior not used: {}", prior.fit.reason);
@@ -95,11 +94,8 @@ BodyPrior FitBodyPrior(
 
 TriangleMesh UnseenBodyPart(const BodyPrior& prior, double gap_m) {
   const PointGrid grid(prior.matched_points, gap_m);
-  const MatrixX3dR& matched_normals = prior.matched_normals;
-  const bool oriented = matched_normals.rows() == prior.matched_points.rows();
   const ClothedBody& clothed = prior.clothed;
   const TriangleMesh& mesh = clothed.mesh;
-  const MatrixX3dR normals = mesh.FaceNormals();
   std::vector<char> keep(mesh.NumFaces(), 0);
   ParallelFor(mesh.NumFaces(), [&](int64_t f) {
     const Eigen::Vector3d c = (mesh.vertices.row(mesh.faces(f, 0)) +
@@ -107,10 +103,7 @@ TriangleMesh UnseenBodyPart(const BodyPrior& prior, double gap_m) {
                                mesh.vertices.row(mesh.faces(f, 2)))
                                   .transpose() /
                               3.0;
-    const Eigen::RowVector3d n = normals.row(f);
-    keep[f] = grid.Nearest(c, gap_m, [&](int i) {
-      return !oriented || matched_normals.row(i).dot(n) > 0;
-    }) < 0;
+    keep[f] = !grid.AnyWithin(c, gap_m);
   });
   TriangleMesh part = mesh;
   int kept = 0;

@@ -27,9 +27,6 @@ struct BodyPriorOptions {
   ClothedBodyOptions clothed;
   // Clothed-body faces further than this from every consistent match
   // complete the coarse mesh: the unseen parts. Seen surface always wins.
-  // A match counts for a face only on its side: with its normal within
-  // 90 degrees of the face's (the other side of a hand or a finger lies
-  // within the gap too).
   double gap_m = 0.015;
   // With a used prior, hull faces still complete where they are also this
   // far from the clothed body (what the body does not explain).
@@ -39,9 +36,8 @@ struct BodyPriorOptions {
 
 struct BodyPrior {
   BodyFit fit;
-  ClothedBody clothed;         // empty mesh when the fit is not used
-  MatrixX3dR matched_points;   // #P x 3, the consistent matches fitted to
-  MatrixX3dR matched_normals;  // #P x 3, unit, towards their camera
+  ClothedBody clothed;        // empty mesh when the fit is not used
+  MatrixX3dR matched_points;  // #P x 3, the consistent matches fitted to
 };
 
 // Points and normals (towards the camera) of the consistent matches.
@@ -56,8 +52,7 @@ BodyPrior FitBodyPrior(const Rig& rig, const std::vector<cv::Mat>& masks,
                        const BodyPriorOptions& options,
                        const std::function<void(const std::string&)>& progress);
 
-// The clothed-body faces further than `gap_m` from every consistent match
-// that faces their way (matched normal . face normal > 0).
+// The clothed-body faces further than `gap_m` from every consistent match.
 TriangleMesh UnseenBodyPart(const BodyPrior& prior, double gap_m);
 
 // The consistent matches a coarse run wrote to WORKDIR/mvs/depth/ (cameras

@@ -177,48 +177,6 @@ TEST(BodyPrior, AnArmThreeCentimetresFromTheTorsoKeepsItsGap) {
   EXPECT_LT(share_outside(without.mesh), 0.5);  // measured 0.03
 }
 
-// A hand 1 cm thick matched on its back only: its palm lies within the gap
-// of those matches but faces away from them, so it stays unseen.
-TEST(BodyPrior, TheFarSideOfAThinPartStaysUnseen) {
-  BodyPrior prior;
-  TriangleMesh& hand = prior.clothed.mesh;
-  hand = MakeIcosphere(4, 1.0, Eigen::Vector3d::Zero());
-  hand.vertices.col(0) *= 0.05;
-  hand.vertices.col(1) *= 0.005;
-  hand.vertices.col(2) *= 0.05;
-  hand.vertices.col(1).array() += 1.0;
-  const MatrixX3dR normals = hand.FaceNormals();
-  std::vector<Eigen::RowVector3d> points, point_normals;
-  for (int f = 0; f < hand.NumFaces(); ++f)
-    if (normals(f, 1) > 0.5) {
-      points.push_back((hand.vertices.row(hand.faces(f, 0)) +
-                        hand.vertices.row(hand.faces(f, 1)) +
-                        hand.vertices.row(hand.faces(f, 2))) /
-                       3.0);
-      point_normals.push_back(normals.row(f));
-    }
-  prior.matched_points.resize(static_cast<int>(points.size()), 3);
-  prior.matched_normals.resize(static_cast<int>(points.size()), 3);
-  for (size_t i = 0; i < points.size(); ++i) {
-    prior.matched_points.row(static_cast<int>(i)) = points[i];
-    prior.matched_normals.row(static_cast<int>(i)) = point_normals[i];
-  }
-  // Faces within 25 degrees of straight up (sign +1) or down (-1): away
-  // from the rim, where the two sides meet and face alike.
-  auto faces_facing = [](const TriangleMesh& part, double sign) {
-    const MatrixX3dR n = part.FaceNormals();
-    int count = 0;
-    for (int f = 0; f < part.NumFaces(); ++f) count += sign * n(f, 1) > 0.9;
-    return count;
-  };
-  const TriangleMesh unseen = UnseenBodyPart(prior, 0.015);
-  EXPECT_EQ(faces_facing(unseen, +1), 0);  // the back: matched
-  EXPECT_EQ(faces_facing(unseen, -1), faces_facing(hand, -1));  // the palm
-  // Without the normals the back's matches hide the palm as well.
-  prior.matched_normals.resize(0, 3);
-  EXPECT_EQ(faces_facing(UnseenBodyPart(prior, 0.015), -1), 0);
-}
-
 // A textured ball is no person: the fit is rejected with its reason, and
 // the coarse mesh is the one without the prior.
 TEST(BodyPrior, ABallGetsNoBodyAndTheSameMesh) {
