@@ -73,6 +73,8 @@ std::vector<float> ComputeFaceViewQuality(const std::vector<TextureView>& views,
   const int nf = mesh.NumFaces(), nv = static_cast<int>(views.size());
   std::vector<float> quality(static_cast<size_t>(nf) * nv, 0.f);
   if (nf == 0 || nv == 0) return quality;
+  // 1 where view v sees face f strictly.
+  std::vector<uint8_t> strict_seen(quality.size(), 0);
   const RayCaster caster(mesh);
   const MatrixX3dR normals = mesh.FaceNormals();
   RenderOptions render;
@@ -115,6 +117,10 @@ std::vector<float> ComputeFaceViewQuality(const std::vector<TextureView>& views,
           auto passes = [&](const Eigen::Vector3d& s, const cv::Mat& m) {
             const Eigen::Vector3d s_cam = cam.CamFromWorld(s);
             const Eigen::Vector2d q = cam.Project(s);
+            // Rejects non-finite projections too, before the casts.
+            if (!(q.x() > -0.5 && q.x() < cam.width - 0.5 && q.y() > -0.5 &&
+                  q.y() < cam.height - 0.5))
+              return false;
             const int x = static_cast<int>(std::lround(q.x()));
             const int y = static_cast<int>(std::lround(q.y()));
             if (x < 0 || y < 0 || x >= cam.width || y >= cam.height)
@@ -135,16 +141,26 @@ std::vector<float> ComputeFaceViewQuality(const std::vector<TextureView>& views,
             strict = strict && passes(s, mask);
           if (strict) {
             quality[f * nv + v] = static_cast<float>(area * cos);
+            strict_seen[f * nv + v] = 1;
           } else if (passes(c, view.mask)) {
             // Relaxed: the centroid alone, in the mask as given. Thin parts
             // (fingers, limbs at low resolution) and mesh borders beyond
-            // the silhouette get a colour instead of none, but any strict
-            // view wins.
+            // the silhouette get a colour instead of none; zeroed below
+            // where a view sees the face strictly.
             quality[f * nv + v] =
                 static_cast<float>(options.relaxed_weight * area * cos);
           }
         },
         options.num_threads);
+  }
+  // The relaxed tier only paints faces no view sees strictly: a small
+  // relaxed quality could still win over a strict one through the Potts
+  // term.
+  for (int f = 0; f < nf; ++f) {
+    const uint8_t* seen = &strict_seen[static_cast<size_t>(f) * nv];
+    if (std::find(seen, seen + nv, 1) == seen + nv) continue;
+    for (int v = 0; v < nv; ++v)
+      if (!seen[v]) quality[static_cast<size_t>(f) * nv + v] = 0.f;
   }
   return quality;
 }

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
 #include "diffustereo/geometry/primitives.h"
@@ -51,6 +52,40 @@ TEST(SelectViews, UnseenFacesAreUnlabelled) {
   EXPECT_EQ(labels[5], -1);
   for (int f = 0; f < sphere.NumFaces(); ++f)
     if (f != 5) EXPECT_GE(labels[f], 0);
+}
+
+TEST(ComputeFaceViewQuality, RelaxedViewsOnlyPaintFacesNoViewSeesStrictly) {
+  // Two views from the same camera: view 0 without a mask (strict where
+  // visible), view 1 with a mask of 1 px stripes that the 2 px erosion
+  // empties (never strict, relaxed where a centroid lies on a stripe).
+  const TriangleMesh sphere = MakeIcosphere(3, 0.3, Eigen::Vector3d::Zero());
+  const double focal = 128 / std::tan(15 * M_PI / 180);
+  const Camera cam =
+      LookAtCamera("cam", 256, 256, focal, Eigen::Vector3d(0, 0, 1.5),
+                   Eigen::Vector3d::Zero());
+  std::vector<TextureView> views(2);
+  for (TextureView& view : views) {
+    view.camera = cam;
+    view.image = cv::Mat(256, 256, CV_8UC3, cv::Scalar::all(128));
+  }
+  views[1].mask = cv::Mat(256, 256, CV_8U, cv::Scalar(0));
+  for (int x = 0; x < 256; x += 2) views[1].mask.col(x).setTo(255);
+  ViewSelectionOptions options;
+  options.num_threads = 1;
+  const std::vector<float> both =
+      ComputeFaceViewQuality(views, sphere, options);
+  const std::vector<float> relaxed_only =
+      ComputeFaceViewQuality({views[1]}, sphere, options);
+  // Same camera, same face: where both views are relaxed (view 0 fails a
+  // depth test near the silhouette) their qualities are equal; where view 0
+  // is strict, view 1's relaxed quality (which it has alone) is dropped.
+  int dropped = 0;
+  for (int f = 0; f < sphere.NumFaces(); ++f) {
+    if (both[f * 2] > 0 && both[f * 2 + 1] > 0)
+      EXPECT_FLOAT_EQ(both[f * 2], both[f * 2 + 1]) << "face " << f;
+    dropped += both[f * 2] > 0 && both[f * 2 + 1] == 0 && relaxed_only[f] > 0;
+  }
+  EXPECT_GT(dropped, 0);
 }
 
 }  // namespace
