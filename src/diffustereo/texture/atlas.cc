@@ -61,13 +61,21 @@ std::vector<Chart> MakeCharts(const TriangleMesh& mesh,
 namespace {
 
 // Rectangle sizes at `density`; untextured patches are one flat texel block.
-void SizeCharts(std::vector<Chart>& charts, int padding, double density) {
+// A chart as large as the atlas or larger (or of a non-finite extent: a
+// corner near the camera plane) gets max_size + 1, which does not fit, before
+// any cast can overflow.
+void SizeCharts(std::vector<Chart>& charts, int padding, double density,
+                int max_size) {
   for (Chart& c : charts) {
     if (c.view < 0) {
       c.width = c.height = 2 + 2 * padding;
       continue;
     }
     const Eigen::Vector2d extent = (c.max_px - c.min_px) * density;
+    if (!(extent.x() < max_size && extent.y() < max_size)) {
+      c.width = c.height = max_size + 1;
+      continue;
+    }
     c.width = static_cast<int>(std::ceil(extent.x())) + 1 + 2 * padding;
     c.height = static_cast<int>(std::ceil(extent.y())) + 1 + 2 * padding;
   }
@@ -101,7 +109,7 @@ AtlasLayout PackCharts(std::vector<Chart>& charts, int max_size,
                        int padding_texels, double min_texels_per_pixel) {
   DS_CHECK(max_size > 0 && padding_texels >= 0 && min_texels_per_pixel > 0);
   AtlasLayout layout;
-  SizeCharts(charts, padding_texels, 1.0);
+  SizeCharts(charts, padding_texels, 1.0, max_size);
   for (int size = std::min(256, max_size);; size *= 2) {
     if (size > max_size) size = max_size;
     if (TryPack(charts, size)) {
@@ -117,7 +125,7 @@ AtlasLayout PackCharts(std::vector<Chart>& charts, int max_size,
   double density = std::min(
       0.95, std::sqrt(0.9 * double(max_size) * max_size / std::max(area, 1.0)));
   for (; density >= min_texels_per_pixel; density *= 0.9) {
-    SizeCharts(charts, padding_texels, density);
+    SizeCharts(charts, padding_texels, density, max_size);
     if (TryPack(charts, max_size)) {
       LogWarning(
           "texture: the charts do not fit a {0}x{0} atlas at the photos' "
