@@ -2,6 +2,7 @@
 
 #include <tiny_gltf.h>
 
+#include <cmath>
 #include <cstring>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
@@ -52,6 +53,16 @@ std::string EncodeGlb(const TriangleMesh& mesh) {
     Fail("glb: the mesh needs faces, UVs and a texture");
   TriangleMesh with_normals = mesh;
   with_normals.ComputeVertexNormals();
+  // glTF needs unit normals: a vertex that only touches zero-area faces has
+  // none, and gets +z.
+  for (int v = 0; v < with_normals.vertex_normals.rows(); ++v) {
+    auto n = with_normals.vertex_normals.row(v);
+    const double len = n.norm();
+    if (std::isfinite(len) && len > 1e-12)
+      n /= len;
+    else
+      n << 0, 0, 1;
+  }
   // One glTF vertex per distinct (vertex, uv) pair.
   std::map<std::pair<int, int>, uint32_t> index_of;
   std::vector<float> positions, normals, texcoords;

@@ -1,7 +1,7 @@
 // Binary glTF 2.0 (.glb) of a textured mesh, through tinygltf: one mesh
 // with POSITION, NORMAL and TEXCOORD_0, its texture embedded as PNG in the
 // binary chunk, an unlit-looking material (metallic 0, roughness 1).
-// Coordinates as stored (metres, y up for diffustereo's world frame).
+// Coordinates as stored: the capture's world frame (metres).
 #pragma once
 
 #include <string>
