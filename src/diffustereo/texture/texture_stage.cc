@@ -32,8 +32,11 @@ nlohmann::json TextureStageOptions::ToJson() const {
 
 TextureStageResult RunTexture(const Capture& capture, const TriangleMesh& mesh,
                               const std::filesystem::path& out,
-                              const TextureStageOptions& options) {
+                              const TextureStageOptions& options,
+                              const std::string& mesh_name) {
   options.Check();
+  mesh.Check(mesh_name);
+  if (mesh.NumFaces() == 0) Fail("{}: the mesh has no faces", mesh_name);
   const auto start = std::chrono::steady_clock::now();
   RequireWritableDirectory(out);
   auto progress = [&](const std::string& s) {

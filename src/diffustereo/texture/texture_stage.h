@@ -43,9 +43,11 @@ struct TextureStageResult {
 };
 
 // Textures `mesh` from `capture` and writes the files into `out`; every
-// check (views, images, atlas size) runs before the first file is written.
+// check (the mesh, views, images, atlas size) runs before the first file is
+// written. `mesh_name` names the mesh in errors (its file, say).
 TextureStageResult RunTexture(const Capture& capture, const TriangleMesh& mesh,
                               const std::filesystem::path& out,
-                              const TextureStageOptions& options);
+                              const TextureStageOptions& options,
+                              const std::string& mesh_name = "texture: mesh");
 
 }  // namespace diffustereo
