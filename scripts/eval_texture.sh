@@ -53,7 +53,8 @@ held=extra20,extra30
 "$BIN" -q texture "$cap" "$rec/mesh.ply" -o "$OUT/textured_100k" \
   --exclude-views "$held" --texture-faces 100000
 echo "== held-out PSNR inside the mask (dB) =="
-# The textured meshes, and the mesh with the colours fusion gave it.
+# The textured meshes, and the mesh with the colours fusion gave it (renders
+# named 0_, 1_, 2_<stem>_<view>.png: both textured meshes share a stem).
 "$BIN" -q eval-texture "$cap" "$OUT/textured_full/mesh_textured.obj" \
   "$OUT/textured_100k/mesh_textured.obj" "$rec/mesh.ply" --views "$held" \
   --json "$OUT/psnr_textured.json" --renders "$OUT/renders"

@@ -378,6 +378,20 @@ TEST(Cli, TextureWritesObjAndGlbAndFailsCleanly) {
   const auto eval = nlohmann::json::parse(ReadFile(dir / "eval.json"));
   // Measured 29.0 dB at 128^2 (the GT mesh decimated to 20 k faces).
   EXPECT_GT(eval[0]["psnr_db"].get<double>(), 25.0) << r.output;
+  // Two meshes of one stem: the renders are named by position. A bad second
+  // mesh fails before any render is written.
+  const std::string textured = (dir / "out" / "mesh_textured.obj").string();
+  r = RunCli("eval-texture " + cap.string() + " " + textured + " " + textured +
+             " --views extra30 --renders " + (dir / "renders").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(dir / "renders" / "0_mesh_textured_extra30.png"));
+  EXPECT_TRUE(fs::exists(dir / "renders" / "1_mesh_textured_extra30.png"));
+  ExpectCleanFailure(
+      RunCli("eval-texture " + cap.string() + " " + textured + " " +
+             (dir / "nope.ply").string() + " --views extra30 --renders " +
+             (dir / "renders_bad").string()),
+      "nope.ply");
+  EXPECT_FALSE(fs::exists(dir / "renders_bad" / "0_mesh_textured_extra30.png"));
 
   auto expect_nothing_written = [](const fs::path& out) {
     EXPECT_FALSE(fs::exists(out / "mesh.glb")) << out;

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <utility>
 
 #include "diffustereo/exe/commands.h"
 #include "diffustereo/io/capture.h"
@@ -84,7 +85,7 @@ void RegisterTexture(CLI::App& app) {
     o->stage.texture.progress = [](const std::string& s) {
       LogInfo("  {}", s);
     };
-    PrintTextureSummary(RunTexture(capture, mesh, o->out, o->stage));
+    PrintTextureSummary(RunTexture(capture, mesh, o->out, o->stage, o->mesh));
   });
 }
 
@@ -109,7 +110,8 @@ void RegisterEvalTexture(CLI::App& app) {
       ->required();
   cmd->add_option("--json", o->json, "Also write the table as JSON");
   cmd->add_option("--renders", o->renders,
-                  "Write each render as DIR/<mesh stem>_<view>.png");
+                  "Write each render as DIR/<i>_<mesh stem>_<view>.png (i: the "
+                  "mesh's position in the list, from 0)");
   cmd->add_option("--supersample", o->supersample, "Samples per pixel side")
       ->capture_default_str();
   cmd->add_option("--decimate", o->decimate,
@@ -134,42 +136,85 @@ void RegisterEvalTexture(CLI::App& app) {
       indices.push_back(found);
     }
     if (!o->renders.empty()) RequireWritableDirectory(o->renders);
+    // Everything is read and checked before anything is rendered or
+    // written, so a bad input fails with no output.
+    struct Input {
+      std::string path, label;
+      TriangleMesh mesh;
+      bool textured = false, recolored = false;
+    };
+    std::vector<Input> inputs;
+    for (const std::string& path : o->meshes) {
+      Input in;
+      in.path = in.label = path;
+      in.mesh = ReadMesh(path);
+      in.mesh.Check(path);
+      if (in.mesh.NumFaces() == 0) Fail("{}: the mesh has no faces", path);
+      in.textured = in.mesh.HasUvs() && !in.mesh.texture.empty();
+      if (o->decimate > 0 && !in.textured) {
+        in.mesh = DecimateMesh(in.mesh, o->decimate);
+        in.label += fmt::format(" ({} faces)", in.mesh.NumFaces());
+      }
+      in.recolored = o->recolor && !in.textured;
+      inputs.push_back(std::move(in));
+    }
+    std::vector<cv::Mat> images, masks;
+    for (int i : indices) {
+      const Camera& cam = rig.cameras[i];
+      images.push_back(capture.LoadImage(i));
+      masks.push_back(capture.LoadMask(i));
+      const cv::Mat& image = images.back();
+      const cv::Mat& mask = masks.back();
+      if (image.type() != CV_8UC3 || image.cols != cam.width ||
+          image.rows != cam.height)
+        Fail("capture {}: the image of '{}' is not BGR8 of {}x{}",
+             capture.dir.string(), cam.name, cam.width, cam.height);
+      if (!mask.empty() &&
+          (mask.type() != CV_8U || mask.size() != image.size()))
+        Fail("capture {}: the mask of '{}' is not 8-bit of {}x{}",
+             capture.dir.string(), cam.name, cam.width, cam.height);
+      if (!mask.empty() && cv::countNonZero(mask) == 0)
+        Fail("capture {}: the mask of '{}' is empty", capture.dir.string(),
+             cam.name);
+    }
+    for (Input& in : inputs)
+      if (in.recolored) {
+        in.mesh = ColorVerticesFromViews(paint, in.mesh);
+        in.label += " (recoloured)";
+      }
     nlohmann::json table = nlohmann::json::array();
     std::cout << fmt::format("{:<40} {:>10} {:>9}\n", "mesh", "view",
                              "PSNR dB");
-    for (const std::string& path : o->meshes) {
-      TriangleMesh mesh = ReadMesh(path);
-      const bool colored = mesh.HasColors();
-      if (o->decimate > 0 && colored) mesh = DecimateMesh(mesh, o->decimate);
-      if (o->recolor && colored) mesh = ColorVerticesFromViews(paint, mesh);
-      std::string label = path;
-      if (colored && o->decimate > 0)
-        label += fmt::format(" ({} faces)", mesh.NumFaces());
-      if (colored && o->recolor) label += " (recoloured)";
+    std::vector<std::pair<std::filesystem::path, cv::Mat>> renders;
+    for (size_t m = 0; m < inputs.size(); ++m) {
+      const Input& in = inputs[m];
       double sum = 0;
-      for (int i : indices) {
-        const Camera& cam = rig.cameras[i];
-        const cv::Mat render = RenderMeshColors(mesh, cam, o->supersample);
-        const double psnr =
-            MaskedPsnr(render, capture.LoadImage(i), capture.LoadMask(i));
+      for (size_t k = 0; k < indices.size(); ++k) {
+        const Camera& cam = rig.cameras[indices[k]];
+        cv::Mat render = RenderMeshColors(in.mesh, cam, o->supersample);
+        const double psnr = MaskedPsnr(render, images[k], masks[k]);
         sum += psnr;
-        std::cout << fmt::format("{:<40} {:>10} {:>9.2f}\n", label, cam.name,
+        std::cout << fmt::format("{:<40} {:>10} {:>9.2f}\n", in.label, cam.name,
                                  psnr);
-        table.push_back({{"mesh", path},
-                         {"faces", mesh.NumFaces()},
-                         {"textured", !colored},
-                         {"recolored", colored && o->recolor},
+        table.push_back({{"mesh", in.path},
+                         {"faces", in.mesh.NumFaces()},
+                         {"textured", in.textured},
+                         {"recolored", in.recolored},
                          {"view", cam.name},
                          {"psnr_db", psnr}});
+        // The mesh's index in the name: meshes may share a stem.
         if (!o->renders.empty())
-          WriteImageAtomic(std::filesystem::path(o->renders) /
-                               (std::filesystem::path(path).stem().string() +
-                                "_" + cam.name + ".png"),
-                           render);
+          renders.emplace_back(
+              std::filesystem::path(o->renders) /
+                  fmt::format("{}_{}_{}.png", m,
+                              std::filesystem::path(in.path).stem().string(),
+                              cam.name),
+              std::move(render));
       }
-      std::cout << fmt::format("{:<40} {:>10} {:>9.2f}\n", label, "mean",
+      std::cout << fmt::format("{:<40} {:>10} {:>9.2f}\n", in.label, "mean",
                                sum / indices.size());
     }
+    for (const auto& [file, render] : renders) WriteImageAtomic(file, render);
     if (!o->json.empty()) WriteFileAtomic(o->json, table.dump(2) + "\n");
   });
 }
