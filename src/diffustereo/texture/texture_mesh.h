@@ -1,7 +1,7 @@
 // Texturing: a mesh + calibrated photos -> the mesh with UVs and one atlas
 // image (Waechter et al., ECCV 2014, "Let There Be Color!"):
-//  1. per-face view selection (view_selection.h: sharp, frontal, unoccluded,
-//     inside the mask; Potts smoothness);
+//  1. per-face view selection (view_selection.h: highest resolution,
+//     frontal, unoccluded, inside the mask; Potts smoothness);
 //  2. charts = connected faces of one view, UVs from the projection into it;
 //  3. global colour levelling across seams (seam_leveling.h);
 //  4. charts packed into one atlas (atlas.h), borders dilated into the
