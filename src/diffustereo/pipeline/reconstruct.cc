@@ -196,6 +196,7 @@ class ReconstructRun {
       check.model_path = model_path_;
       LoadStereoModel(check);
     }
+    if (options_.texture) CheckTextureViewNames();
     RequireWritableDirectory(out_);
     const auto masks_start = Clock::now();
     made_masks_ = MakeMissingMasks(capture_, options_.masks);
@@ -207,6 +208,24 @@ class ReconstructRun {
     }
     if (const int stale = RemoveStaleTempFiles(out_))
       LogInfo("removed {} temp file(s) of an earlier, killed run", stale);
+  }
+
+  // --texture-views / --texture-exclude-views name cameras of the rig: a typo
+  // fails now, not after stereo and fusion.
+  void CheckTextureViewNames() const {
+    const TextureStageOptions& t = options_.texture_options;
+    for (const auto* names : {&t.views, &t.exclude_views})
+      for (const std::string& name : *names) {
+        bool found = false;
+        std::string all;
+        for (const Camera& c : rig_.cameras) {
+          found = found || c.name == name;
+          all += (all.empty() ? "" : ", ") + c.name;
+        }
+        if (!found)
+          Fail("capture {}: no camera named '{}' for the texture (cameras: {})",
+               capture_.dir.string(), name, all);
+      }
   }
 
   // A skipped stage reports the time it took when it ran.

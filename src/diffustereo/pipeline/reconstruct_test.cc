@@ -135,6 +135,16 @@ TEST_F(ReconstructRigs, TextureStageWritesTheTexturedMeshAndResumes) {
   r = Reconstruct(capture, root_ / "out", options);
   EXPECT_FALSE(stage(r).skipped);
   EXPECT_LE(ReadMesh(root_ / "out" / "mesh_textured.obj").NumFaces(), 3000);
+  // A view name that is not in the rig fails before any stage runs.
+  options.texture_options.exclude_views = {"nope"};
+  try {
+    Reconstruct(capture, root_ / "typo", options);
+    ADD_FAILURE() << "no error for --texture-exclude-views nope";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("'nope'"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(root_ / "typo" / "mesh.ply"));
 }
 
 // Rigs outside the 20-50 degrees between partners that the models know.
