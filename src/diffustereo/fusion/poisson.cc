@@ -1,9 +1,11 @@
-// The only file that includes Open3D (its headers are heavy).
+// The fusion's only file that includes Open3D (its headers are heavy;
+// open3d_mesh.h converts back).
 #include <open3d/geometry/PointCloud.h>
 #include <open3d/geometry/TriangleMesh.h>
 #include <open3d/utility/Logging.h>
 
 #include "diffustereo/fusion/fusion.h"
+#include "diffustereo/fusion/open3d_mesh.h"
 #include "diffustereo/util/error.h"
 
 namespace diffustereo {
@@ -38,20 +40,7 @@ TriangleMesh PoissonSurface(const OrientedPoints& in, int depth, double scale,
           static_cast<float>(scale), false, /*n_threads=*/1);
   if (!mesh || mesh->triangles_.empty())
     Fail("fusion: Poisson produced no surface");
-  TriangleMesh out;
-  out.vertices.resize(static_cast<int>(mesh->vertices_.size()), 3);
-  for (size_t v = 0; v < mesh->vertices_.size(); ++v)
-    out.vertices.row(v) = mesh->vertices_[v].transpose();
-  out.faces.resize(static_cast<int>(mesh->triangles_.size()), 3);
-  for (size_t f = 0; f < mesh->triangles_.size(); ++f)
-    out.faces.row(f) = mesh->triangles_[f].transpose();
-  if (mesh->vertex_colors_.size() == mesh->vertices_.size()) {
-    out.vertex_colors.resize(out.NumVertices(), 3);
-    for (size_t v = 0; v < mesh->vertex_colors_.size(); ++v)
-      out.vertex_colors.row(v) =
-          mesh->vertex_colors_[v].cwiseMax(0.0).cwiseMin(1.0).transpose();
-  }
-  return out;
+  return FromOpen3d(*mesh);
 }
 
 }  // namespace diffustereo

@@ -6,6 +6,7 @@
 
 #include <limits>
 
+#include "diffustereo/fusion/open3d_mesh.h"
 #include "diffustereo/util/error.h"
 
 namespace diffustereo {
@@ -39,20 +40,7 @@ TriangleMesh DecimateMesh(const TriangleMesh& mesh, int target_faces) {
   reduced->RemoveUnreferencedVertices();
   reduced->RemoveDegenerateTriangles();
   if (reduced->triangles_.empty()) Fail("texture: decimation left no faces");
-  TriangleMesh out;
-  out.vertices.resize(static_cast<int>(reduced->vertices_.size()), 3);
-  for (size_t v = 0; v < reduced->vertices_.size(); ++v)
-    out.vertices.row(v) = reduced->vertices_[v].transpose();
-  out.faces.resize(static_cast<int>(reduced->triangles_.size()), 3);
-  for (size_t f = 0; f < reduced->triangles_.size(); ++f)
-    out.faces.row(f) = reduced->triangles_[f].transpose();
-  if (reduced->vertex_colors_.size() == reduced->vertices_.size()) {
-    out.vertex_colors.resize(out.NumVertices(), 3);
-    for (size_t v = 0; v < reduced->vertex_colors_.size(); ++v)
-      out.vertex_colors.row(v) =
-          reduced->vertex_colors_[v].cwiseMax(0.0).cwiseMin(1.0).transpose();
-  }
-  return out;
+  return FromOpen3d(*reduced);
 }
 
 }  // namespace diffustereo
