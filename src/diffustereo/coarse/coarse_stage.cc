@@ -294,9 +294,13 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
     auto start = std::chrono::steady_clock::now();
     RigRefinementReport rep;
     // Only the given rig can be consistent enough to keep as is; a refined
-    // one is refined further while matching improves.
+    // one is refined further while matching improves. Wrong focal lengths
+    // leave tracks only where the epipolar lines happen to be right (near
+    // the principal point's row), so the keep test cannot see them: asked
+    // to refine intrinsics, it always refines.
     RigRefinementOptions refinement = options.refinement;
-    if (round > 0) refinement.dense_keep_below_px = 0;
+    if (round > 0 || refinement.refine_intrinsics)
+      refinement.dense_keep_below_px = 0;
     const Rig refined =
         options.refinement_dense
             ? RefineRigFromDepths(out.rig, images, masks, out.match.raw_depth_m,
@@ -321,7 +325,9 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
     // and how far the cameras moved from the given rig.
     again.refinement = rep;
     again.refinement.rms_before_px = first.rms_before_px;
+    again.refinement.epipolar_median_px = first.epipolar_median_px;
     again.refinement.max_rotation_deg = again.refinement.max_center_m = 0;
+    again.refinement.max_focal_change = 0;
     for (size_t i = 0; i < rig.cameras.size(); ++i) {
       const Camera &a = rig.cameras[i], &b = refined.cameras[i];
       again.refinement.max_rotation_deg = std::max(
@@ -329,6 +335,9 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
           Eigen::AngleAxisd(b.R * a.R.transpose()).angle() * 180 / M_PI);
       again.refinement.max_center_m = std::max(
           again.refinement.max_center_m, (b.Center() - a.Center()).norm());
+      again.refinement.max_focal_change =
+          std::max(again.refinement.max_focal_change,
+                   std::abs(b.K(0, 0) / a.K(0, 0) - 1));
     }
     again.refined_rig_used = true;
     out = std::move(again);
@@ -418,6 +427,29 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
 
 namespace {
 
+// How far each camera of `refined` moved from `given`, with the reprojection
+// RMS of its observations.
+nlohmann::json CameraChangesJson(const Rig& given, const Rig& refined,
+                                 const RigRefinementReport& r) {
+  nlohmann::json out = nlohmann::json::array();
+  for (size_t i = 0; i < given.cameras.size(); ++i) {
+    const Camera &a = given.cameras[i], &b = refined.cameras[i];
+    nlohmann::json c = {
+        {"name", a.name},
+        {"rotation_deg",
+         Eigen::AngleAxisd(b.R * a.R.transpose()).angle() * 180 / M_PI},
+        {"center_mm", 1e3 * (b.Center() - a.Center()).norm()},
+        {"focal_percent", 100 * (b.K(0, 0) / a.K(0, 0) - 1)},
+        {"principal_px",
+         (b.K.block<2, 1>(0, 2) - a.K.block<2, 1>(0, 2)).norm()}};
+    if (i < r.camera_rms_px.size()) c["rms_px"] = r.camera_rms_px[i];
+    if (i < r.camera_observations.size())
+      c["observations"] = r.camera_observations[i];
+    out.push_back(c);
+  }
+  return out;
+}
+
 nlohmann::json RefinementJson(const RigRefinementReport& r) {
   return {{"refined", r.refined},
           {"pairs", r.pairs},
@@ -425,8 +457,10 @@ nlohmann::json RefinementJson(const RigRefinementReport& r) {
           {"inliers", r.inliers},
           {"rms_before_px", r.rms_before_px},
           {"rms_after_px", r.rms_after_px},
+          {"epipolar_median_px", r.epipolar_median_px},
           {"max_rotation_deg", r.max_rotation_deg},
           {"max_center_m", r.max_center_m},
+          {"max_focal_change", r.max_focal_change},
           {"camera_observations", r.camera_observations},
           {"suspect_cameras", r.suspect_cameras}};
 }
@@ -587,11 +621,18 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
     info["grid"] = {hm.hull_stats.nx, hm.hull_stats.ny, hm.hull_stats.nz};
     info["tolerance_px"] = options.hull.tolerance_px;
     info["allowed_disagreeing_views"] = options.hull.allowed_disagreeing_views;
+    info["refine_rig"] = options.refine_rig;
+    info["refine_intrinsics"] = options.refinement.refine_intrinsics;
     if (hm.refinement.pairs > 0 || hm.refinement.refined) {
       info["rig_refinement"] = RefinementJson(hm.refinement);
       info["rig_refinement"]["used"] = hm.refined_rig_used;
-      if (hm.refined_rig_used)
+      info["rig_refinement"]["intrinsics"] =
+          options.refinement.refine_intrinsics;
+      if (hm.refined_rig_used) {
+        info["rig_refinement"]["cameras"] =
+            CameraChangesJson(rig, hm.rig, hm.refinement);
         WriteCamerasJson(hm.rig, workdir / "cameras_refined.json");
+      }
     }
     result.rig_refinement = hm.refinement;
     result.rig_seconds = hm.rig_s;

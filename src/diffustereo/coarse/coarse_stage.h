@@ -49,13 +49,15 @@ struct CoarseOptions {
   VisualHullOptions hull;
   MvsOptions mvs;
   // kMvs: where fewer than refine_below_share of the pixels match
-  // consistently (exact cameras: 55-75 % on people; 0.1 deg off: 20-45 %),
-  // refine the rig's poses from the images (unless its dense residual is
-  // already below refinement.dense_keep_below_px), rebuild the hull and
-  // match again, and keep the rig that matches more pixels consistently.
-  // Depth and pair maps use the given rig, as the later stages do.
+  // consistently (1: every capture; exact cameras match 55-75 % on people,
+  // 0.1 deg off 20-45 %, and some such rigs stay above 40 %), refine the
+  // rig from the images (unless its dense residual is already below
+  // refinement.dense_keep_below_px, which a good rig passes in 1-2 s),
+  // rebuild the hull and match again, and keep the rig that matches more
+  // pixels consistently. Depth and pair maps use the given rig, as the
+  // later stages do.
   bool refine_rig = true;
-  double refine_below_share = 0.4;
+  double refine_below_share = 1;
   RigRefinementOptions refinement;
   // Correspondences from the matched depth (RefineRigFromDepths) instead
   // of SIFT, and at most this many rounds of refine-and-match.

@@ -7,6 +7,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -25,7 +26,8 @@ void RigRefinementOptions::Check() const {
   if (!(max_epipolar_px > 0) || !(huber_px > 0))
     Fail("rig refinement: pixel thresholds must be positive");
   if (neighbours < 1) Fail("rig refinement: neighbours must be >= 1");
-  if (!(prior_rotation_deg > 0) || !(prior_center_m > 0))
+  if (!(prior_rotation_deg > 0) || !(prior_center_m > 0) ||
+      !(prior_focal > 0) || !(prior_principal_px > 0))
     Fail("rig refinement: prior scales must be positive");
   if (dense_step_px < 1 || dense_check_sparser < 1 || dense_neighbours < 1 ||
       patch_px < 5 || patch_px % 2 == 0 ||
@@ -104,21 +106,26 @@ std::vector<Match> GuidedMatches(const Features& fa, const Features& fb,
   return out;
 }
 
-// Camera i's pose as (omega, dc): x_cam = exp(omega) R0 (X - C0 - dc).
+// Camera i's pose as (omega, dc): x_cam = exp(omega) R0 (X - C0 - dc); its
+// intrinsics as (df, dcx, dcy): focal lengths K0 * (1 + df), principal point
+// K0's + (dcx, dcy).
 struct ReprojectionError {
   Eigen::Vector2d pixel;
   Eigen::Matrix3d K, R0;
   Eigen::Vector3d C0;
   template <typename T>
-  bool operator()(const T* pose, const T* X, T* residual) const {
+  bool operator()(const T* pose, const T* intrinsics, const T* X,
+                  T* residual) const {
     T d[3], y[3], z[3];
     for (int k = 0; k < 3; ++k) d[k] = X[k] - T(C0[k]) - pose[3 + k];
     for (int r = 0; r < 3; ++r)
       y[r] = T(R0(r, 0)) * d[0] + T(R0(r, 1)) * d[1] + T(R0(r, 2)) * d[2];
     ceres::AngleAxisRotatePoint(pose, y, z);
-    residual[0] = T(K(0, 0)) * z[0] / z[2] + T(K(0, 1)) * z[1] / z[2] +
-                  T(K(0, 2)) - T(pixel.x());
-    residual[1] = T(K(1, 1)) * z[1] / z[2] + T(K(1, 2)) - T(pixel.y());
+    const T f = T(1) + intrinsics[0];
+    residual[0] = f * (T(K(0, 0)) * z[0] / z[2] + T(K(0, 1)) * z[1] / z[2]) +
+                  T(K(0, 2)) + intrinsics[1] - T(pixel.x());
+    residual[1] = f * T(K(1, 1)) * z[1] / z[2] + T(K(1, 2)) + intrinsics[2] -
+                  T(pixel.y());
     return true;
   }
 };
@@ -129,6 +136,17 @@ struct PosePrior {
   bool operator()(const T* pose, T* residual) const {
     for (int k = 0; k < 3; ++k) residual[k] = pose[k] / T(rotation_rad);
     for (int k = 0; k < 3; ++k) residual[3 + k] = pose[3 + k] / T(center_m);
+    return true;
+  }
+};
+
+struct IntrinsicsPrior {
+  double focal, principal_px;
+  template <typename T>
+  bool operator()(const T* intrinsics, T* residual) const {
+    residual[0] = intrinsics[0] / T(focal);
+    residual[1] = intrinsics[1] / T(principal_px);
+    residual[2] = intrinsics[2] / T(principal_px);
     return true;
   }
 };
@@ -201,27 +219,40 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
   // Two rounds: the second without the observations the first left more
   // than 3 Huber widths off (false matches on repeated texture).
   std::vector<std::array<double, 6>> pose(n, std::array<double, 6>{});
+  std::vector<std::array<double, 3>> intrinsics(n, std::array<double, 3>{});
   std::vector<bool> keep(points.size(), true);
   const std::vector<Eigen::Vector3d> triangulated = points;
   for (int round = 0; round < 2; ++round) {
     pose.assign(n, std::array<double, 6>{});
+    intrinsics.assign(n, std::array<double, 3>{});
     points = triangulated;
     ceres::Problem problem;
     for (const Observation& o : obs) {
       if (!keep[o.point]) continue;
       const Camera& c = rig.cameras[o.camera];
       problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<ReprojectionError, 2, 6, 3>(
+          new ceres::AutoDiffCostFunction<ReprojectionError, 2, 6, 3, 3>(
               new ReprojectionError{o.pixel, c.K, c.R, c.Center()}),
           new ceres::HuberLoss(options.huber_px), pose[o.camera].data(),
-          points[o.point].data());
+          intrinsics[o.camera].data(), points[o.point].data());
     }
     const PosePrior prior{options.prior_rotation_deg * M_PI / 180,
                           options.prior_center_m};
-    for (int i = 0; i < n; ++i)
+    const IntrinsicsPrior intrinsics_prior{options.prior_focal,
+                                           options.prior_principal_px};
+    for (int i = 0; i < n; ++i) {
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PosePrior, 6, 6>(
                                    new PosePrior(prior)),
                                nullptr, pose[i].data());
+      if (!problem.HasParameterBlock(intrinsics[i].data())) continue;
+      if (options.refine_intrinsics)
+        problem.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<IntrinsicsPrior, 3, 3>(
+                new IntrinsicsPrior(intrinsics_prior)),
+            nullptr, intrinsics[i].data());
+      else
+        problem.SetParameterBlockConstant(intrinsics[i].data());
+    }
     ceres::Solver::Options solver;
     solver.linear_solver_type = ceres::DENSE_SCHUR;
     solver.max_num_iterations = 100;
@@ -234,7 +265,8 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
       const Camera& c = rig.cameras[o.camera];
       double r[2];
       ReprojectionError{o.pixel, c.K, c.R, c.Center()}(
-          pose[o.camera].data(), points[o.point].data(), r);
+          pose[o.camera].data(), intrinsics[o.camera].data(),
+          points[o.point].data(), r);
       if (std::hypot(r[0], r[1]) > 3 * options.huber_px) keep[o.point] = false;
     }
   }
@@ -254,6 +286,13 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
     new_centers.push_back(old_centers.back() +
                           Eigen::Vector3d(pose[i][3], pose[i][4], pose[i][5]));
     c.R = dR * rig.cameras[i].R;
+    const double f = 1 + intrinsics[i][0];
+    c.K(0, 0) *= f;
+    c.K(0, 1) *= f;
+    c.K(1, 1) *= f;
+    c.K(0, 2) += intrinsics[i][1];
+    c.K(1, 2) += intrinsics[i][2];
+    rep.max_focal_change = std::max(rep.max_focal_change, std::abs(f - 1));
   }
   Eigen::Vector3d mean_old = Eigen::Vector3d::Zero(),
                   mean_new = Eigen::Vector3d::Zero();
@@ -554,12 +593,40 @@ struct TrackObservations {
   std::vector<Eigen::Vector3d> points;
   std::vector<Observation> obs;
   int pairs = 0;  // view pairs sharing at least min_matches tracks
+  double epipolar_median_px = 0;  // see RigRefinementReport
 };
 
-TrackObservations Flatten(const std::vector<std::vector<Track>>& tracks,
+// The median distance of the aligned pixels to the epipolar lines of their
+// sample under `rig`.
+double EpipolarMedian(const Rig& rig,
+                      const std::vector<std::vector<Track>>& tracks) {
+  const int n = static_cast<int>(rig.cameras.size());
+  std::vector<Eigen::Matrix3d> F(n * n);
+  for (int a = 0; a < n; ++a)
+    for (int b = 0; b < n; ++b)
+      if (a != b)
+        F[a * n + b] = FundamentalMatrix(rig.cameras[a], rig.cameras[b]);
+  std::vector<double> d;
+  for (const std::vector<Track>& view : tracks)
+    for (const Track& t : view)
+      for (size_t k = 1; k < t.seen.size(); ++k) {
+        const auto& [a, pa] = t.seen[0];
+        const auto& [b, pb] = t.seen[k];
+        const Eigen::Vector3d l = F[a * n + b] * pa.homogeneous();
+        const double norm = l.head<2>().norm();
+        if (norm > 0) d.push_back(std::abs(l.dot(pb.homogeneous())) / norm);
+      }
+  if (d.empty()) return 0;
+  std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+  return d[d.size() / 2];
+}
+
+TrackObservations Flatten(const Rig& rig,
+                          const std::vector<std::vector<Track>>& tracks,
                           int min_matches) {
   TrackObservations out;
   out.pairs = ConnectedPairs(tracks, min_matches);
+  out.epipolar_median_px = EpipolarMedian(rig, tracks);
   for (const std::vector<Track>& view : tracks)
     for (const Track& t : view) {
       const int id = static_cast<int>(out.points.size());
@@ -589,6 +656,7 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
   // A good rig is kept after the sparse check; otherwise the full tracks.
   if (options.dense_check_sparser > 1 && options.dense_keep_below_px > 0) {
     const TrackObservations sparse = Flatten(
+        rig,
         DenseTracks(rig, aligner, options,
                     options.dense_step_px * options.dense_check_sparser),
         options.min_matches / options.dense_check_sparser);
@@ -597,18 +665,25 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
     check.observations = static_cast<int>(sparse.obs.size());
     check.rms_before_px = check.rms_after_px =
         ReprojectionRms(rig, sparse.points, sparse.obs);
-    if (check.pairs >= n && check.rms_before_px < options.dense_keep_below_px) {
+    check.epipolar_median_px = sparse.epipolar_median_px;
+    if (check.pairs >= n &&
+        check.epipolar_median_px < options.dense_keep_below_px) {
       AssessCameras(rig, sparse.points, sparse.obs, &check);
       if (report) *report = check;
       return rig;
     }
   }
   TrackObservations all =
-      Flatten(DenseTracks(rig, aligner, options, options.dense_step_px),
+      Flatten(rig, DenseTracks(rig, aligner, options, options.dense_step_px),
               options.min_matches);
   rep.pairs += all.pairs;
-  return AdjustRig(rig, std::move(all.points), all.obs, options,
-                   options.dense_keep_below_px, rep, report);
+  rep.epipolar_median_px = all.epipolar_median_px;
+  // AdjustRig keeps the rig (its RMS below the threshold) when this does.
+  const double keep = all.epipolar_median_px < options.dense_keep_below_px
+                          ? std::numeric_limits<double>::infinity()
+                          : 0;
+  return AdjustRig(rig, std::move(all.points), all.obs, options, keep, rep,
+                   report);
 }
 
 }  // namespace diffustereo

@@ -2,10 +2,11 @@
 // neighbours (and second neighbours) inside the masks, kept where they lie
 // near the given epipolar geometry, or dense correspondences from matched
 // depth aligned by Lucas-Kanade, then a bundle adjustment of every
-// camera's pose (rotation and centre, intrinsics fixed) with a prior that
-// holds each camera near its calibration. Calibration a few tenths of a
-// degree off moves images by pixels across the epipolar lines, which the
-// matcher's ZNCC and consistency checks do not survive.
+// camera's pose (rotation and centre; focal length and principal point too
+// if asked) with a prior that holds each camera near its calibration.
+// Calibration a few tenths of a degree off moves images by pixels across the
+// epipolar lines, which the matcher's ZNCC and consistency checks do not
+// survive.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -26,12 +27,22 @@ struct RigRefinementOptions {
   // (degrees) or centre shift (metres) of a camera.
   double prior_rotation_deg = 0.05;
   double prior_center_m = 0.002;
+  // Also each camera's focal length and principal point (--refine-
+  // intrinsics), with the same kind of prior: a relative focal change of
+  // prior_focal, or a principal point shift of prior_principal_px.
+  bool refine_intrinsics = false;
+  double prior_focal = 0.05;
+  double prior_principal_px = 5;
   int min_matches = 30;  // per pair; fewer: the pair is skipped
-  // Below this reprojection RMS (px) with the given rig, it is kept as is:
-  // SIFT matches, and dense aligned ones (exact cameras 0.7-0.9 px, 0.1 deg
-  // off 1.4-1.8 px on people at 1024^2).
+  // SIFT matches: below this reprojection RMS (px) with the given rig, it
+  // is kept as is.
   double keep_below_px = 0.4;
-  double dense_keep_below_px = 1.2;
+  // Dense tracks: the given rig is kept where the median distance of the
+  // aligned pixels to their epipolar lines under it is below this (px;
+  // validation people at 1024^2: exact cameras 0.19-0.21, 0.1 deg off
+  // 0.83-0.91). Unlike the reprojection RMS it leaves out the matched
+  // depth's error along the lines, and outliers. 0: always refine.
+  double dense_keep_below_px = 0.4;
   int num_threads = 0;
   // Dense correspondences (RefineRigFromDepths): samples every step_px on
   // the matched depth, carried into the neighbours by that depth and aligned
@@ -58,8 +69,11 @@ struct RigRefinementReport {
   // Reprojection RMS of all observations with the given rig, and of the
   // inliers (within 3 Huber widths after a first solve) with the result.
   double rms_before_px = 0, rms_after_px = 0;
+  // Dense tracks: the median distance to the epipolar lines of the given rig.
+  double epipolar_median_px = 0;
   double max_rotation_deg = 0, max_center_m = 0;  // largest change
-  bool refined = false;  // false: the given rig was kept
+  double max_focal_change = 0;  // relative, with refine_intrinsics
+  bool refined = false;         // false: the given rig was kept
   // Per camera, in rig order: its observations, and the RMS of its
   // observations (of its inliers once refined).
   std::vector<int> camera_observations;

@@ -5,10 +5,12 @@
 #include <Eigen/Geometry>
 #include <random>
 
+#include "diffustereo/eval/rig_metrics.h"
 #include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/capture_writer.h"
 #include "diffustereo/render/ray_caster.h"
+#include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/synth/test_scene.h"
 #include "diffustereo/util/error.h"
 
@@ -137,6 +139,40 @@ TEST(RigRefinement, AWildlyWrongCameraIsNamed) {
   EXPECT_EQ(report.suspect_cameras, std::vector<std::string>{"cam03"})
       << "cam03 observations " << report.camera_observations[3] << ", cam02 "
       << report.camera_observations[2];
+}
+
+// Focal lengths off by 1 % (and the poses by 0.05 degrees, 1 mm): two
+// rounds of refining them with the poses, as the coarse stage runs them,
+// bring them back to a small fraction of that; without refine_intrinsics
+// they stay as given.
+TEST(RigRefinement, FocalLengthsOffByOnePercentAreRecovered) {
+  const TestScene scene = MakeRingScene(384);
+  const Rig noisy = PerturbFocal(Perturb(scene.rig, 0.05, 0.001, 5), 1, 7);
+  RigRefinementOptions options;
+  options.refine_intrinsics = true;
+  RigRefinementReport report;
+  Rig refined = RefineRigFromDepths(noisy, scene.images, scene.masks,
+                                    scene.depth_m, options, &report);
+  ASSERT_TRUE(report.refined);
+  options.dense_keep_below_px = 0;  // later rounds always refine
+  refined = RefineRigFromDepths(refined, scene.images, scene.masks,
+                                scene.depth_m, options, &report);
+  ASSERT_TRUE(report.refined);
+  const RigMetrics before = EvaluateRig(noisy, scene.rig);
+  const RigMetrics after = EvaluateRig(refined, scene.rig);
+  EXPECT_NEAR(before.mean_focal_percent, 1, 1e-9);
+  // Measured 0.062 % mean, 0.101 % worst (0.20 / 0.35 after one round).
+  EXPECT_LT(after.mean_focal_percent, 0.09);
+  EXPECT_LT(after.max_focal_percent, 0.15);
+  EXPECT_LT(EpipolarError(refined, scene.rig), 0.2);
+
+  options.refine_intrinsics = false;
+  options.dense_step_px = 12;  // a quarter of the alignments: enough here
+  const Rig poses_only = RefineRigFromDepths(noisy, scene.images, scene.masks,
+                                             scene.depth_m, options, &report);
+  ASSERT_TRUE(report.refined);
+  EXPECT_NEAR(EvaluateRig(poses_only, scene.rig).mean_focal_percent, 1, 1e-9);
+  EXPECT_EQ(report.max_focal_change, 0);
 }
 
 // The exact rig is kept after the sparse check, at a fraction of the

@@ -14,11 +14,15 @@ nlohmann::json RigMetrics::ToJson() const {
   for (const CameraPoseError& c : cameras)
     per_camera.push_back({{"name", c.name},
                           {"rotation_deg", c.rotation_deg},
-                          {"center_mm", c.center_mm}});
+                          {"center_mm", c.center_mm},
+                          {"focal_percent", c.focal_percent},
+                          {"principal_px", c.principal_px}});
   return {{"mean_rotation_deg", mean_rotation_deg},
           {"mean_center_mm", mean_center_mm},
           {"max_rotation_deg", max_rotation_deg},
           {"max_center_mm", max_center_mm},
+          {"mean_focal_percent", mean_focal_percent},
+          {"max_focal_percent", max_focal_percent},
           {"scale", scale},
           {"cameras", per_camera}};
 }
@@ -52,6 +56,12 @@ RigMetrics EvaluateRig(const Rig& estimated, const Rig& truth) {
     const Eigen::Matrix3d dR =
         est[i]->R * A.transpose() * truth.cameras[i].R.transpose();
     e.rotation_deg = Eigen::AngleAxisd(dR).angle() * 180 / M_PI;
+    const Camera& t = truth.cameras[i];
+    e.focal_percent = 100 * std::abs(est[i]->K(0, 0) / t.K(0, 0) - 1);
+    e.principal_px =
+        (est[i]->K.block<2, 1>(0, 2) - t.K.block<2, 1>(0, 2)).norm();
+    out.mean_focal_percent += e.focal_percent / n;
+    out.max_focal_percent = std::max(out.max_focal_percent, e.focal_percent);
     out.mean_rotation_deg += e.rotation_deg / n;
     out.mean_center_mm += e.center_mm / n;
     out.max_rotation_deg = std::max(out.max_rotation_deg, e.rotation_deg);

@@ -14,14 +14,17 @@ namespace diffustereo {
 
 struct CameraPoseError {
   std::string name;
-  double rotation_deg = 0;  // angle of R_est_aligned * R_true^T
-  double center_mm = 0;     // distance of the aligned centres
+  double rotation_deg = 0;   // angle of R_est_aligned * R_true^T
+  double center_mm = 0;      // distance of the aligned centres
+  double focal_percent = 0;  // |f_est / f_true - 1|, x focal length
+  double principal_px = 0;   // distance of the principal points
 };
 
 struct RigMetrics {
   std::vector<CameraPoseError> cameras;  // in the true rig's order
   double mean_rotation_deg = 0, mean_center_mm = 0;
   double max_rotation_deg = 0, max_center_mm = 0;
+  double mean_focal_percent = 0, max_focal_percent = 0;
   double scale = 1;  // of the alignment (estimated -> true)
   nlohmann::json ToJson() const;
 };

@@ -69,6 +69,20 @@ TEST(RigMetrics, ASimilarityCostsNothingAndOneTurnedCameraIsNamed) {
   EXPECT_NEAR(m.mean_rotation_deg, 0.2 / 8, 1e-9);
   EXPECT_NEAR(m.max_rotation_deg, 0.2, 1e-9);
   EXPECT_LT(m.max_center_mm, 1e-9);
+  EXPECT_EQ(m.max_focal_percent, 0);
+
+  // Camera 5's focal length 1 % long and its principal point moved by 3, 4
+  // px: intrinsics do not enter the alignment.
+  estimated.cameras[5].K(0, 0) *= 1.01;
+  estimated.cameras[5].K(1, 1) *= 1.01;
+  estimated.cameras[5].K(0, 2) += 3;
+  estimated.cameras[5].K(1, 2) += 4;
+  m = EvaluateRig(estimated, truth);
+  EXPECT_NEAR(m.cameras[5].focal_percent, 1, 1e-9);
+  EXPECT_NEAR(m.cameras[5].principal_px, 5, 1e-9);
+  EXPECT_NEAR(m.mean_focal_percent, 1.0 / 8, 1e-9);
+  EXPECT_NEAR(m.cameras[3].rotation_deg, 0.2, 1e-9);
+  EXPECT_EQ(m.cameras[4].focal_percent, 0);
 }
 
 TEST(RigMetrics, ACameraWithoutEstimateIsAnError) {

@@ -116,6 +116,9 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_flag("!--refine-sift", o->coarse.refinement_dense,
                 "mvs: refine the rig from SIFT matches instead of the dense "
                 "matched depth");
+  cmd->add_flag("--refine-intrinsics", o->coarse.refinement.refine_intrinsics,
+                "mvs: refine each camera's focal length and principal point "
+                "too, not only its pose");
   cmd->add_option("--refine-rounds", o->coarse.refine_rounds,
                   "mvs: most rounds of refining the rig and matching again")
       ->capture_default_str();
@@ -242,13 +245,14 @@ void RegisterCoarseCommands(CLI::App& app) {
   eval_rig->callback([g] {
     const RigMetrics m =
         EvaluateRig(ReadCamerasJson(g->estimated), ReadCamerasJson(g->truth));
-    std::cout << fmt::format("{:<12} {:>12} {:>10}\n", "camera", "rotation_deg",
-                             "center_mm");
+    std::cout << fmt::format("{:<12} {:>12} {:>10} {:>10}\n", "camera",
+                             "rotation_deg", "center_mm", "focal_%");
     for (const CameraPoseError& c : m.cameras)
-      std::cout << fmt::format("{:<12} {:>12.4f} {:>10.2f}\n", c.name,
-                               c.rotation_deg, c.center_mm);
-    std::cout << fmt::format("{:<12} {:>12.4f} {:>10.2f}\n", "mean",
-                             m.mean_rotation_deg, m.mean_center_mm);
+      std::cout << fmt::format("{:<12} {:>12.4f} {:>10.2f} {:>10.3f}\n", c.name,
+                               c.rotation_deg, c.center_mm, c.focal_percent);
+    std::cout << fmt::format("{:<12} {:>12.4f} {:>10.2f} {:>10.3f}\n", "mean",
+                             m.mean_rotation_deg, m.mean_center_mm,
+                             m.mean_focal_percent);
     if (!g->json.empty()) WriteFileAtomic(g->json, m.ToJson().dump(2) + "\n");
   });
 

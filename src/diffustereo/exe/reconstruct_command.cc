@@ -54,6 +54,12 @@ void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& o) {
   cmd->add_flag("!--no-body-prior", o.reconstruct.body_prior,
                 "Coarse stage: no body model fit (the visual hull completes "
                 "what no view matched)");
+  cmd->add_flag("!--no-refine-rig", o.reconstruct.refine_rig,
+                "Coarse stage: keep the given camera poses (no refinement from "
+                "the images)");
+  cmd->add_flag("--refine-intrinsics", o.reconstruct.refine_intrinsics,
+                "Coarse stage: refine each camera's focal length and principal "
+                "point too");
   cmd->add_flag("--force", o.reconstruct.force, "Re-run finished stages");
   cmd->add_option("--background", o.background,
                   "Clean plates (<camera>.png): make the masks first when the "

@@ -95,6 +95,9 @@ void AddSynthOptions(CLI::App* cmd, SynthCommandOptions& o) {
                   "Extra cameras at these angles from camera 0, e.g. 20,30,45");
   cmd->add_option("--calib-noise", o.calib_noise,
                   "Write cameras.json off by MM,DEG (images stay exact)");
+  cmd->add_option("--focal-noise", o.synth.focal_noise_percent,
+                  "Write cameras.json with each focal length off by this "
+                  "share, in percent (sign random per camera)");
   cmd->add_option("--jitter-mm", o.synth.jitter_mm,
                   "Random displacement of each true camera (mm)");
   cmd->add_option("--jitter-deg", o.synth.jitter_deg,

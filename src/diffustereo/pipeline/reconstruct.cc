@@ -258,7 +258,11 @@ class ReconstructRun {
     if (info.is_discarded() || info.value("method", "") != want) return false;
     const bool prior = info.contains("body_prior") &&
                        info["body_prior"].value("enabled", false);
-    return want != "mvs" || prior == options_.body_prior;
+    return want != "mvs" ||
+           (prior == options_.body_prior &&
+            info.value("refine_rig", true) == options_.refine_rig &&
+            info.value("refine_intrinsics", false) ==
+                options_.refine_intrinsics);
   }
 
   void Coarse() {
@@ -278,6 +282,8 @@ class ReconstructRun {
       coarse.method = options_.coarse_method;
       coarse.coarse_mesh = options_.coarse_mesh;
       coarse.body.enabled = options_.body_prior;
+      coarse.refine_rig = options_.refine_rig;
+      coarse.refinement.refine_intrinsics = options_.refine_intrinsics;
       coarse.progress = [&](const std::string& s) { progress_.Show(s, -1); };
       RunCoarse(capture_, work_, coarse);
       fs::remove(out_ / "hull.ply", ec);

@@ -43,7 +43,9 @@ struct ReconstructOptions {
   std::string coarse_mesh;  // use this coarse mesh instead of the hull
   CoarseMethod coarse_method = CoarseMethod::kMvs;
   bool body_prior = true;  // CoarseOptions::body
-  bool force = false;      // re-run finished stages
+  // CoarseOptions::refine_rig and refinement.refine_intrinsics.
+  bool refine_rig = true, refine_intrinsics = false;
+  bool force = false;  // re-run finished stages
   bool report = true;
   FuseOptions fuse;
   // Texture the final mesh (off by default: 6 s at 8 x 512^2 on 400 k faces,

@@ -10,9 +10,9 @@
 #include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
-#include "diffustereo/util/random.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/file.h"
+#include "diffustereo/util/random.h"
 
 namespace diffustereo {
 
@@ -30,6 +30,9 @@ void SynthOptions::Check() const {
   if (!(calib_noise_mm >= 0 && calib_noise_deg >= 0 && jitter_mm >= 0 &&
         jitter_deg >= 0))
     Fail("synth: calibration noise and jitter must be >= 0");
+  if (!(focal_noise_percent >= 0 && focal_noise_percent < 50))
+    Fail("synth: --focal-noise must be within 0..50 %, got {}",
+         focal_noise_percent);
   if (!(scale_to_height_m >= 0)) Fail("synth: --scale-to-height must be >= 0");
   if (supersample < 1 || supersample > 8)
     Fail("synth: --supersample must be within 1..8, got {}", supersample);
@@ -67,6 +70,18 @@ Rig PerturbRig(const Rig& rig, double mm, double deg, uint64_t seed) {
   Random rng(seed ^ 0xC0FFEEull);
   Rig out = rig;
   for (Camera& camera : out.cameras) camera = Perturbed(camera, mm, deg, rng);
+  return out;
+}
+
+Rig PerturbFocal(const Rig& rig, double percent, uint64_t seed) {
+  Random rng(seed ^ 0xF0CA1ull);
+  Rig out = rig;
+  for (Camera& camera : out.cameras) {
+    const double f = 1 + (rng.Uniform(0, 1) < 0.5 ? -1 : 1) * percent / 100;
+    camera.K(0, 0) *= f;
+    camera.K(0, 1) *= f;
+    camera.K(1, 1) *= f;
+  }
   return out;
 }
 
@@ -201,6 +216,10 @@ SynthResult SynthesizeCapture(const BodyModel* body,
   if (options.calib_noise_mm > 0 || options.calib_noise_deg > 0)
     write.written_rig = PerturbRig(result.rig, options.calib_noise_mm,
                                    options.calib_noise_deg, options.seed);
+  if (options.focal_noise_percent > 0)
+    write.written_rig = PerturbFocal(
+        write.written_rig.cameras.empty() ? result.rig : write.written_rig,
+        options.focal_noise_percent, options.seed);
 
   // The GT mesh carries the colours people see in a viewer.
   const bool generated = options.mesh_path.empty() && !options.mannequin;
@@ -214,6 +233,7 @@ SynthResult SynthesizeCapture(const BodyModel* body,
   info["triangles"] = result.num_triangles;
   if (generated) info["height_m"] = person.height_m;
   info["calib_noise"] = {options.calib_noise_mm, options.calib_noise_deg};
+  info["focal_noise_percent"] = options.focal_noise_percent;
   WriteFileAtomic(out_dir / "gt" / "synth.json", info.dump(2) + "\n");
   if (generated)
     WriteFileAtomic(out_dir / "gt" / "body.json",

@@ -33,6 +33,9 @@ struct SynthOptions {
   MannequinOptions mannequin_options;
   // Calibration error written to cameras.json (images stay exact).
   double calib_noise_mm = 0, calib_noise_deg = 0;
+  // Each written camera's focal length off by this share (percent), with a
+  // random sign per camera.
+  double focal_noise_percent = 0;
   // Per-camera placement jitter of the true rig.
   double jitter_mm = 0, jitter_deg = 0;
   int supersample = 2;       // s x s samples per pixel
@@ -88,6 +91,10 @@ Rig MakeSynthRig(const MatrixX3dR& points, const SynthOptions& options);
 // Calibration error: every camera moved by `mm` in a random direction and
 // turned by `deg` about a random axis.
 Rig PerturbRig(const Rig& rig, double mm, double deg, uint64_t seed);
+
+// Focal error: every camera's focal lengths scaled by 1 +- percent / 100
+// (the sign drawn per camera), the principal point kept.
+Rig PerturbFocal(const Rig& rig, double percent, uint64_t seed);
 
 // A grid of the capture's images (tiles of `tile_px`), labelled, for people
 // to look at.

@@ -234,6 +234,32 @@ TEST(SynthCapture, CalibNoiseMovesCamerasButNotImages) {
   }
 }
 
+TEST(SynthCapture, FocalNoiseScalesEachFocalLengthByThePercent) {
+  Rig rig;
+  for (int i = 0; i < 16; ++i) {
+    Camera c;
+    c.name = "cam" + std::to_string(i);
+    c.width = c.height = 64;
+    c.K << 80, 0, 31.5, 0, 80, 31.5, 0, 0, 1;
+    c.R.setIdentity();
+    c.t = Eigen::Vector3d(i, 0, 3);
+    rig.cameras.push_back(c);
+  }
+  const Rig off = PerturbFocal(rig, 1, 3);
+  int longer = 0;
+  for (size_t i = 0; i < rig.cameras.size(); ++i) {
+    const Eigen::Matrix3d &k = off.cameras[i].K, &k0 = rig.cameras[i].K;
+    EXPECT_NEAR(std::abs(k(0, 0) / 80 - 1), 0.01, 1e-12);
+    EXPECT_EQ(k(0, 0), k(1, 1));
+    EXPECT_EQ(k.col(2), k0.col(2));  // principal point kept
+    EXPECT_EQ(off.cameras[i].t, rig.cameras[i].t);
+    longer += k(0, 0) > 80;
+  }
+  // Both signs occur (16 draws).
+  EXPECT_GT(longer, 0);
+  EXPECT_LT(longer, 16);
+}
+
 TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
   const fs::path dir = TestDir("bad") / "capture";
   SynthOptions options;
@@ -245,6 +271,11 @@ TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
   options.views = 1;
   EXPECT_THROW(SynthesizeCapture(&BundledBody(), options, dir), Error);
   options.views = 2;
+  options.focal_noise_percent = -1;
+  EXPECT_THROW(SynthesizeCapture(&BundledBody(), options, dir), Error);
+  options.focal_noise_percent = 60;
+  EXPECT_THROW(SynthesizeCapture(&BundledBody(), options, dir), Error);
+  options.focal_noise_percent = 0;
   options.mesh_path = (dir.parent_path() / "missing_mesh.obj").string();
   EXPECT_THROW(SynthesizeCapture(nullptr, options, dir), Error);
   // A mesh without faces.
@@ -263,7 +294,8 @@ TEST(SynthCapture, BadInputIsRefusedBeforeWriting) {
 
 TEST(SynthCapture, RendersAGivenMeshWithItsColours) {
   const fs::path dir = TestDir("given") / "capture";
-  TriangleMesh mesh = GeneratePerson(BundledBody(), 2, FastPerson()).ColoredMesh();
+  TriangleMesh mesh =
+      GeneratePerson(BundledBody(), 2, FastPerson()).ColoredMesh();
   const fs::path path = dir.string() + "_mesh.ply";
   WriteMesh(path, mesh);
   SynthOptions options;
