@@ -38,8 +38,8 @@ struct RigRefinementOptions {
   // is kept as is.
   double keep_below_px = 0.4;
   // Dense tracks: the given rig is kept where the median distance of the
-  // aligned pixels to their epipolar lines under it is below this (px;
-  // validation people at 1024^2: exact cameras 0.19-0.21, 0.1 deg off
+  // aligned pixels to their epipolar lines under it is below this (px; on
+  // people at 1024^2 exact cameras give 0.09-0.17, cameras 0.1 deg off
   // 0.83-0.91). Unlike the reprojection RMS it leaves out the matched
   // depth's error along the lines, and outliers. 0: always refine.
   double dense_keep_below_px = 0.4;

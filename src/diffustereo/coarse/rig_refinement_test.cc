@@ -161,8 +161,8 @@ TEST(RigRefinement, FocalLengthsOffByOnePercentAreRecovered) {
   const RigMetrics before = EvaluateRig(noisy, scene.rig);
   const RigMetrics after = EvaluateRig(refined, scene.rig);
   EXPECT_NEAR(before.mean_focal_percent, 1, 1e-9);
-  // Measured 0.062 % mean, 0.101 % worst (0.20 / 0.35 after one round).
-  EXPECT_LT(after.mean_focal_percent, 0.09);
+  // Measured 0.049 % mean, 0.090 % worst.
+  EXPECT_LT(after.mean_focal_percent, 0.08);
   EXPECT_LT(after.max_focal_percent, 0.15);
   EXPECT_LT(EpipolarError(refined, scene.rig), 0.2);
 
