@@ -326,19 +326,7 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
     again.refinement = rep;
     again.refinement.rms_before_px = first.rms_before_px;
     again.refinement.epipolar_median_px = first.epipolar_median_px;
-    again.refinement.max_rotation_deg = again.refinement.max_center_m = 0;
-    again.refinement.max_focal_change = 0;
-    for (size_t i = 0; i < rig.cameras.size(); ++i) {
-      const Camera &a = rig.cameras[i], &b = refined.cameras[i];
-      again.refinement.max_rotation_deg = std::max(
-          again.refinement.max_rotation_deg,
-          Eigen::AngleAxisd(b.R * a.R.transpose()).angle() * 180 / M_PI);
-      again.refinement.max_center_m = std::max(
-          again.refinement.max_center_m, (b.Center() - a.Center()).norm());
-      again.refinement.max_focal_change =
-          std::max(again.refinement.max_focal_change,
-                   std::abs(b.K(0, 0) / a.K(0, 0) - 1));
-    }
+    SetLargestChanges(rig, refined, &again.refinement);
     again.refined_rig_used = true;
     out = std::move(again);
     share = share_again;
@@ -432,14 +420,14 @@ namespace {
 nlohmann::json CameraChangesJson(const Rig& given, const Rig& refined,
                                  const RigRefinementReport& r) {
   nlohmann::json out = nlohmann::json::array();
+  const std::vector<CameraChange> changes = CameraChanges(given, refined);
   for (size_t i = 0; i < given.cameras.size(); ++i) {
     const Camera &a = given.cameras[i], &b = refined.cameras[i];
     nlohmann::json c = {
         {"name", a.name},
-        {"rotation_deg",
-         Eigen::AngleAxisd(b.R * a.R.transpose()).angle() * 180 / M_PI},
-        {"center_mm", 1e3 * (b.Center() - a.Center()).norm()},
-        {"focal_percent", 100 * (b.K(0, 0) / a.K(0, 0) - 1)},
+        {"rotation_deg", changes[i].rotation_deg},
+        {"center_mm", 1e3 * changes[i].center_m},
+        {"focal_percent", 100 * changes[i].focal},
         {"principal_px",
          (b.K.block<2, 1>(0, 2) - a.K.block<2, 1>(0, 2)).norm()}};
     if (i < r.camera_rms_px.size()) c["rms_px"] = r.camera_rms_px[i];

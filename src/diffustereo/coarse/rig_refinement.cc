@@ -7,7 +7,6 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <map>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -18,6 +17,31 @@
 #include "diffustereo/util/threads.h"
 
 namespace diffustereo {
+
+std::vector<CameraChange> CameraChanges(const Rig& given, const Rig& refined) {
+  DS_CHECK(given.cameras.size() == refined.cameras.size());
+  std::vector<CameraChange> out;
+  for (size_t i = 0; i < given.cameras.size(); ++i) {
+    const Camera &a = given.cameras[i], &b = refined.cameras[i];
+    out.push_back(
+        {Eigen::AngleAxisd(b.R * a.R.transpose()).angle() * 180 / M_PI,
+         (b.Center() - a.Center()).norm(), b.K(0, 0) / a.K(0, 0) - 1});
+  }
+  return out;
+}
+
+void SetLargestChanges(const Rig& given, const Rig& refined,
+                       RigRefinementReport* report) {
+  report->max_rotation_deg = report->max_center_m = 0;
+  report->max_focal_change = 0;
+  for (const CameraChange& c : CameraChanges(given, refined)) {
+    report->max_rotation_deg =
+        std::max(report->max_rotation_deg, c.rotation_deg);
+    report->max_center_m = std::max(report->max_center_m, c.center_m);
+    report->max_focal_change =
+        std::max(report->max_focal_change, std::abs(c.focal));
+  }
+}
 
 void RigRefinementOptions::Check() const {
   if (max_features < 100) Fail("rig refinement: max_features must be >= 100");
@@ -201,20 +225,30 @@ void AssessCameras(const Rig& rig, const std::vector<Eigen::Vector3d>& X,
   }
 }
 
+// Whether the given rig is kept: enough connected pairs, and the report's
+// `measure` (reprojection RMS, or the median epipolar distance) below
+// `below`.
+using KeepMeasure = double RigRefinementReport::*;
+bool KeepsGivenRig(const RigRefinementReport& r, int cameras,
+                   KeepMeasure measure, double below) {
+  return r.pairs >= cameras && r.*measure < below;
+}
+
 // The bundle adjustment of every camera's pose on 2-view points `points`
 // (triangulated under `rig`) and their observations; keeps `rig` when there
-// are too few pairs or it is already consistent.
+// are too few pairs or it is already consistent by `measure` < `below`.
 Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
               const std::vector<Observation>& obs,
-              const RigRefinementOptions& options, double keep_below_px,
-              RigRefinementReport rep, RigRefinementReport* report) {
+              const RigRefinementOptions& options, KeepMeasure measure,
+              double below, RigRefinementReport rep,
+              RigRefinementReport* report) {
   const int n = static_cast<int>(rig.cameras.size());
   rep.observations = static_cast<int>(obs.size());
   rep.rms_before_px = ReprojectionRms(rig, points, obs);
   rep.rms_after_px = rep.rms_before_px;
   AssessCameras(rig, points, obs, &rep);
   if (report) *report = rep;
-  if (rep.pairs < n || rep.rms_before_px < keep_below_px) return rig;
+  if (rep.pairs < n || KeepsGivenRig(rep, n, measure, below)) return rig;
 
   // Two rounds: the second without the observations the first left more
   // than 3 Huber widths off (false matches on repeated texture).
@@ -292,7 +326,6 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
     c.K(1, 1) *= f;
     c.K(0, 2) += intrinsics[i][1];
     c.K(1, 2) += intrinsics[i][2];
-    rep.max_focal_change = std::max(rep.max_focal_change, std::abs(f - 1));
   }
   Eigen::Vector3d mean_old = Eigen::Vector3d::Zero(),
                   mean_new = Eigen::Vector3d::Zero();
@@ -314,12 +347,8 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
     const Eigen::Vector3d center = A * (new_centers[i] - mean_new) + mean_old;
     c.R = c.R * A.transpose();
     c.t = -c.R * center;
-    const Eigen::AngleAxisd change(c.R * rig.cameras[i].R.transpose());
-    rep.max_rotation_deg =
-        std::max(rep.max_rotation_deg, change.angle() * 180 / M_PI);
-    rep.max_center_m =
-        std::max(rep.max_center_m, (center - old_centers[i]).norm());
   }
+  SetLargestChanges(rig, out, &rep);
   for (Eigen::Vector3d& X : points) X = A * (X - mean_new) + mean_old;
   std::vector<Observation> inliers;
   for (const Observation& o : obs)
@@ -396,7 +425,8 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
       obs.push_back({b, id, m.pb});
     }
   }
-  return AdjustRig(rig, std::move(points), obs, options, options.keep_below_px,
+  return AdjustRig(rig, std::move(points), obs, options,
+                   &RigRefinementReport::rms_before_px, options.keep_below_px,
                    rep, report);
 }
 
@@ -666,8 +696,8 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
     check.rms_before_px = check.rms_after_px =
         ReprojectionRms(rig, sparse.points, sparse.obs);
     check.epipolar_median_px = sparse.epipolar_median_px;
-    if (check.pairs >= n &&
-        check.epipolar_median_px < options.dense_keep_below_px) {
+    if (KeepsGivenRig(check, n, &RigRefinementReport::epipolar_median_px,
+                      options.dense_keep_below_px)) {
       AssessCameras(rig, sparse.points, sparse.obs, &check);
       if (report) *report = check;
       return rig;
@@ -678,12 +708,9 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
               options.min_matches);
   rep.pairs += all.pairs;
   rep.epipolar_median_px = all.epipolar_median_px;
-  // AdjustRig keeps the rig (its RMS below the threshold) when this does.
-  const double keep = all.epipolar_median_px < options.dense_keep_below_px
-                          ? std::numeric_limits<double>::infinity()
-                          : 0;
-  return AdjustRig(rig, std::move(all.points), all.obs, options, keep, rep,
-                   report);
+  return AdjustRig(rig, std::move(all.points), all.obs, options,
+                   &RigRefinementReport::epipolar_median_px,
+                   options.dense_keep_below_px, rep, report);
 }
 
 }  // namespace diffustereo

@@ -85,6 +85,18 @@ struct RigRefinementReport {
   std::vector<std::string> suspect_cameras;
 };
 
+// How far a refined camera moved from the given one.
+struct CameraChange {
+  double rotation_deg = 0, center_m = 0;
+  double focal = 0;  // relative: f_refined / f_given - 1
+};
+// Per camera of `refined` (in the order of `given`, same cameras).
+std::vector<CameraChange> CameraChanges(const Rig& given, const Rig& refined);
+// The report's largest changes (max_rotation_deg, max_center_m,
+// max_focal_change) from given to refined.
+void SetLargestChanges(const Rig& given, const Rig& refined,
+                       RigRefinementReport* report);
+
 // `rig` in ring order with its undistorted images (BGR8) and masks (CV_8U,
 // 255 = person). Returns the refined rig (the given one if there was too
 // little to match, or it was already consistent).
