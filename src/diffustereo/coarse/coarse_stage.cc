@@ -578,11 +578,17 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
   auto say = [&](const std::string& s) {
     if (options.progress) options.progress(s);
   };
-  const Rig rig = capture.UndistortedRig();
+  // Always from the given rig: a refined one from an earlier run is refined
+  // again from scratch, not compounded.
+  const Rig rig = capture.GivenUndistortedRig();
   rig.Check();
   const int n = static_cast<int>(rig.cameras.size());
   CoarseResult result;
+  result.rig = rig;
   nlohmann::json info;
+  // Its marker goes first: a stop midway leaves no stale refined rig.
+  std::error_code ec;
+  fs::remove(RefinedCamerasPath(workdir), ec);
 
   // Coarse mesh.
   auto start = std::chrono::steady_clock::now();
@@ -619,7 +625,8 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
       if (hm.refined_rig_used) {
         info["rig_refinement"]["cameras"] =
             CameraChangesJson(rig, hm.rig, hm.refinement);
-        WriteCamerasJson(hm.rig, workdir / "cameras_refined.json");
+        WriteCamerasJson(hm.rig, RefinedCamerasPath(workdir));
+        result.rig = hm.rig;
       }
     }
     result.rig_refinement = hm.refinement;
@@ -652,8 +659,8 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
   start = std::chrono::steady_clock::now();
   say("coarse depth and pair maps");
   const std::vector<cv::Mat> depth =
-      WriteCoarseDepths(rig, result.mesh, workdir, options);
-  WritePairMaps(capture, rig, depth, workdir, options, &result, &info);
+      WriteCoarseDepths(result.rig, result.mesh, workdir, options);
+  WritePairMaps(capture, result.rig, depth, workdir, options, &result, &info);
   result.maps_seconds = Seconds(start);
   info["beta_m"] = options.beta_m;
   info["visibility_tolerance_m"] = options.visibility_tolerance_m;

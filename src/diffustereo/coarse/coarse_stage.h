@@ -92,6 +92,9 @@ struct CoarseOptions {
 
 struct CoarseResult {
   TriangleMesh mesh;
+  // The undistorted rig the depths and pair maps were made with, and that
+  // the later stages use: the refined one when it was kept, else the given.
+  Rig rig;
   std::vector<CameraPair> pairs;
   double rig_seconds = 0, hull_seconds = 0, match_seconds = 0, mesh_seconds = 0,
          maps_seconds = 0, body_seconds = 0;

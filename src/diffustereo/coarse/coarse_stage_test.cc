@@ -3,9 +3,11 @@
 #include <gtest/gtest.h>
 
 #include "diffustereo/body/test_body.h"
+#include "diffustereo/eval/rig_metrics.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
+#include "diffustereo/render/ray_caster.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"
 
@@ -88,6 +90,60 @@ TEST(CoarseStage, MeshThatNoCameraSeesIsRefused) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("no camera sees"), std::string::npos);
   }
+}
+
+// The coarse depth of view `i` rendered from `mesh` with `camera`, against
+// the one the stage wrote: the largest difference (m).
+double DepthDifference(const std::filesystem::path& work, const Camera& camera,
+                       const TriangleMesh& mesh) {
+  RenderOptions render;
+  render.normals = false;
+  render.ids = false;
+  const cv::Mat expected = RayCaster(mesh).Render(camera, render).depth_m;
+  const cv::Mat written = ReadFloatMap(CoarseDepthPath(work, camera.name));
+  return cv::norm(expected, written, cv::NORM_INF);
+}
+
+TEST(CoarseStage, ARefinedRigIsWhatTheDepthsAndLaterStagesUse) {
+  const auto cap = std::filesystem::temp_directory_path() /
+                   ("ds_coarse_noisy_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(cap);
+  SynthOptions synth;
+  synth.seed = 1002;
+  synth.resolution = 320;
+  synth.supersample = 1;
+  synth.person.subdivisions = 1;
+  synth.calib_noise_mm = 4;
+  synth.calib_noise_deg = 0.3;
+  SynthesizeCapture(&BundledBody(), synth, cap);
+  Capture capture = ReadCapture(cap);
+  const Rig given = capture.UndistortedRig();
+  const auto work = cap / "work";
+  CoarseOptions options;
+  options.hull.voxel_m = 0.01;
+  options.body.enabled = false;
+  options.refine_rounds = 1;
+  const CoarseResult refined = RunCoarse(capture, work, options);
+  ASSERT_TRUE(std::filesystem::exists(RefinedCamerasPath(work)));
+  // How well it refines is rig_refinement_test's; here, that it moved.
+  EXPECT_GT(EvaluateRig(refined.rig, given).max_rotation_deg, 0.05);
+  const TriangleMesh mesh = ReadMesh(work / "coarse.ply");
+  const Camera& first = refined.rig.cameras[0];
+  EXPECT_LT(DepthDifference(work, first, mesh), 1e-6);
+  EXPECT_GT(DepthDifference(work, given.cameras[0], mesh), 0.05);
+  // What the later stages read.
+  ASSERT_TRUE(UseRefinedRig(RefinedCamerasPath(work), &capture));
+  EXPECT_LT((capture.UndistortedRig().cameras[0].R - first.R).norm(), 1e-12);
+
+  // Run again keeping the given rig: no stale refined rig is left.
+  options.refine_rig = false;
+  const CoarseResult kept = RunCoarse(capture, work, options);
+  EXPECT_FALSE(std::filesystem::exists(RefinedCamerasPath(work)));
+  EXPECT_EQ((kept.rig.cameras[0].R - given.cameras[0].R).norm(), 0);
+  EXPECT_LT(DepthDifference(work, given.cameras[0],
+                            ReadMesh(work / "coarse.ply")),
+            1e-6);
+  std::filesystem::remove_all(cap);
 }
 
 }  // namespace

@@ -481,8 +481,10 @@ class DepthGuidedAligner {
     const double zb = cb.CamFromWorld(X).z();
     if (!(zb > 0.1)) return false;
     const Eigen::Vector2d pb = cb.Project(X);
-    if (!(pb.x() >= margin_ && pb.y() >= margin_ &&
-          pb.x() < cb.width - margin_ && pb.y() < cb.height - margin_))
+    // RefineByEcc's window, margin_ around the rounded pixel, in the image.
+    if (!(pb.allFinite() && pb.x() >= margin_ && pb.y() >= margin_ &&
+          std::lround(pb.x()) + margin_ < cb.width &&
+          std::lround(pb.y()) + margin_ < cb.height))
       return false;
     if (!Inside(b, static_cast<int>(pb.x()), static_cast<int>(pb.y())))
       return false;

@@ -56,7 +56,11 @@ void RegisterFuseCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->callback([o] {
     const auto start = std::chrono::steady_clock::now();
-    const Capture capture = ReadCapture(o->capture);
+    Capture capture = ReadCapture(o->capture);
+    // The work directory's depths obey its rig (refined or given); the
+    // ground truth's, the capture's.
+    if (o->source != "gt")
+      UseRefinedRig(RefinedCamerasPath(o->workdir), &capture);
     const Rig rig = capture.UndistortedRig();
     const ViewInputs in = LoadViewInputs(
         capture, o->source == "gt"

@@ -65,7 +65,7 @@ namespace {
 
 void RegisterTexture(CLI::App& app) {
   struct Options {
-    std::string capture, mesh, out;
+    std::string capture, mesh, out, cameras;
     TextureStageOptions stage;
   };
   auto o = std::make_shared<Options>();
@@ -78,9 +78,17 @@ void RegisterTexture(CLI::App& app) {
       ->required();
   cmd->add_option("-o,--output", o->out, "Output directory")->required();
   AddTextureOptions(cmd, o->stage);
+  cmd->add_option("--cameras", o->cameras,
+                  "Undistorted cameras the mesh was reconstructed with, "
+                  "instead of the capture's (e.g. OUT/work/"
+                  "cameras_refined.json)");
   cmd->callback([o] {
     o->stage.Check();
-    const Capture capture = ReadCapture(o->capture);
+    Capture capture = ReadCapture(o->capture);
+    if (!o->cameras.empty()) {
+      RequireFile(o->cameras, "cameras");
+      UseRefinedRig(o->cameras, &capture);
+    }
     const TriangleMesh mesh = ReadMesh(o->mesh);
     o->stage.texture.progress = [](const std::string& s) {
       LogInfo("  {}", s);

@@ -257,9 +257,45 @@ cv::Mat Capture::LoadGtDepth(int index) const {
 }
 
 Rig Capture::UndistortedRig() const {
+  return refined_rig.cameras.empty() ? GivenUndistortedRig() : refined_rig;
+}
+
+Rig Capture::GivenUndistortedRig() const {
   Rig out = rig;
   for (Camera& c : out.cameras) c = c.Undistorted();
   return out;
+}
+
+fs::path RefinedCamerasPath(const fs::path& workdir) {
+  return workdir / "cameras_refined.json";
+}
+
+void SetRefinedRig(Rig refined, const std::string& what, Capture* capture) {
+  const std::vector<Camera>& given = capture->rig.cameras;
+  if (refined.cameras.size() != given.size())
+    Fail("{}: {} cameras, but the capture has {}", what,
+         refined.cameras.size(), given.size());
+  for (size_t i = 0; i < given.size(); ++i) {
+    const Camera& r = refined.cameras[i];
+    const Camera& g = given[i];
+    if (r.name != g.name)
+      Fail("{}: camera {} is '{}', but the capture's is '{}'", what, i,
+           r.name, g.name);
+    if (r.width != g.width || r.height != g.height)
+      Fail("{}: camera '{}' is {}x{}, but the capture's is {}x{}", what,
+           r.name, r.width, r.height, g.width, g.height);
+    if (r.HasDistortion())
+      Fail("{}: camera '{}' has distortion; a refined rig is undistorted",
+           what, r.name);
+  }
+  capture->refined_rig = std::move(refined);
+}
+
+bool UseRefinedRig(const fs::path& path, Capture* capture) {
+  capture->refined_rig = Rig();
+  if (!fs::exists(path)) return false;
+  SetRefinedRig(ReadCamerasJson(path), path.string(), capture);
+  return true;
 }
 
 Capture ReadCapture(const fs::path& dir) {

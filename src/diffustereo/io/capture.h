@@ -29,6 +29,11 @@ struct Capture {
   // image (BGR8) and one mask (CV_8U, 0 or 255) per camera, in rig order.
   // Empty: read from `dir`. Either vector may be empty on its own.
   std::vector<cv::Mat> images, masks;
+  // The undistorted rig the coarse stage refined from the images (its
+  // WORKDIR/cameras_refined.json), which the stages after it use instead of
+  // rig's; empty when the given rig was kept. Images are still undistorted
+  // with `rig`'s intrinsics and distortion.
+  Rig refined_rig;
 
   std::filesystem::path CamerasPath() const { return dir / "cameras.json"; }
   // Existing image/mask of camera `name` (any of .png .jpg .jpeg), or ""
@@ -51,9 +56,28 @@ struct Capture {
   cv::Mat LoadMask(int index) const;
   cv::Mat LoadGtDepth(int index) const;
 
-  // The rig after undistortion: what the loaded images obey.
+  // The rig after undistortion: what the loaded images obey. The refined
+  // rig when there is one.
   Rig UndistortedRig() const;
+  // rig after undistortion, ignoring refined_rig.
+  Rig GivenUndistortedRig() const;
 };
+
+// WORKDIR/cameras_refined.json, written by the coarse stage when it refined
+// the rig.
+std::filesystem::path RefinedCamerasPath(const std::filesystem::path& workdir);
+
+// Sets capture->refined_rig to `refined`. Throws Error naming `what` when
+// its cameras are not the capture's (names, order, image sizes) or have
+// distortion.
+void SetRefinedRig(Rig refined, const std::string& what, Capture* capture);
+
+// Sets capture->refined_rig from `cameras_path` (e.g. RefinedCamerasPath of
+// a work directory) when it exists, clears it otherwise; returns whether it
+// set it. Throws Error naming the file when it is broken or its cameras are
+// not the capture's (names, order, image sizes) or have distortion.
+bool UseRefinedRig(const std::filesystem::path& cameras_path,
+                   Capture* capture);
 
 // Reads DIR/cameras.json; images and masks are found on demand.
 Capture ReadCapture(const std::filesystem::path& dir);

@@ -347,5 +347,56 @@ TEST(CaptureDir, UndistortsAtLoad) {
   EXPECT_FALSE(capture.UndistortedRig().cameras[0].HasDistortion());
 }
 
+TEST(CaptureDir, RefinedRigReplacesTheUndistortedRigNotTheImages) {
+  const fs::path dir = TestDir();
+  const Camera given = MakeCamera("cam0", 0, true);
+  Capture capture = WriteCapture(dir, given);
+  cv::Mat image(48, 64, CV_8UC3);
+  cv::randu(image, 0, 255);
+  WriteImageAtomic(ImageWritePath(dir, "cam0"), image);
+  const cv::Mat before = capture.LoadImage(0);
+
+  // No file: the given rig, and an earlier refined rig is dropped.
+  const fs::path work = dir / "work";
+  capture.refined_rig.cameras = {given.Undistorted()};
+  EXPECT_FALSE(UseRefinedRig(RefinedCamerasPath(work), &capture));
+  EXPECT_TRUE(capture.refined_rig.cameras.empty());
+
+  Rig refined;
+  refined.cameras = {MakeCamera("cam0", 0.05, false)};
+  refined.cameras[0].K(0, 0) *= 1.01;
+  WriteCamerasJson(refined, RefinedCamerasPath(work));
+  ASSERT_TRUE(UseRefinedRig(RefinedCamerasPath(work), &capture));
+  ExpectSameCamera(capture.UndistortedRig().cameras[0], refined.cameras[0]);
+  ExpectSameCamera(capture.GivenUndistortedRig().cameras[0],
+                   given.Undistorted());
+  // The images are undistorted with the given camera, as before.
+  EXPECT_EQ(cv::norm(capture.LoadImage(0), before, cv::NORM_INF), 0);
+
+  // Not the capture's cameras: named, and nothing is set.
+  auto error_with = [&](const Camera& c) {
+    Rig wrong;
+    wrong.cameras = {c};
+    WriteCamerasJson(wrong, RefinedCamerasPath(work));
+    const std::string message = ErrorOf(
+        [&] { UseRefinedRig(RefinedCamerasPath(work), &capture); });
+    EXPECT_TRUE(capture.refined_rig.cameras.empty());
+    EXPECT_TRUE(Contains(message, RefinedCamerasPath(work).string()))
+        << message;
+    return message;
+  };
+  EXPECT_TRUE(Contains(error_with(MakeCamera("other", 0, false)), "other"));
+  Camera small = MakeCamera("cam0", 0, false);
+  small.width = 32;
+  EXPECT_TRUE(Contains(error_with(small), "32x48"));
+  EXPECT_TRUE(Contains(error_with(given), "distortion"));
+  Rig two;
+  two.cameras = {given.Undistorted(), MakeCamera("cam1", 40, false)};
+  const std::string count =
+      ErrorOf([&] { SetRefinedRig(two, "two.json", &capture); });
+  EXPECT_TRUE(Contains(count, "two.json")) << count;
+  EXPECT_TRUE(Contains(count, "2 cameras")) << count;
+}
+
 }  // namespace
 }  // namespace diffustereo

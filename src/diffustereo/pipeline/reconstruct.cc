@@ -163,6 +163,7 @@ class ReconstructRun {
     total_start_ = Clock::now();
     if (made_masks_) result_.stages.push_back({"masks", masks_s_, false});
     Coarse();
+    UseCoarseRig();
     Stereo();
     Fusion();
     if (options_.texture) Texture();
@@ -303,6 +304,15 @@ class ReconstructRun {
         fs::remove(out_ / name, ec);
     }
     Finish(t, start);
+  }
+
+  // The stages after the coarse one use the rig it made its depths with:
+  // the refined one when it kept it (cameras_refined.json).
+  void UseCoarseRig() {
+    if (UseRefinedRig(RefinedCamerasPath(work_), &capture_))
+      LogInfo("using the refined rig {}",
+              RefinedCamerasPath(work_).string());
+    rig_ = capture_.UndistortedRig();
   }
 
   // Finished with the same steps and model.
@@ -501,8 +511,8 @@ class ReconstructRun {
   }
 
   const ReconstructOptions& options_;
-  const Capture capture_;
-  const Rig rig_;
+  Capture capture_;
+  Rig rig_;  // capture_'s undistorted rig, refined after Coarse()
   const fs::path out_, work_;
   const std::string method_name_, model_path_;
   const fs::path stereo_dir_;

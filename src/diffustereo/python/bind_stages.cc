@@ -66,6 +66,7 @@ struct StereoOutput {
   ViewMaps depths, confidences;
   nlohmann::json info;
   fs::path dir;
+  std::vector<Camera> cameras;  // that the depths obey
 };
 
 struct BodyFitOutput {
@@ -109,7 +110,11 @@ void BindResults(py::module_& m) {
       .def_property_readonly(
           "info", [](const StereoOutput& o) { return PyFromJson(o.info); },
           "stereo.json: method, steps, pairs, timings")
-      .def_readonly("dir", &StereoOutput::dir);
+      .def_readonly("dir", &StereoOutput::dir)
+      .def_readonly("cameras", &StereoOutput::cameras,
+                    "The undistorted cameras the depths obey: the coarse "
+                    "stage's refined rig when it kept one (pass them to "
+                    "fuse)");
   py::class_<BodyFitOutput>(m, "BodyFitResult", "The body model fit.")
       .def_readonly("used", &BodyFitOutput::used,
                     "Good enough to act as the coarse stage's prior")
@@ -190,9 +195,8 @@ CoarseOutput RunCoarseStage(const Capture& capture, const fs::path& workdir,
     out.depths = ReadViewMaps(rig, workdir / "depth");
     out.info = ReadJsonIfThere(workdir / "coarse.json");
     out.workdir = workdir;
-    if (fs::exists(workdir / "cameras_refined.json"))
-      out.refined_cameras =
-          ReadCamerasJson(workdir / "cameras_refined.json").cameras;
+    if (fs::exists(RefinedCamerasPath(workdir)))
+      out.refined_cameras = ReadCamerasJson(RefinedCamerasPath(workdir)).cameras;
     return out;
   });
 }
@@ -215,7 +219,10 @@ StereoOutput RunStereoStage(const Capture& capture, const fs::path& workdir,
     RunStereo(capture, workdir, options);
     StereoOutput out;
     out.dir = StereoDir(workdir, options.method);
-    const Rig rig = capture.UndistortedRig();
+    Capture used = capture;
+    UseRefinedRig(RefinedCamerasPath(workdir), &used);
+    const Rig rig = used.UndistortedRig();
+    out.cameras = rig.cameras;
     out.depths = ReadViewMaps(rig, out.dir / "depth");
     out.confidences = ReadViewMaps(rig, out.dir / "confidence");
     out.info = ReadJsonIfThere(out.dir / "stereo.json");
@@ -241,11 +248,17 @@ std::vector<cv::Mat> MapsFromPy(const py::object& list, size_t n,
   return out;
 }
 
-py::tuple RunFuse(const Capture& capture, const py::object& depths,
+py::tuple RunFuse(const Capture& given, const py::object& depths,
                   const py::object& confidences, const TriangleMesh& coarse,
                   const FuseOptions& options, const py::object& depth_dir,
-                  const py::object& progress) {
+                  const py::object& cameras, const py::object& progress) {
   options.Check();
+  Capture capture = given;
+  if (!cameras.is_none()) {
+    Rig rig;
+    rig.cameras = cameras.cast<std::vector<Camera>>();
+    SetRefinedRig(rig, "fuse: cameras", &capture);
+  }
   const Rig rig = capture.UndistortedRig();
   const size_t n = rig.cameras.size();
   ViewInputs in;
@@ -280,13 +293,16 @@ py::tuple RunFuse(const Capture& capture, const py::object& depths,
   return py::make_tuple(std::move(mesh), info);
 }
 
-BodyFitOutput RunFitBody(const Capture& capture, const fs::path& workdir,
+BodyFitOutput RunFitBody(const Capture& given, const fs::path& workdir,
                          const BodyPriorOptions& options,
                          const py::object& progress) {
   options.Check();
   LongWork work;
   const ProgressFn report = work.Progress(progress);
   return work.Run([&] {
+    // The matches obey the rig the coarse stage used.
+    Capture capture = given;
+    UseRefinedRig(RefinedCamerasPath(workdir), &capture);
     const Rig rig = capture.UndistortedRig();
     const MvsResult match = ReadCoarseMatches(rig, workdir);
     std::vector<cv::Mat> masks;
@@ -340,7 +356,7 @@ void BindStages(py::module_& m) {
         py::arg("options"), py::arg("progress"));
   m.def("_fuse", &RunFuse, py::arg("capture"), py::arg("depths"),
         py::arg("confidences"), py::arg("coarse"), py::arg("options"),
-        py::arg("depth_dir"), py::arg("progress"));
+        py::arg("depth_dir"), py::arg("cameras"), py::arg("progress"));
   m.def("_fit_body", &RunFitBody, py::arg("capture"), py::arg("workdir"),
         py::arg("options"), py::arg("progress"));
   m.def("_reconstruct", &RunReconstruct, py::arg("capture"), py::arg("out"),

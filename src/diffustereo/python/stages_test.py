@@ -41,9 +41,15 @@ def test_stages_give_the_cli_s_meshes(small_capture, cli, tmp_path):
         a = ds.eval_mesh(ours, gt, samples=20000)["chamfer_mm"]
         b = ds.eval_mesh(theirs, gt, samples=20000)["chamfer_mm"]
         assert a == pytest.approx(b, rel=0.01)
-    # Fusing arrays gives what fusing the files gives.
-    again = ds.fuse(cap, coarse.mesh, stereo.depths, stereo.confidences)
+    # Fusing arrays gives what fusing the files gives; the cameras the depths
+    # obey are the capture's here (its rig was kept).
+    assert coarse.refined_cameras is None
+    assert [c.name for c in stereo.cameras] == cap.names
+    again = ds.fuse(cap, coarse.mesh, stereo.depths, stereo.confidences,
+                    cameras=stereo.cameras)
     assert again.num_faces == mesh.num_faces
+    with pytest.raises(ValueError, match="fuse: cameras: 7 cameras"):
+        ds.fuse(cap, coarse.mesh, stereo.depths, cameras=stereo.cameras[1:])
 
 
 def test_reconstruct_from_arrays_matches_the_cli(small_capture, cli, tmp_path):

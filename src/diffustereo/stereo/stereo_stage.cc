@@ -180,9 +180,12 @@ nlohmann::json StereoSummary(const Rig& rig, const StereoPartners& partners,
 
 }  // namespace
 
-void RunStereo(const Capture& capture, const fs::path& workdir,
+void RunStereo(const Capture& given, const fs::path& workdir,
                const StereoStageOptions& options) {
   std::optional<StereoModel> model = LoadStereoModel(options);
+  // The coarse depths were made with the work directory's rig.
+  Capture capture = given;
+  UseRefinedRig(RefinedCamerasPath(workdir), &capture);
   const Rig rig = capture.UndistortedRig();
   const int n = static_cast<int>(rig.cameras.size());
   const auto [min_deg, max_deg] = PairAngleRange(model);

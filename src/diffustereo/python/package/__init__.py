@@ -224,16 +224,20 @@ def fuse(capture: Union[Capture, PathLike], coarse: Mesh,
          depths: Optional[Sequence[Optional[Any]]] = None,
          confidences: Optional[Sequence[Optional[Any]]] = None, *,
          depth_dir: Optional[PathLike] = None,
+         cameras: Optional[Sequence[Camera]] = None,
          options: Optional[FuseOptions] = None, progress: Progress = None,
          return_info: bool = False, **values: Any):
     """Fusion: depth maps (one H x W float32 per camera, None for none; or
     the depth/ and confidence/ of `depth_dir`) and the coarse mesh -> a
-    watertight mesh. Keywords are FuseOptions fields. With return_info,
+    watertight mesh. `cameras`: the undistorted cameras the depths obey
+    (stereo(...).cameras: the refined rig when the coarse stage refined it);
+    None: the capture's. Keywords are FuseOptions fields. With return_info,
     returns (mesh, info)."""
     o = _options(FuseOptions, options, values)
     mesh, info = _core._fuse(
         _capture(capture), depths, confidences, coarse, o,
-        None if depth_dir is None else os.fspath(depth_dir), _progress(progress))
+        None if depth_dir is None else os.fspath(depth_dir),
+        None if cameras is None else list(cameras), _progress(progress))
     return (mesh, info) if return_info else mesh
 
 

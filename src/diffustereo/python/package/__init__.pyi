@@ -136,6 +136,7 @@ class StereoResult:
     confidences: list[Optional[F32]]
     info: dict
     dir: Path
+    cameras: list[Camera]
 
 class BodyFitResult:
     used: bool
@@ -175,7 +176,9 @@ def stereo(capture: Union[Capture, PathLike], workdir: PathLike,
 def fuse(capture: Union[Capture, PathLike], coarse: Mesh,
          depths: Optional[Sequence[Optional[npt.ArrayLike]]] = ...,
          confidences: Optional[Sequence[Optional[npt.ArrayLike]]] = ..., *,
-         depth_dir: Optional[PathLike] = ..., options: Optional[FuseOptions] = ...,
+         depth_dir: Optional[PathLike] = ...,
+         cameras: Optional[Sequence[Camera]] = ...,
+         options: Optional[FuseOptions] = ...,
          progress: Progress = ..., return_info: bool = ..., **values: Any) -> Any: ...
 def fit_body(capture: Union[Capture, PathLike], workdir: PathLike,
              options: Optional[BodyPriorOptions] = ..., *,
