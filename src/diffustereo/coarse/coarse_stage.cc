@@ -1,5 +1,6 @@
 #include "diffustereo/coarse/coarse_stage.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <nlohmann/json.hpp>
@@ -48,6 +49,9 @@ void CoarseOptions::Check() const {
   if (!(refine_below_share >= 0 && refine_below_share <= 1))
     Fail("coarse: --refine-below must be within 0..1, got {}",
          refine_below_share);
+  if (!(refine_match_scale > 0 && refine_match_scale <= 1))
+    Fail("coarse: --refine-match-scale must be within (0, 1], got {}",
+         refine_match_scale);
   if (refine_rounds < 1 || refine_rounds > 10)
     Fail("coarse: --refine-rounds must be within 1..10, got {}", refine_rounds);
   if (!(beta_m > 0 && beta_m < 0.5))
@@ -242,7 +246,7 @@ double ConsistentShare(const MvsStats& s) {
 
 // The visual hull and the matches inside it, with the given rig or, where
 // few pixels match consistently (a calibration off by a fraction of a
-// degree), with the rig refined from SIFT matches if that matches more.
+// degree), with the rig refined from the images if that matches more.
 struct HullMatches {
   Rig rig;
   TriangleMesh hull;
@@ -250,8 +254,24 @@ struct HullMatches {
   VisualHullStats hull_stats;
   RigRefinementReport refinement;
   bool refined_rig_used = false;
+  // rig_s: all that testing and refining the rig adds (its tracks, bundle
+  // adjustments, coarser matches, the refined rig's hull and last round).
   double rig_s = 0, hull_s = 0, match_s = 0;
 };
+
+// The rig test's matching scale relative to the full one: at least 512 px
+// on the longest side (smaller images keep too few tracks).
+double TestScale(const Rig& rig, const CoarseOptions& options) {
+  double side = 0;
+  for (const Camera& c : rig.cameras) {
+    const double longest = std::max(c.width, c.height);
+    const double scale = options.mvs.scale > 0
+                             ? options.mvs.scale
+                             : std::min(1.0, 1024.0 / longest);
+    side = std::max(side, longest * scale * options.mvs.relative_scale);
+  }
+  return std::min(1.0, std::max(options.refine_match_scale, 512.0 / side));
+}
 
 HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
                         const std::vector<cv::Mat>& masks,
@@ -260,81 +280,130 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
     if (options.progress) options.progress(s);
   };
   HullMatches out;
-  double all_hull_s = 0, all_match_s = 0;  // every round's
-  auto run = [&](const Rig& r, HullMatches* h) {
-    h->rig = r;
-    auto start = std::chrono::steady_clock::now();
+  out.rig = rig;
+  auto timed = [](double* seconds, auto&& f) {
+    const auto start = std::chrono::steady_clock::now();
+    f();
+    *seconds += Seconds(start);
+  };
+  // Each timed into `seconds`: the rig test's and refinement's hulls and
+  // matches count as rig_s, what the coarse mesh needs anyway as hull_s and
+  // match_s.
+  auto hull_of = [&](const Rig& r, VisualHullStats* stats, double* seconds) {
     say(fmt::format("visual hull of {} views at {:.1f} mm", r.cameras.size(),
                     1000 * HullVoxel(r, options.hull)));
-    h->hull = VisualHull(r, masks, options.hull, &h->hull_stats);
-    all_hull_s += Seconds(start);
-    start = std::chrono::steady_clock::now();
-    const TriangleMesh& hull = h->hull;
-    h->match = MatchViews(
-        r, images,
-        [&](const std::vector<Camera>& cameras, std::vector<cv::Mat>* near,
-            std::vector<cv::Mat>* far) {
-          HullBands(cameras, hull, options.mvs, near, far);
-        },
-        options.mvs, options.progress);
-    all_match_s += Seconds(start);
+    TriangleMesh hull;
+    timed(seconds, [&] { hull = VisualHull(r, masks, options.hull, stats); });
+    return hull;
   };
-  run(rig, &out);
-  out.hull_s = all_hull_s;
-  out.match_s = all_match_s;
-  double share = ConsistentShare(out.match.stats);
-  if (!options.refine_rig || share >= options.refine_below_share) return out;
-  say(fmt::format("{:.0f} % of the pixels consistent: refining the rig",
-                  100 * share));
-  // Refine, match again, and keep going while more pixels agree: each
-  // round's matches carry the next round's correspondences.
-  double rig_s = 0;
-  RigRefinementReport first;
-  for (int round = 0; round < options.refine_rounds; ++round) {
-    auto start = std::chrono::steady_clock::now();
-    RigRefinementReport rep;
-    // Only the given rig can be consistent enough to keep as is; a refined
-    // one is refined further while matching improves. Wrong focal lengths
-    // leave tracks only where the epipolar lines happen to be right (near
-    // the principal point's row), so the keep test cannot see them: asked
-    // to refine intrinsics, it always refines.
-    RigRefinementOptions refinement = options.refinement;
-    if (round > 0 || refinement.refine_intrinsics)
-      refinement.dense_keep_below_px = 0;
-    const Rig refined =
-        options.refinement_dense
-            ? RefineRigFromDepths(out.rig, images, masks, out.match.raw_depth_m,
-                                  refinement, &rep)
-            : RefineRig(out.rig, images, masks, refinement, &rep);
-    rig_s += Seconds(start);
-    if (round == 0) {
-      first = rep;
-      WarnOfSuspectCameras(out.rig, rep);
-    }
-    if (!rep.refined) break;
-    HullMatches again;
-    run(refined, &again);
-    const double share_again = ConsistentShare(again.match.stats);
-    say(fmt::format(
-        "refined rig, round {} (reprojection RMS {:.2f} -> {:.2f} px): {:.0f} "
-        "% consistent, {}",
-        round + 1, rep.rms_before_px, rep.rms_after_px, 100 * share_again,
-        share_again > share ? "kept" : "not kept"));
-    if (share_again <= share) break;
-    // The report: the first round's residual before, the last one's after,
-    // and how far the cameras moved from the given rig.
-    again.refinement = rep;
-    again.refinement.rms_before_px = first.rms_before_px;
-    again.refinement.epipolar_median_px = first.epipolar_median_px;
-    SetLargestChanges(rig, refined, &again.refinement);
-    again.refined_rig_used = true;
-    out = std::move(again);
-    share = share_again;
+  auto match = [&](const Rig& r, const TriangleMesh& hull,
+                   const MvsOptions& mvs, double* seconds) {
+    MvsResult result;
+    timed(seconds, [&] {
+      result = MatchViews(
+          r, images,
+          [&](const std::vector<Camera>& cameras, std::vector<cv::Mat>* near,
+              std::vector<cv::Mat>* far) {
+            HullBands(cameras, hull, mvs, near, far);
+          },
+          mvs, options.progress);
+    });
+    return result;
+  };
+  out.hull = hull_of(rig, &out.hull_stats, &out.hull_s);
+  if (!options.refine_rig) {
+    out.match = match(rig, out.hull, options.mvs, &out.match_s);
+    return out;
   }
-  if (!out.refined_rig_used) out.refinement = first;
-  out.rig_s = rig_s;
-  out.hull_s = all_hull_s;
-  out.match_s = all_match_s;
+
+  // The rig is chosen first on matches at a coarser scale (a fraction of
+  // the cost, inside the given rig's hull): tested, and refined while more
+  // pixels agree. The chosen rig alone is then matched at the full scale,
+  // and a refined one gets a last round from those finer depths (tracks
+  // seeded by them fit better).
+  MvsOptions test_mvs = options.mvs;
+  test_mvs.relative_scale *= TestScale(rig, options);
+  const bool test_is_full =
+      test_mvs.relative_scale == options.mvs.relative_scale;
+  MvsResult current =
+      match(rig, out.hull, test_mvs, test_is_full ? &out.match_s : &out.rig_s);
+  double share = ConsistentShare(current.stats);
+  RigRefinementReport first;
+  bool tested = false;
+  double tracks_s = 0, adjust_s = 0;  // every round's
+  // Up to `rounds` rounds of refine-and-match from `current`.
+  auto refine = [&](int rounds, const TriangleMesh& hull,
+                    const MvsOptions& mvs) {
+    for (int round = 0; round < rounds; ++round) {
+      RigRefinementReport rep;
+      // Only the given rig can be consistent enough to keep as is; a
+      // refined one is refined further while matching improves. Wrong
+      // focal lengths leave tracks only where the epipolar lines happen to
+      // be right (near the principal point's row), so the keep test cannot
+      // see them: asked to refine intrinsics, it always refines.
+      RigRefinementOptions refinement = options.refinement;
+      if (tested || refinement.refine_intrinsics)
+        refinement.dense_keep_below_px = 0;
+      // As many samples per depth pixel on coarser depths.
+      refinement.dense_step_px = static_cast<int>(
+          std::lround(refinement.dense_step_px * options.mvs.relative_scale /
+                      mvs.relative_scale));
+      Rig refined;
+      timed(&out.rig_s, [&] {
+        refined =
+            options.refinement_dense
+                ? RefineRigFromDepths(out.rig, images, masks,
+                                      current.raw_depth_m, refinement, &rep)
+                : RefineRig(out.rig, images, masks, refinement, &rep);
+      });
+      tracks_s += rep.tracks_s;
+      adjust_s += rep.adjust_s;
+      if (!tested) {
+        first = rep;
+        WarnOfSuspectCameras(out.rig, rep);
+        tested = true;
+      }
+      if (!rep.refined) break;
+      MvsResult again = match(refined, hull, mvs, &out.rig_s);
+      const double share_again = ConsistentShare(again.stats);
+      say(fmt::format(
+          "refined rig (reprojection RMS {:.2f} -> {:.2f} px): {:.0f} % "
+          "consistent at {:.2f} x, {}",
+          rep.rms_before_px, rep.rms_after_px, 100 * share_again,
+          mvs.relative_scale, share_again > share ? "kept" : "not kept"));
+      if (share_again <= share) break;
+      // The report: the first round's residual before, the last one's
+      // after, and how far the cameras moved from the given rig.
+      out.refinement = rep;
+      out.refinement.rms_before_px = first.rms_before_px;
+      out.refinement.epipolar_median_px = first.epipolar_median_px;
+      SetLargestChanges(rig, refined, &out.refinement);
+      out.refined_rig_used = true;
+      out.rig = refined;
+      current = std::move(again);
+      share = share_again;
+    }
+  };
+  if (share < options.refine_below_share) {
+    say(fmt::format("{:.0f} % of the pixels consistent: testing the rig",
+                    100 * share));
+    // With one round allowed, it is the coarse-scale one.
+    const bool polish = !test_is_full && options.refine_rounds > 1;
+    refine(options.refine_rounds - polish, out.hull, test_mvs);
+    if (out.refined_rig_used)
+      out.hull = hull_of(out.rig, &out.hull_stats, &out.rig_s);
+    if (!test_is_full) {
+      current = match(out.rig, out.hull, options.mvs, &out.match_s);
+      share = ConsistentShare(current.stats);
+      if (polish && out.refined_rig_used) refine(1, out.hull, options.mvs);
+    }
+  } else if (!test_is_full) {
+    current = match(out.rig, out.hull, options.mvs, &out.match_s);
+  }
+  if (tested && !out.refined_rig_used) out.refinement = first;
+  out.refinement.tracks_s = tracks_s;
+  out.refinement.adjust_s = adjust_s;
+  out.match = std::move(current);
   return out;
 }
 
@@ -449,6 +518,8 @@ nlohmann::json RefinementJson(const RigRefinementReport& r) {
           {"max_rotation_deg", r.max_rotation_deg},
           {"max_center_m", r.max_center_m},
           {"max_focal_change", r.max_focal_change},
+          {"tracks_s", r.tracks_s},
+          {"adjust_s", r.adjust_s},
           {"camera_observations", r.camera_observations},
           {"suspect_cameras", r.suspect_cameras}};
 }
@@ -617,6 +688,7 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
     info["allowed_disagreeing_views"] = options.hull.allowed_disagreeing_views;
     info["refine_rig"] = options.refine_rig;
     info["refine_intrinsics"] = options.refinement.refine_intrinsics;
+    info["refine_match_scale"] = options.refine_match_scale;
     if (hm.refinement.pairs > 0 || hm.refinement.refined) {
       info["rig_refinement"] = RefinementJson(hm.refinement);
       info["rig_refinement"]["used"] = hm.refined_rig_used;

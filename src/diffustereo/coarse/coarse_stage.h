@@ -48,16 +48,19 @@ struct CoarseOptions {
   CoarseMethod method = CoarseMethod::kMvs;
   VisualHullOptions hull;
   MvsOptions mvs;
-  // kMvs: where fewer than refine_below_share of the pixels match
-  // consistently (1: every capture; exact cameras match 55-75 % on people,
-  // 0.1 deg off 20-45 %, and some such rigs stay above 40 %), refine the
-  // rig from the images (unless its dense residual is already below
-  // refinement.dense_keep_below_px, which a good rig passes in 1-2 s),
-  // rebuild the hull and match again, and keep the rig that matches more
-  // pixels consistently. Depth and pair maps use the given rig, as the
-  // later stages do.
+  // kMvs: the rig is tested and chosen before the full matching, on
+  // matches at refine_match_scale x the matching scale (but at least 512 px
+  // on the longest side): where fewer than
+  // refine_below_share of their pixels are consistent (1: every capture),
+  // the rig is refined from the images (unless its dense residual is
+  // already below refinement.dense_keep_below_px, as a good rig's is),
+  // matched again, and kept while more pixels agree. The chosen rig's hull
+  // and matches at the full scale make the coarse mesh, its depths and
+  // pair maps, and it is the rig the later stages use (cameras_refined.json
+  // when refined).
   bool refine_rig = true;
   double refine_below_share = 1;
+  double refine_match_scale = 0.5;
   RigRefinementOptions refinement;
   // Correspondences from the matched depth (RefineRigFromDepths) instead
   // of SIFT, and at most this many rounds of refine-and-match.

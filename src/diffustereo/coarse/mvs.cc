@@ -23,6 +23,9 @@ namespace diffustereo {
 void MvsOptions::Check() const {
   if (!(scale >= 0 && scale <= 1))
     Fail("mvs: matching scale {} must be within [0, 1] (0 = auto)", scale);
+  if (!(relative_scale > 0 && relative_scale <= 1))
+    Fail("mvs: relative matching scale {} must be within (0, 1]",
+         relative_scale);
   if (window_radius < 1 || window_radius > 7)
     Fail("mvs: window radius {} must be within 1..7", window_radius);
   if (!(label_step_px > 0 && label_step_px <= 4))
@@ -462,8 +465,10 @@ MvsResult MatchViews(const Rig& rig, const std::vector<cv::Mat>& images,
   for (int i = 0; i < nv; ++i) {
     const Camera& c = rig.cameras[i];
     const double scale =
-        options.scale > 0 ? options.scale
-                          : std::min(1.0, 1024.0 / std::max(c.width, c.height));
+        options.relative_scale *
+        (options.scale > 0
+             ? options.scale
+             : std::min(1.0, 1024.0 / std::max(c.width, c.height)));
     res.cameras.push_back(ScaledCamera(c, scale));
     cv::Mat small;
     cv::resize(images[i], small,

@@ -25,6 +25,9 @@ struct MvsOptions {
   // longest side of 1024 px. Fine fabric texture (knit, 2-3 px periods at
   // 1024^2) vanishes at half resolution.
   double scale = 0;
+  // Times the scale above (or the automatic one): the coarse stage tests
+  // the rig on matches at 0.5.
+  double relative_scale = 1;
   int window_radius = 3;  // ZNCC window (2 r + 1)^2 pixels, matching scale
   // Depth step per label: the epipolar motion it causes in the nearest
   // neighbour, in pixels of the matching resolution.

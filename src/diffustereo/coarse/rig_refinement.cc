@@ -6,6 +6,7 @@
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <map>
 #include <opencv2/features2d.hpp>
@@ -684,6 +685,13 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
   RigRefinementReport rep;
   if (report) *report = rep;
   if (n < 3) return rig;
+  auto start = std::chrono::steady_clock::now();
+  auto seconds = [&start] {
+    const auto now = std::chrono::steady_clock::now();
+    const double s = std::chrono::duration<double>(now - start).count();
+    start = now;
+    return s;
+  };
   const DepthGuidedAligner aligner(rig, images, masks, depth_m, options);
   // A good rig is kept after the sparse check; otherwise the full tracks.
   if (options.dense_check_sparser > 1 && options.dense_keep_below_px > 0) {
@@ -692,6 +700,7 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
         DenseTracks(rig, aligner, options,
                     options.dense_step_px * options.dense_check_sparser),
         options.min_matches / options.dense_check_sparser);
+    rep.tracks_s += seconds();
     RigRefinementReport check = rep;
     check.pairs = sparse.pairs;
     check.observations = static_cast<int>(sparse.obs.size());
@@ -710,9 +719,12 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
               options.min_matches);
   rep.pairs += all.pairs;
   rep.epipolar_median_px = all.epipolar_median_px;
-  return AdjustRig(rig, std::move(all.points), all.obs, options,
-                   &RigRefinementReport::epipolar_median_px,
-                   options.dense_keep_below_px, rep, report);
+  rep.tracks_s += seconds();
+  const Rig out = AdjustRig(rig, std::move(all.points), all.obs, options,
+                            &RigRefinementReport::epipolar_median_px,
+                            options.dense_keep_below_px, rep, report);
+  if (report) report->adjust_s = seconds();
+  return out;
 }
 
 }  // namespace diffustereo

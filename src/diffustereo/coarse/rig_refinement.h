@@ -74,6 +74,9 @@ struct RigRefinementReport {
   double max_rotation_deg = 0, max_center_m = 0;  // largest change
   double max_focal_change = 0;  // relative, with refine_intrinsics
   bool refined = false;         // false: the given rig was kept
+  // Dense refinement: seconds aligning the tracks (the keep test's too) and
+  // in the bundle adjustment.
+  double tracks_s = 0, adjust_s = 0;
   // Per camera, in rig order: its observations, and the RMS of its
   // observations (of its inliers once refined).
   std::vector<int> camera_observations;

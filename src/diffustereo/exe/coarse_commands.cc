@@ -122,6 +122,10 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_option("--refine-rounds", o->coarse.refine_rounds,
                   "mvs: most rounds of refining the rig and matching again")
       ->capture_default_str();
+  cmd->add_option("--refine-match-scale", o->coarse.refine_match_scale,
+                  "mvs: the rig is tested and refined on matches at this "
+                  "fraction of the matching scale (1: at the full scale)")
+      ->capture_default_str();
   cmd->add_option("--refine-below", o->coarse.refine_below_share,
                   "mvs: refine the rig when fewer than this share of the "
                   "pixels match consistently (1: always)")
