@@ -88,6 +88,39 @@ BENCHMARK(BM_CoarseStageWithFiles)
     ->Repetitions(3)
     ->ReportAggregatesOnly(true);
 
+// What testing and refining the rig adds to the coarse stage (no body
+// prior, no pair maps): arg 0 = exact cameras, 1 = cameras.json off by
+// 2 mm / 0.1 deg; arg 1 = refinement off / on. rig_s is the part the
+// refinement adds (CoarseResult::rig_seconds). Median of 3 runs.
+void BM_CoarseRigRefinement(benchmark::State& state) {
+  const Capture& capture =
+      state.range(0) ? NoisyBenchCapture() : BenchCapture();
+  const auto work =
+      std::filesystem::temp_directory_path() / "ds_bench_rig_work";
+  CoarseResult r;
+  for (auto _ : state) {
+    CoarseOptions options;
+    options.body.enabled = false;
+    options.write_pair_maps = false;
+    options.refine_rig = state.range(1) != 0;
+    r = RunCoarse(capture, work, options);
+  }
+  state.counters["rig_s"] = r.rig_seconds;
+  state.counters["hull_s"] = r.hull_seconds;
+  state.counters["match_s"] = r.match_seconds;
+  state.counters["refined"] = r.rig_refinement.refined;
+}
+BENCHMARK(BM_CoarseRigRefinement)
+    ->Args({0, 0})
+    ->Args({0, 1})
+    ->Args({1, 0})
+    ->Args({1, 1})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(1)
+    ->Repetitions(3)
+    ->ReportAggregatesOnly(true);
+
 // The body fit alone (coarse matches of the bench capture, masks, hull),
 // as the coarse stage runs it. Median of 3 runs.
 void BM_BodyFit(benchmark::State& state) {
