@@ -396,6 +396,9 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
       current = match(out.rig, out.hull, options.mvs, &out.match_s);
       share = ConsistentShare(current.stats);
       if (polish && out.refined_rig_used) refine(1, out.hull, options.mvs);
+    } else if (out.refined_rig_used) {
+      // The rounds matched inside the given rig's hull.
+      current = match(out.rig, out.hull, options.mvs, &out.rig_s);
     }
   } else if (!test_is_full) {
     current = match(out.rig, out.hull, options.mvs, &out.match_s);
@@ -657,8 +660,10 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
   CoarseResult result;
   result.rig = rig;
   nlohmann::json info;
-  // Its marker goes first: a stop midway leaves no stale refined rig.
+  // The markers go first (coarse.json, written last, and the refined rig,
+  // written just before it): a stop midway leaves neither with stale maps.
   std::error_code ec;
+  fs::remove(workdir / "coarse.json", ec);
   fs::remove(RefinedCamerasPath(workdir), ec);
 
   // Coarse mesh.
@@ -697,7 +702,6 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
       if (hm.refined_rig_used) {
         info["rig_refinement"]["cameras"] =
             CameraChangesJson(rig, hm.rig, hm.refinement);
-        WriteCamerasJson(hm.rig, RefinedCamerasPath(workdir));
         result.rig = hm.rig;
       }
     }
@@ -741,6 +745,11 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
       {"matching", result.match_seconds}, {"body", result.body_seconds},
       {"meshing", result.mesh_seconds},   {"maps", result.maps_seconds}};
   info["faces"] = result.mesh.NumFaces();
+  // Which rig depth/ and pairs/ follow (a resume checks it).
+  const bool refined = info.contains("rig_refinement") &&
+                       info["rig_refinement"].value("used", false);
+  info["depth_rig"] = refined ? "refined" : "given";
+  if (refined) WriteCamerasJson(result.rig, RefinedCamerasPath(workdir));
   WriteFileAtomic(workdir / "coarse.json", info.dump(2) + "\n");
   return result;
 }

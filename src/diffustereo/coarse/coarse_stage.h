@@ -54,10 +54,11 @@ struct CoarseOptions {
   // refine_below_share of their pixels are consistent (1: every capture),
   // the rig is refined from the images (unless its dense residual is
   // already below refinement.dense_keep_below_px, as a good rig's is),
-  // matched again, and kept while more pixels agree. The chosen rig's hull
-  // and matches at the full scale make the coarse mesh, its depths and
-  // pair maps, and it is the rig the later stages use (cameras_refined.json
-  // when refined).
+  // matched again, and kept while more pixels agree (shares at the test
+  // scale). The chosen rig's hull and matches at the full scale make the
+  // coarse mesh, its depths and pair maps (a refined rig gets one last round
+  // from them, in the same hull), and it is the rig the later stages use
+  // (cameras_refined.json when refined).
   bool refine_rig = true;
   double refine_below_share = 1;
   double refine_match_scale = 0.5;

@@ -59,7 +59,9 @@ void RegisterBodyCommands(CLI::App& app) {
       ->capture_default_str();
   cmd->callback([o] {
     o->prior.Check();
-    const Capture capture = ReadCapture(o->capture);
+    Capture capture = ReadCapture(o->capture);
+    // The matches follow the rig the coarse stage used.
+    UseRefinedRig(RefinedCamerasPath(o->workdir), &capture);
     const Rig rig = capture.UndistortedRig();
     const MvsResult match = ReadCoarseMatches(rig, o->workdir);
     std::vector<cv::Mat> masks;

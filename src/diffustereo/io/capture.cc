@@ -271,22 +271,27 @@ fs::path RefinedCamerasPath(const fs::path& workdir) {
 }
 
 void SetRefinedRig(Rig refined, const std::string& what, Capture* capture) {
+  try {
+    refined.Check();
+  } catch (const Error& e) {
+    Fail("{}: {}", what, e.what());
+  }
   const std::vector<Camera>& given = capture->rig.cameras;
   if (refined.cameras.size() != given.size())
-    Fail("{}: {} cameras, but the capture has {}", what,
-         refined.cameras.size(), given.size());
+    Fail("{}: {} cameras, but the capture has {}", what, refined.cameras.size(),
+         given.size());
   for (size_t i = 0; i < given.size(); ++i) {
     const Camera& r = refined.cameras[i];
     const Camera& g = given[i];
     if (r.name != g.name)
-      Fail("{}: camera {} is '{}', but the capture's is '{}'", what, i,
-           r.name, g.name);
+      Fail("{}: camera {} is '{}', but the capture's is '{}'", what, i, r.name,
+           g.name);
     if (r.width != g.width || r.height != g.height)
-      Fail("{}: camera '{}' is {}x{}, but the capture's is {}x{}", what,
-           r.name, r.width, r.height, g.width, g.height);
+      Fail("{}: camera '{}' is {}x{}, but the capture's is {}x{}", what, r.name,
+           r.width, r.height, g.width, g.height);
     if (r.HasDistortion())
-      Fail("{}: camera '{}' has distortion; a refined rig is undistorted",
-           what, r.name);
+      Fail("{}: camera '{}' has distortion; a refined rig is undistorted", what,
+           r.name);
   }
   capture->refined_rig = std::move(refined);
 }

@@ -378,8 +378,8 @@ TEST(CaptureDir, RefinedRigReplacesTheUndistortedRigNotTheImages) {
     Rig wrong;
     wrong.cameras = {c};
     WriteCamerasJson(wrong, RefinedCamerasPath(work));
-    const std::string message = ErrorOf(
-        [&] { UseRefinedRig(RefinedCamerasPath(work), &capture); });
+    const std::string message =
+        ErrorOf([&] { UseRefinedRig(RefinedCamerasPath(work), &capture); });
     EXPECT_TRUE(capture.refined_rig.cameras.empty());
     EXPECT_TRUE(Contains(message, RefinedCamerasPath(work).string()))
         << message;
@@ -396,6 +396,13 @@ TEST(CaptureDir, RefinedRigReplacesTheUndistortedRigNotTheImages) {
       ErrorOf([&] { SetRefinedRig(two, "two.json", &capture); });
   EXPECT_TRUE(Contains(count, "two.json")) << count;
   EXPECT_TRUE(Contains(count, "2 cameras")) << count;
+  Rig broken;
+  broken.cameras = {given.Undistorted()};
+  broken.cameras[0].K(0, 0) = 0;
+  const std::string focal =
+      ErrorOf([&] { SetRefinedRig(broken, "broken.json", &capture); });
+  EXPECT_TRUE(Contains(focal, "broken.json")) << focal;
+  EXPECT_TRUE(capture.refined_rig.cameras.empty());
 }
 
 }  // namespace

@@ -257,6 +257,11 @@ class ReconstructRun {
                                  ? CoarseMethodName(options_.coarse_method)
                                  : "given";
     if (info.is_discarded() || info.value("method", "") != want) return false;
+    // Made before the depths followed the refined rig, or its rig is lost.
+    const std::string depth_rig = info.value("depth_rig", "");
+    if (depth_rig.empty() ||
+        (depth_rig == "refined") != fs::exists(RefinedCamerasPath(work_)))
+      return false;
     const bool prior = info.contains("body_prior") &&
                        info["body_prior"].value("enabled", false);
     return want != "mvs" ||
@@ -296,7 +301,8 @@ class ReconstructRun {
                           options_.coarse_method == CoarseMethod::kMvs &&
                           fs::exists(work_ / "hull.ply");
     if (has_hull) CopyAtomic(work_ / "hull.ply", out_ / "hull.ply");
-    for (const char* name : {"body.json", "body.ply", "body.bvh"}) {
+    for (const char* name :
+         {"body.json", "body.ply", "body.bvh", "cameras_refined.json"}) {
       std::error_code ec;
       if (fs::exists(work_ / name))
         CopyAtomic(work_ / name, out_ / name);
@@ -310,8 +316,7 @@ class ReconstructRun {
   // the refined one when it kept it (cameras_refined.json).
   void UseCoarseRig() {
     if (UseRefinedRig(RefinedCamerasPath(work_), &capture_))
-      LogInfo("using the refined rig {}",
-              RefinedCamerasPath(work_).string());
+      LogInfo("using the refined rig {}", RefinedCamerasPath(work_).string());
     rig_ = capture_.UndistortedRig();
   }
 
