@@ -190,13 +190,14 @@ CoarseOutput RunCoarseStage(const Capture& capture, const fs::path& workdir,
     options.progress = [report](const std::string& s) { report(s, -1); };
   return work.Run([&] {
     CoarseOutput out;
-    out.mesh = RunCoarse(capture, workdir, options).mesh;
-    const Rig rig = capture.UndistortedRig();
-    out.depths = ReadViewMaps(rig, workdir / "depth");
+    CoarseResult result = RunCoarse(capture, workdir, options);
+    out.mesh = std::move(result.mesh);
+    out.depths = ReadViewMaps(result.rig, workdir / "depth");
     out.info = ReadJsonIfThere(workdir / "coarse.json");
     out.workdir = workdir;
-    if (fs::exists(RefinedCamerasPath(workdir)))
-      out.refined_cameras = ReadCamerasJson(RefinedCamerasPath(workdir)).cameras;
+    // The rig RunCoarse used, rather than its file read back.
+    if (out.info.is_object() && out.info.value("depth_rig", "") == "refined")
+      out.refined_cameras = result.rig.cameras;
     return out;
   });
 }
