@@ -370,6 +370,19 @@ TEST(Cli, TextureWritesObjAndGlbAndFailsCleanly) {
       nlohmann::json::parse(ReadFile(dir / "out" / "texture.json"));
   EXPECT_LE(summary["faces"].get<int>(), 20000);
   EXPECT_EQ(summary["views"].size(), 4u);
+  // A mesh beside a refined rig (a reconstruct output) textured without
+  // --cameras: a warning names the rig and the option.
+  const fs::path recon = dir / "recon";
+  fs::create_directories(recon);
+  fs::copy_file(mesh, recon / "mesh.ply");
+  fs::copy_file(cap / "cameras.json", recon / "cameras_refined.json");
+  r = RunCli("texture " + cap.string() + " " + (recon / "mesh.ply").string() +
+             " -o " + (dir / "beside").string() + " --texture-faces 2000");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("pass --cameras " +
+                          (recon / "cameras_refined.json").string()),
+            std::string::npos)
+      << r.output;
 
   r = RunCli("eval-texture " + cap.string() + " " +
              (dir / "out" / "mesh_textured.obj").string() +

@@ -88,6 +88,17 @@ void RegisterTexture(CLI::App& app) {
     if (!o->cameras.empty()) {
       RequireFile(o->cameras, "cameras");
       UseRefinedRig(o->cameras, &capture);
+    } else {
+      // A reconstruct output made with a refined rig: its mesh follows that
+      // rig, and the capture's would paint it a few pixels off.
+      const fs::path beside =
+          fs::path(o->mesh).parent_path() / "cameras_refined.json";
+      if (fs::exists(beside))
+        LogWarning(
+            "{1} is next to {0}: the mesh was made with that refined rig; "
+            "texturing with the capture's cameras (pass --cameras {1} to use "
+            "it)",
+            o->mesh, beside.string());
     }
     const TriangleMesh mesh = ReadMesh(o->mesh);
     o->stage.texture.progress = [](const std::string& s) {

@@ -249,6 +249,18 @@ std::vector<cv::Mat> MapsFromPy(const py::object& list, size_t n,
   return out;
 }
 
+// The refined rig that depths in `dir` obey, where the coarse stage left
+// one: beside them (a reconstruct output) or in the work directory of a
+// stereo output (WORK/stereo/METHOD).
+fs::path RefinedRigBeside(const fs::path& dir) {
+  const fs::path beside = dir / "cameras_refined.json";
+  if (fs::exists(beside)) return beside;
+  const fs::path parent = fs::absolute(dir).lexically_normal().parent_path();
+  return parent.filename() == "stereo"
+             ? RefinedCamerasPath(parent.parent_path())
+             : beside;
+}
+
 py::tuple RunFuse(const Capture& given, const py::object& depths,
                   const py::object& confidences, const TriangleMesh& coarse,
                   const FuseOptions& options, const py::object& depth_dir,
@@ -259,6 +271,8 @@ py::tuple RunFuse(const Capture& given, const py::object& depths,
     Rig rig;
     rig.cameras = cameras.cast<std::vector<Camera>>();
     SetRefinedRig(rig, "fuse: cameras", &capture);
+  } else if (!depth_dir.is_none()) {
+    UseRefinedRig(RefinedRigBeside(depth_dir.cast<fs::path>()), &capture);
   }
   const Rig rig = capture.UndistortedRig();
   const size_t n = rig.cameras.size();

@@ -50,6 +50,16 @@ def test_stages_give_the_cli_s_meshes(small_capture, cli, tmp_path):
     assert again.num_faces == mesh.num_faces
     with pytest.raises(ValueError, match="fuse: cameras: 7 cameras"):
         ds.fuse(cap, coarse.mesh, stereo.depths, cameras=stereo.cameras[1:])
+    # Without cameras, the depths of a work directory are fused with the rig
+    # its coarse stage refined, when there is one: read (a broken one named).
+    import json
+    rig = json.loads((cap.dir / "cameras.json").read_text())
+    rig["cameras"] = rig["cameras"][1:]
+    refined = tmp_path / "py" / "cameras_refined.json"
+    refined.write_text(json.dumps(rig))
+    with pytest.raises(ValueError, match="cameras_refined.json: 7 cameras"):
+        ds.fuse(cap, coarse.mesh, depth_dir=stereo.dir)
+    refined.unlink()
 
 
 def test_reconstruct_from_arrays_matches_the_cli(small_capture, cli, tmp_path):

@@ -231,7 +231,9 @@ def fuse(capture: Union[Capture, PathLike], coarse: Mesh,
     the depth/ and confidence/ of `depth_dir`) and the coarse mesh -> a
     watertight mesh. `cameras`: the undistorted cameras the depths obey
     (stereo(...).cameras: the refined rig when the coarse stage refined it);
-    None: the capture's. Keywords are FuseOptions fields. With return_info,
+    None: with depth_dir, the refined rig beside it or in its work directory
+    (WORK/stereo/METHOD -> WORK/cameras_refined.json) where there is one,
+    else the capture's. Keywords are FuseOptions fields. With return_info,
     returns (mesh, info)."""
     o = _options(FuseOptions, options, values)
     mesh, info = _core._fuse(
