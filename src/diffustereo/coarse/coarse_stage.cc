@@ -543,7 +543,11 @@ TriangleMesh RingCoarseMesh(const Capture& capture,
     }
   if (options.method != CoarseMethod::kMvs)
     return VisualHull(ring, masks, options.hull);
-  const HullMatches hm = MatchInHull(ring, images, masks, options);
+  // The given rig, untested: the mesh is seen through the capture's cameras
+  // (and generated captures have exact ones).
+  CoarseOptions given = options;
+  given.refine_rig = false;
+  const HullMatches hm = MatchInHull(ring, images, masks, given);
   if (!options.body.enabled)
     return CoarseFromMatches(hm.rig, hm.match, hm.hull, options);
   const BodyPrior prior = FitBodyPrior(hm.rig, masks, hm.match, hm.hull,

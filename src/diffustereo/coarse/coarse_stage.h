@@ -122,7 +122,8 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
 
 // The coarse mesh an 8-view rig gives: the visual hull of the capture's
 // ring cameras (not those named extra*), refined by matching when
-// options.method is kMvs. No files; for evaluation and training.
+// options.method is kMvs, with the given cameras (no rig refinement: the
+// mesh is rendered into them). No files; for evaluation and training.
 TriangleMesh RingCoarseMesh(const Capture& capture,
                             const CoarseOptions& options);
 

@@ -11,8 +11,8 @@
 #include <map>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/video/tracking.hpp>
 
+#include "diffustereo/coarse/patch_alignment.h"
 #include "diffustereo/geometry/pair_geometry.h"
 #include "diffustereo/util/error.h"
 #include "diffustereo/util/threads.h"
@@ -59,6 +59,9 @@ void RigRefinementOptions::Check() const {
       !(min_correlation > 0 && min_correlation < 1) || !(max_shift_px > 0) ||
       !(visibility_m > 0))
     Fail("rig refinement: bad dense correspondence settings");
+  if (!(relief_smoothing_px > 0 && relief_smoothing_px <= 10))
+    Fail("rig refinement: relief smoothing must be within (0, 10] px, got {}",
+         relief_smoothing_px);
 }
 
 namespace {
@@ -252,15 +255,12 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
   if (rep.pairs < n || KeepsGivenRig(rep, n, measure, below)) return rig;
 
   // Two rounds: the second without the observations the first left more
-  // than 3 Huber widths off (false matches on repeated texture).
+  // than 3 Huber widths off (false matches on repeated texture), started
+  // where the first ended.
   std::vector<std::array<double, 6>> pose(n, std::array<double, 6>{});
   std::vector<std::array<double, 3>> intrinsics(n, std::array<double, 3>{});
   std::vector<bool> keep(points.size(), true);
-  const std::vector<Eigen::Vector3d> triangulated = points;
   for (int round = 0; round < 2; ++round) {
-    pose.assign(n, std::array<double, 6>{});
-    intrinsics.assign(n, std::array<double, 3>{});
-    points = triangulated;
     ceres::Problem problem;
     for (const Observation& o : obs) {
       if (!keep[o.point]) continue;
@@ -434,7 +434,7 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
 namespace {
 
 // Where a view's pixels are seen by the others, through the coarse depth: a
-// local affine warp predicted by the depth, refined by ECC.
+// local affine warp predicted by the depth, refined by patch alignment.
 class DepthGuidedAligner {
  public:
   DepthGuidedAligner(const Rig& rig, const std::vector<cv::Mat>& images,
@@ -446,6 +446,7 @@ class DepthGuidedAligner {
         options_(options),
         gray_(rig.cameras.size()),
         inner_(rig.cameras.size()),
+        smooth_m_(rig.cameras.size()),
         h_(options.patch_px / 2),
         margin_(h_ + static_cast<int>(std::ceil(options.max_shift_px)) + 2) {
     ParallelFor(
@@ -453,6 +454,8 @@ class DepthGuidedAligner {
         [&](int64_t i) {
           cv::cvtColor(images[i], gray_[i], cv::COLOR_BGR2GRAY);
           cv::erode(masks[i], inner_[i], cv::Mat(), cv::Point(-1, -1), 4);
+          if (options.relief_warp && !options.refine_intrinsics)
+            smooth_m_[i] = SmoothDepth(depth_m[i]);
         },
         options.num_threads);
   }
@@ -474,7 +477,8 @@ class DepthGuidedAligner {
   }
 
   // Where b sees a's pixel pa at depth d: predicted by the depth, aligned by
-  // ECC; false when b cannot see it or the patches do not correlate.
+  // patch alignment; false when b cannot see it or the patches do not
+  // correlate.
   bool Align(int a, int b, const Eigen::Vector2d& pa, double d,
              Eigen::Vector2d* found) const {
     const Camera &ca = rig_.cameras[a], &cb = rig_.cameras[b];
@@ -482,7 +486,8 @@ class DepthGuidedAligner {
     const double zb = cb.CamFromWorld(X).z();
     if (!(zb > 0.1)) return false;
     const Eigen::Vector2d pb = cb.Project(X);
-    // RefineByEcc's window, margin_ around the rounded pixel, in the image.
+    // The reach of the alignment (margin_ around the rounded pixel) in the
+    // image.
     if (!(pb.allFinite() && pb.x() >= margin_ && pb.y() >= margin_ &&
           std::lround(pb.x()) + margin_ < cb.width &&
           std::lround(pb.y()) + margin_ < cb.height))
@@ -495,7 +500,11 @@ class DepthGuidedAligner {
     if (db > 0 && std::abs(db - zb) > options_.visibility_m) return false;
     Eigen::Matrix2d J;
     if (!PredictedWarp(a, b, pa, d, &J)) return false;
-    return RefineByEcc(a, b, pa, pb, J, found);
+    // A wrong focal length scales the depth's predictions, which one
+    // translation cannot follow: refining intrinsics, the affine warp.
+    if (options_.relief_warp && !options_.refine_intrinsics)
+      return RefineByRelief(a, b, pa, pb, d, J, found);
+    return RefineByAlignment(a, b, pa, pb, J, found);
   }
 
  private:
@@ -521,40 +530,76 @@ class DepthGuidedAligner {
     return det > 0.25 && det < 4;
   }
 
-  // a's patch around pa aligned in b's window around pb, from the warp J.
-  bool RefineByEcc(int a, int b, const Eigen::Vector2d& pa,
-                   const Eigen::Vector2d& pb, const Eigen::Matrix2d& J,
-                   Eigen::Vector2d* found) const {
-    const int h = h_, margin = margin_;
-    cv::Mat patch, region;
-    const int x = static_cast<int>(pa.x()), y = static_cast<int>(pa.y());
-    gray_[a](cv::Rect(x - h, y - h, 2 * h + 1, 2 * h + 1))
-        .convertTo(patch, CV_32F);
-    const int bx = static_cast<int>(std::lround(pb.x())) - margin,
-              by = static_cast<int>(std::lround(pb.y())) - margin;
-    gray_[b](cv::Rect(bx, by, 2 * margin + 1, 2 * margin + 1))
-        .convertTo(region, CV_32F);
-    // Patch pixel (u, v) -> region pixel: pb + J (u - h, v - h).
-    const Eigen::Vector2d shift =
-        pb - Eigen::Vector2d(bx, by) - J * Eigen::Vector2d(h, h);
-    cv::Mat warp = (cv::Mat_<float>(2, 3) << J(0, 0), J(0, 1), shift.x(),
-                    J(1, 0), J(1, 1), shift.y());
-    double rho = 0;
-    try {
-      rho = cv::findTransformECC(
-          patch, region, warp, cv::MOTION_AFFINE,
-          cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30,
-                           1e-4),
-          cv::noArray(), 1);
-    } catch (const cv::Exception&) {
-      return false;  // flat patch, or no convergence
-    }
-    if (!(rho >= options_.min_correlation)) return false;
-    *found =
-        Eigen::Vector2d(warp.at<float>(0, 0) * h + warp.at<float>(0, 1) * h +
-                            warp.at<float>(0, 2) + bx,
-                        warp.at<float>(1, 0) * h + warp.at<float>(1, 1) * h +
-                            warp.at<float>(1, 2) + by);
+  // a's patch around pa aligned in b around pb, from the warp J.
+  bool RefineByAlignment(int a, int b, const Eigen::Vector2d& pa,
+                         const Eigen::Vector2d& pb, const Eigen::Matrix2d& J,
+                         Eigen::Vector2d* found) const {
+    PatchAlignmentOptions align;
+    align.half_size = h_;
+    const PatchAlignment r = AlignPatch(
+        gray_[a],
+        Eigen::Vector2i(static_cast<int>(pa.x()), static_cast<int>(pa.y())),
+        gray_[b], pb, J, align);
+    if (!(r.ok && r.correlation >= options_.min_correlation)) return false;
+    *found = r.pixel;
+    return (*found - pb).norm() <= options_.max_shift_px;
+  }
+
+  // Normalised Gaussian smoothing of a depth map (0 = none stays none).
+  cv::Mat SmoothDepth(const cv::Mat& depth) const {
+    const cv::Mat valid = depth > 0;
+    cv::Mat weight, sum, out;
+    valid.convertTo(weight, CV_32F, 1.0 / 255);
+    const double s = options_.relief_smoothing_px;
+    cv::GaussianBlur(depth, sum, cv::Size(0, 0), s);
+    cv::GaussianBlur(weight, weight, cv::Size(0, 0), s);
+    cv::divide(sum, cv::max(weight, 1e-6f), out);
+    out.setTo(0, ~valid);
+    return out;
+  }
+
+  // Smoothed depth of camera i at full-size pixel p, bilinear (0: a tap
+  // without depth).
+  double SmoothDepthAt(int i, const Eigen::Vector2d& p) const {
+    const cv::Mat& d = smooth_m_[i];
+    const double s = static_cast<double>(d.cols) / rig_.cameras[i].width;
+    const double x = (p.x() + 0.5) * s - 0.5, y = (p.y() + 0.5) * s - 0.5;
+    if (!(x >= 0 && y >= 0 && x < d.cols - 1 && y < d.rows - 1)) return 0;
+    const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+    const double fx = x - x0, fy = y - y0;
+    const float* r0 = d.ptr<float>(y0) + x0;
+    const float* r1 = d.ptr<float>(y0 + 1) + x0;
+    if (!(r0[0] > 0 && r0[1] > 0 && r1[0] > 0 && r1[1] > 0)) return 0;
+    return (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) +
+           fy * ((1 - fx) * r1[0] + fx * r1[1]);
+  }
+
+  // Each pixel of a's patch carried into b by the smoothed depth (the
+  // affine prediction pb + J offset where it has none, or jumps), aligned
+  // by one translation.
+  bool RefineByRelief(int a, int b, const Eigen::Vector2d& pa,
+                      const Eigen::Vector2d& pb, double d,
+                      const Eigen::Matrix2d& J, Eigen::Vector2d* found) const {
+    const Camera &ca = rig_.cameras[a], &cb = rig_.cameras[b];
+    const int h = h_;
+    std::vector<Eigen::Vector2d> predicted;
+    predicted.reserve((2 * h + 1) * (2 * h + 1));
+    for (int v = -h; v <= h; ++v)
+      for (int u = -h; u <= h; ++u) {
+        const Eigen::Vector2d off(u, v);
+        const double dq = SmoothDepthAt(a, pa + off);
+        predicted.push_back(dq > 0 && std::abs(dq - d) <= 0.02
+                                ? cb.Project(ca.Unproject(pa + off, dq))
+                                : Eigen::Vector2d(pb + J * off));
+      }
+    PatchAlignmentOptions align;
+    align.half_size = h;
+    const PatchAlignment r = AlignPatchPredicted(
+        gray_[a],
+        Eigen::Vector2i(static_cast<int>(pa.x()), static_cast<int>(pa.y())),
+        gray_[b], predicted, align);
+    if (!(r.ok && r.correlation >= options_.min_correlation)) return false;
+    *found = r.pixel;
     return (*found - pb).norm() <= options_.max_shift_px;
   }
 
@@ -562,6 +607,7 @@ class DepthGuidedAligner {
   const std::vector<cv::Mat>& depth_m_;
   const RigRefinementOptions& options_;
   std::vector<cv::Mat> gray_, inner_;  // grey images; eroded masks
+  std::vector<cv::Mat> smooth_m_;      // smoothed depths (relief_warp)
   const int h_;                        // patch half-size
   const int margin_;  // from the predicted pixel to the search window's edge
 };

@@ -46,12 +46,20 @@ struct RigRefinementOptions {
   int num_threads = 0;
   // Dense correspondences (RefineRigFromDepths): samples every step_px on
   // the matched depth, carried into the neighbours by that depth and aligned
-  // there by ECC (a normalised correlation of a patch_px square under an
-  // affine warp, started from the one the depth predicts), kept at
+  // there (patch_alignment.h: a normalised correlation of a patch_px square
+  // under an affine warp, started from the one the depth predicts), kept at
   // correlation >= min_correlation within max_shift_px of the prediction
   // and unless the neighbour matched another surface there (its depth off
   // by more than visibility_m).
   int dense_step_px = 6;
+  // Each patch pixel carried by the depth (smoothed over relief_smoothing_px
+  // depth pixels) and the patch aligned by a translation, instead of the
+  // affine warp: the depth's relief within the patch (a body's curvature)
+  // biases the affine fit's centre. Not with refine_intrinsics (a wrong
+  // focal length scales the predictions, which a translation cannot
+  // follow).
+  bool relief_warp = true;
+  double relief_smoothing_px = 1.5;
   // The keep test (dense_keep_below_px) runs first on samples this many
   // times sparser (about 1/16 of the alignments at 4): a good rig costs
   // little; 1 tests on the full tracks.

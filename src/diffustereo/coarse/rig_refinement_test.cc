@@ -110,15 +110,25 @@ TEST(RigRefinement, DenseCorrespondencesRecoverTheRigToAFractionOfAPixel) {
                                           scene.depth_m, {}, &report);
   ASSERT_TRUE(report.refined) << report.pairs << " pairs";
   EXPECT_EQ(report.pairs, 32);            // 8 views x 2 neighbours x 2 sides
-  EXPECT_GT(report.observations, 20000);  // measured 28,524
-  EXPECT_LT(report.rms_after_px, 0.4);    // measured 0.28 (1.82 before)
+  EXPECT_GT(report.observations, 20000);  // measured 35,439
+  EXPECT_LT(report.rms_after_px, 0.2);    // measured 0.096 (2.09 before)
   const double before = EpipolarError(noisy, scene.rig);
   const double after = EpipolarError(refined, scene.rig);
   EXPECT_GT(before, 1.0);
-  // Measured 1.30 -> 0.10 px (SIFT on the same scene: 0.4).
-  EXPECT_LT(after, 0.2) << before << " -> " << after;
+  // Measured 1.30 -> 0.026 px (SIFT on the same scene: 0.4).
+  EXPECT_LT(after, 0.06) << before << " -> " << after;
   // Small errors everywhere: no camera stands out.
   EXPECT_TRUE(report.suspect_cameras.empty()) << report.suspect_cameras.front();
+
+  // An affine warp per patch instead leaves the sphere's curvature within
+  // each patch in the tracks: measured 0.20 px RMS, 0.043 px epipolar.
+  RigRefinementOptions affine;
+  affine.relief_warp = false;
+  RigRefinementReport affine_report;
+  const Rig affine_rig = RefineRigFromDepths(
+      noisy, scene.images, scene.masks, scene.depth_m, affine, &affine_report);
+  EXPECT_GT(affine_report.rms_after_px, 1.5 * report.rms_after_px);
+  EXPECT_GT(EpipolarError(affine_rig, scene.rig), 1.3 * after);
 }
 
 // One camera aimed 2 degrees off (18 px at 256 px, beyond the alignment's
@@ -161,7 +171,7 @@ TEST(RigRefinement, FocalLengthsOffByOnePercentAreRecovered) {
   const RigMetrics before = EvaluateRig(noisy, scene.rig);
   const RigMetrics after = EvaluateRig(refined, scene.rig);
   EXPECT_NEAR(before.mean_focal_percent, 1, 1e-9);
-  // Measured 0.049 % mean, 0.090 % worst.
+  // Measured 0.042 % mean, 0.078 % worst.
   EXPECT_LT(after.mean_focal_percent, 0.08);
   EXPECT_LT(after.max_focal_percent, 0.15);
   EXPECT_LT(EpipolarError(refined, scene.rig), 0.2);

@@ -133,6 +133,8 @@ void BindLowLevel(py::module_& m) {
       .Field("min_correlation", &RigRefinementOptions::min_correlation)
       .Field("max_shift_px", &RigRefinementOptions::max_shift_px)
       .Field("visibility_m", &RigRefinementOptions::visibility_m)
+      .Field("relief_warp", &RigRefinementOptions::relief_warp)
+      .Field("relief_smoothing_px", &RigRefinementOptions::relief_smoothing_px)
       .Check();
   OptionsClass<BodyFitOptions>(m, "BodyFitOptions", "The body model fit.")
       .Field("max_points", &BodyFitOptions::max_points)
