@@ -147,15 +147,22 @@ TEST(Cli, UnknownCommandAndMissingArgumentsDoNotCrash) {
 TEST(Cli, StereoWithMissingOrBrokenModelFailsCleanly) {
   const fs::path dir = TestDir("stereo");
   WriteCamerasJson(SmallRig(), dir / "capture" / "cameras.json");
-  ExpectCleanFailure(RunCli("stereo " + (dir / "capture").string() + " " +
-                            (dir / "work").string() + " --model " +
-                            (dir / "missing.dsm").string()),
-                     "missing.dsm");
+  ExpectCleanFailure(
+      RunCli("stereo " + (dir / "capture").string() + " " +
+             (dir / "work").string() + " --method diffusion --model " +
+             (dir / "missing.dsm").string()),
+      "missing.dsm");
   WriteFileAtomic(dir / "broken.dsm", std::string("DSTEREO"));
+  ExpectCleanFailure(
+      RunCli("stereo " + (dir / "capture").string() + " " +
+             (dir / "work").string() + " --method diffusion --model " +
+             (dir / "broken.dsm").string()),
+      "broken.dsm");
+  // The default (classical) uses no model: a model given is refused.
   ExpectCleanFailure(RunCli("stereo " + (dir / "capture").string() + " " +
                             (dir / "work").string() + " --model " +
                             (dir / "broken.dsm").string()),
-                     "broken.dsm");
+                     "the classical method uses no model");
   ExpectCleanFailure(RunCli("stereo " + (dir / "capture").string() + " " +
                             (dir / "work").string() + " --method raft"),
                      "raft");
@@ -178,8 +185,8 @@ TEST(Cli, ReconstructOnMissingOrBrokenInputFailsCleanly) {
       "magic");
 }
 
-// The README's first command, small: generate, reconstruct with the bundled
-// model, evaluate, report.
+// The README's first command, small: generate, reconstruct with the
+// defaults, evaluate, report.
 TEST(Cli, DemoRunsEveryStageAndPointsToTheReport) {
   const fs::path dir = TestDir("demo");
   const Result r =

@@ -28,7 +28,7 @@ void RegisterReconstructBatchCommand(CLI::App& app);
 // reconstruct's options, shared with reconstruct-batch (which checks the
 // ones it passes on).
 struct ReconstructCliOptions {
-  std::string capture, out, method = "diffusion", coarse_method = "mvs";
+  std::string capture, out, method = "classical", coarse_method = "mvs";
   std::string background;
   ReconstructOptions reconstruct;
   void Finish();  // the strings into `reconstruct`

@@ -1,5 +1,5 @@
 // demo: the README's first command. Generates a sample capture from the
-// bundled body model, reconstructs it with the bundled stereo model and
+// bundled body model, reconstructs it with reconstruct's defaults and
 // evaluates it against its ground truth.
 #include <fmt/format.h>
 
@@ -28,6 +28,7 @@ struct DemoOptions {
   int resolution = 1024;
   int views = 8;
   uint64_t seed = 1;
+  std::string method = "classical";
   int steps = 10;
   int eval_samples = MeshEvalOptions().samples;
   void Check() const {
@@ -64,10 +65,10 @@ void RunDemo(const DemoOptions& options) {
   const Capture capture = ReadCapture(capture_dir);
   std::cout << FormatCaptureInfo(DescribeCapture(capture));
 
-  LogInfo("demo: reconstructing it with the bundled model ({} steps)",
-          options.steps);
   ReconstructOptions reconstruct;
+  reconstruct.method = ParseStereoMethod(options.method);
   reconstruct.steps = options.steps;
+  LogInfo("demo: reconstructing it ({} stereo)", options.method);
   reconstruct.eval.samples = options.eval_samples;
   reconstruct.force = true;
   const ReconstructResult r = Reconstruct(
@@ -100,7 +101,11 @@ void RegisterDemoCommand(CLI::App& app) {
   cmd->add_option("--eval-samples", options->eval_samples,
                   "Surface samples per mesh for the evaluation")
       ->capture_default_str();
-  cmd->add_option("--steps", options->steps, "Reverse diffusion steps")
+  cmd->add_option("--method", options->method,
+                  "Stereo: classical | diffusion | nodiff | coarse")
+      ->capture_default_str();
+  cmd->add_option("--steps", options->steps,
+                  "Reverse diffusion steps (--method diffusion)")
       ->capture_default_str();
   cmd->callback([options] { RunDemo(*options); });
 }

@@ -72,7 +72,8 @@ TEST_F(Faults, SigtermMidStereoKeepsFinishedViewsAndTheRerunResumes) {
   int finished = 0;
   {
     CliProcess run("reconstruct " + Capture().string() + " -o " + out.string() +
-                   " --steps 3 --no-report --eval-samples 20000");
+                   " --method diffusion --steps 3 --no-report"
+                   " --eval-samples 20000");
     // Stop once the first view is finished, in the middle of the stage.
     ASSERT_TRUE(run.WaitFor([&] { return CountFiles(views) >= 1; }, 120))
         << run.Output();
@@ -107,7 +108,7 @@ TEST_F(Faults, SigtermMidStereoKeepsFinishedViewsAndTheRerunResumes) {
 
   const CliResult again =
       RunCli("reconstruct " + Capture().string() + " -o " + out.string() +
-             " --steps 3 --no-report --eval-samples 20000");
+             " --method diffusion --steps 3 --no-report --eval-samples 20000");
   ASSERT_EQ(again.exit_code, 0) << again.output;
   EXPECT_TRUE(Contains(again.output, "kept from the earlier run"))
       << again.output;
@@ -310,19 +311,27 @@ TEST_F(Faults, TruncatedOrWrongModelFailsBeforeAnyWork) {
       ReadFile(fs::path(DIFFUSTEREO_TEST_MODELS_DIR) / "diffusion.dsm");
   const fs::path cut = Root() / "cut.dsm";
   WriteFileAtomic(cut, bytes.substr(0, bytes.size() / 2));
-  CliResult r =
-      RunCli("reconstruct " + Capture().string() + " -o " +
-             (Root() / "cut_out").string() + " --model " + cut.string());
+  CliResult r = RunCli("reconstruct " + Capture().string() + " -o " +
+                       (Root() / "cut_out").string() +
+                       " --method diffusion --model " + cut.string());
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_TRUE(Contains(r.output, "error: " + cut.string())) << r.output;
   EXPECT_TRUE(Contains(r.output, "truncated")) << r.output;
   EXPECT_FALSE(Contains(r.output, "[1/3]")) << r.output;
   // A whole model of the other method.
   r = RunCli("reconstruct " + Capture().string() + " -o " +
-             (Root() / "cut_out").string() + " --model " +
+             (Root() / "cut_out").string() + " --method diffusion --model " +
              (fs::path(DIFFUSTEREO_TEST_MODELS_DIR) / "nodiff.dsm").string());
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_TRUE(Contains(r.output, "a 'nodiff' model")) << r.output;
+  EXPECT_FALSE(Contains(r.output, "[1/3]")) << r.output;
+  // A model for a method that uses none.
+  r = RunCli(
+      "reconstruct " + Capture().string() + " -o " +
+      (Root() / "cut_out").string() + " --method classical --model " +
+      (fs::path(DIFFUSTEREO_TEST_MODELS_DIR) / "diffusion.dsm").string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_TRUE(Contains(r.output, "uses no model")) << r.output;
   EXPECT_FALSE(Contains(r.output, "[1/3]")) << r.output;
 }
 

@@ -18,7 +18,7 @@ namespace diffustereo {
 
 void RegisterFuseCommand(CLI::App& app) {
   struct Options {
-    std::string capture, workdir, out, source = "diffusion";
+    std::string capture, workdir, out, source = "classical";
     FuseOptions fuse;
   };
   auto o = std::make_shared<Options>();

@@ -39,7 +39,7 @@ void PrintReconstructSummary(const ReconstructResult& r) {
 
 void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& o) {
   cmd->add_option("--method", o.method,
-                  "Stereo: diffusion | nodiff | classical | coarse")
+                  "Stereo: classical | diffusion | nodiff | coarse")
       ->capture_default_str();
   cmd->add_option("--model", o.reconstruct.model_path,
                   "Stereo model (default: the bundled models/<method>.dsm)");

@@ -7,8 +7,8 @@
 #include <sstream>
 
 #include "diffustereo/coarse/coarse_stage.h"
-#include "diffustereo/stereo/stereo_eval.h"
 #include "diffustereo/exe/commands.h"
+#include "diffustereo/stereo/stereo_eval.h"
 #include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/util/data_dir.h"
 #include "diffustereo/util/error.h"
@@ -19,7 +19,7 @@ namespace diffustereo {
 
 namespace {
 struct StereoCommandOptions {
-  std::string capture, workdir, method = "diffusion", model, views;
+  std::string capture, workdir, method = "classical", model, views;
   StereoStageOptions stage;
 };
 }  // namespace
@@ -77,6 +77,11 @@ void RegisterStereoCommand(CLI::App& app) {
             "{}: model not found (train one with `diffustereo train`, or pass "
             "--model)",
             o->stage.model_path);
+    } else if (!o->model.empty()) {
+      Fail(
+          "stereo: {}: the {} method uses no model (a model is for "
+          "--method diffusion or nodiff)",
+          o->model, o->method);
     }
     std::stringstream views(o->views);
     for (std::string v; std::getline(views, v, ',');)

@@ -190,6 +190,11 @@ class ReconstructRun {
   // Fails now, not after minutes of work: the model, the output directory,
   // every image and mask (made first from plates when asked).
   void CheckInputs() {
+    if (!Learned() && !options_.model_path.empty())
+      Fail(
+          "reconstruct: {}: the {} method uses no model (a model is for "
+          "--method diffusion or nodiff)",
+          options_.model_path, method_name_);
     if (Learned()) {
       RequireFile(model_path_, "stereo model");
       StereoStageOptions check;

@@ -34,8 +34,9 @@
 namespace diffustereo {
 
 struct ReconstructOptions {
-  // diffusion (the method); nodiff, classical or coarse for comparison.
-  StereoMethod method = StereoMethod::kDiffusion;
+  // classical: the lowest final Chamfer on the validation people (README);
+  // diffusion (the paper's network, the bundled model), nodiff or coarse.
+  StereoMethod method = StereoMethod::kClassical;
   std::string model_path;  // "" = the bundled models/<method>.dsm
   int steps = 10;          // reverse diffusion steps
   bool photo_gate = true;  // see StereoStageOptions

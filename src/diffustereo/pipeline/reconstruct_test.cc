@@ -276,6 +276,7 @@ TEST_F(ReconstructRigs, CaptureImportedFromTheDiffuStereoLayout) {
 TEST_F(ReconstructRigs, MissingModelIsAClearError) {
   const fs::path capture = Synthesize(4, 64, 0, 0);
   ReconstructOptions options;
+  options.method = StereoMethod::kDiffusion;
   options.model_path = (root_ / "nope.dsm").string();
   try {
     Reconstruct(capture, root_ / "out", options);

@@ -28,7 +28,7 @@
 namespace diffustereo {
 
 struct StereoStageOptions {
-  StereoMethod method = StereoMethod::kDiffusion;
+  StereoMethod method = StereoMethod::kClassical;  // as reconstruct's
   std::string model_path;  // required for diffusion / nodiff
   InferenceOptions inference;
   ClassicalOptions classical;

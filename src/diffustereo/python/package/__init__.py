@@ -213,8 +213,9 @@ def stereo(capture: Union[Capture, PathLike], workdir: PathLike,
            options: Optional[StereoOptions] = None, *,
            progress: Progress = None, **values: Any) -> StereoResult:
     """The stereo stage over the coarse stage's `workdir`: each view refined
-    against its partners (method diffusion, nodiff, classical or coarse; the
-    bundled model unless model_path). Keywords are StereoOptions fields."""
+    against its partners (method classical by default, diffusion, nodiff or
+    coarse; the learned ones with the bundled model unless model_path).
+    Keywords are StereoOptions fields."""
     o = _options(StereoOptions, options, values)
     return _core._stereo(_capture(capture), os.fspath(workdir), o,
                          _progress(progress))
