@@ -35,9 +35,9 @@ for set in clean noisy; do
         $BIN fuse "$cap" "$run/work" --depth gt -o "$run/gt_noicp.ply" --no-icp >>"$run.gt.log" 2>&1
     fi
     if [ "$PHASE" = all ] || [ "$PHASE" = refined ]; then
-      $BIN reconstruct "$cap" -o "$run" --steps "$STEPS" --no-report >"$run.log" 2>&1
+      $BIN reconstruct "$cap" -o "$run" --method diffusion --steps "$STEPS" --no-report >"$run.log" 2>&1
       [ -f "$run/mesh_noicp.ply" ] && [ "$run/mesh_noicp.ply" -nt "$run/mesh.ply" ] ||
-        $BIN fuse "$cap" "$run/work" -o "$run/mesh_noicp.ply" --no-icp >>"$run.log" 2>&1
+        $BIN fuse "$cap" "$run/work" --depth diffusion -o "$run/mesh_noicp.ply" --no-icp >>"$run.log" 2>&1
     fi
     for mesh in hull coarse gt_icp gt_noicp mesh mesh_noicp; do
       [ -f "$run/$mesh.ply" ] || continue

@@ -304,6 +304,16 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
           points[o.point].data(), r);
       if (std::hypot(r[0], r[1]) > 3 * options.huber_px) keep[o.point] = false;
     }
+    // A camera left without observations starts the second solve from its
+    // calibration, not from a fit to what were outliers.
+    std::vector<bool> seen(n, false);
+    for (const Observation& o : obs)
+      if (keep[o.point]) seen[o.camera] = true;
+    for (int i = 0; i < n; ++i)
+      if (!seen[i]) {
+        pose[i] = {};
+        intrinsics[i] = {};
+      }
   }
   // New poses, then the rigid motion that brings their centres back onto the
   // given ones (Kabsch): the images cannot tell where the whole rig is, so it

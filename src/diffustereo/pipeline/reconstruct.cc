@@ -28,6 +28,12 @@ namespace fs = std::filesystem;
 void ReconstructOptions::Check() const {
   if (steps < 1 || steps > 1000)
     Fail("reconstruct: --steps must be within 1..1000, got {}", steps);
+  if (method != StereoMethod::kDiffusion && method != StereoMethod::kNoDiff &&
+      !model_path.empty())
+    Fail(
+        "reconstruct: {}: the {} method uses no model (a model is for "
+        "--method diffusion or nodiff)",
+        model_path, StereoMethodName(method));
   fuse.Check();
   gate.Check();
   hull.Check();
@@ -190,11 +196,6 @@ class ReconstructRun {
   // Fails now, not after minutes of work: the model, the output directory,
   // every image and mask (made first from plates when asked).
   void CheckInputs() {
-    if (!Learned() && !options_.model_path.empty())
-      Fail(
-          "reconstruct: {}: the {} method uses no model (a model is for "
-          "--method diffusion or nodiff)",
-          options_.model_path, method_name_);
     if (Learned()) {
       RequireFile(model_path_, "stereo model");
       StereoStageOptions check;

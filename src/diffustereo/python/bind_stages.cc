@@ -255,7 +255,9 @@ std::vector<cv::Mat> MapsFromPy(const py::object& list, size_t n,
 fs::path RefinedRigBeside(const fs::path& dir) {
   const fs::path beside = dir / "cameras_refined.json";
   if (fs::exists(beside)) return beside;
-  const fs::path parent = fs::absolute(dir).lexically_normal().parent_path();
+  fs::path whole = fs::absolute(dir).lexically_normal();
+  if (whole.filename().empty()) whole = whole.parent_path();  // "a/b/"
+  const fs::path parent = whole.parent_path();
   return parent.filename() == "stereo"
              ? RefinedCamerasPath(parent.parent_path())
              : beside;

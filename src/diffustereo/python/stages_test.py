@@ -103,6 +103,12 @@ def test_bad_stage_input_raises_value_error(small_capture, tmp_path):
     with pytest.raises(ValueError, match="missing.dsm: file not found"):
         ds.stereo(small_capture, tmp_path, method="diffusion",
                   model_path=str(tmp_path / "missing.dsm"))
+    # The default method (classical) uses no model: one given is refused,
+    # not silently ignored.
+    with pytest.raises(ValueError, match="the classical method uses no model"):
+        ds.stereo(small_capture, tmp_path, model_path="my.dsm")
+    with pytest.raises(ValueError, match="the classical method uses no model"):
+        ds.reconstruct(small_capture, tmp_path / "out", model_path="my.dsm")
     with pytest.raises(ValueError, match="fuse: 2 depth for 8 cameras"):
         ds.fuse(small_capture, small_capture.gt_mesh(), [None, None])
 

@@ -21,6 +21,12 @@ void StereoStageOptions::Check() const {
       model_path.empty())
     Fail("stereo: method '{}' needs a model (--model)",
          StereoMethodName(method));
+  if (method != StereoMethod::kDiffusion && method != StereoMethod::kNoDiff &&
+      !model_path.empty())
+    Fail(
+        "stereo: {}: the {} method uses no model (a model is for "
+        "--method diffusion or nodiff)",
+        model_path, StereoMethodName(method));
   if (!(agreement_m > 0 && agreement_scale_m > 0 && seen_tolerance_m > 0))
     Fail("stereo: agreement and visibility tolerances must be positive");
   classical.Check();
