@@ -540,6 +540,14 @@ class DepthGuidedAligner {
     return det > 0.25 && det < 4;
   }
 
+  // An alignment that correlates, within max_shift_px of the prediction pb.
+  bool Accept(const PatchAlignment& r, const Eigen::Vector2d& pb,
+              Eigen::Vector2d* found) const {
+    if (!(r.ok && r.correlation >= options_.min_correlation)) return false;
+    *found = r.pixel;
+    return (*found - pb).norm() <= options_.max_shift_px;
+  }
+
   // a's patch around pa aligned in b around pb, from the warp J.
   bool RefineByAlignment(int a, int b, const Eigen::Vector2d& pa,
                          const Eigen::Vector2d& pb, const Eigen::Matrix2d& J,
@@ -550,9 +558,7 @@ class DepthGuidedAligner {
         gray_[a],
         Eigen::Vector2i(static_cast<int>(pa.x()), static_cast<int>(pa.y())),
         gray_[b], pb, J, align);
-    if (!(r.ok && r.correlation >= options_.min_correlation)) return false;
-    *found = r.pixel;
-    return (*found - pb).norm() <= options_.max_shift_px;
+    return Accept(r, pb, found);
   }
 
   // Normalised Gaussian smoothing of a depth map (0 = none stays none).
@@ -608,9 +614,7 @@ class DepthGuidedAligner {
         gray_[a],
         Eigen::Vector2i(static_cast<int>(pa.x()), static_cast<int>(pa.y())),
         gray_[b], predicted, align);
-    if (!(r.ok && r.correlation >= options_.min_correlation)) return false;
-    *found = r.pixel;
-    return (*found - pb).norm() <= options_.max_shift_px;
+    return Accept(r, pb, found);
   }
 
   const Rig& rig_;

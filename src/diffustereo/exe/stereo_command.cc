@@ -67,8 +67,8 @@ void RegisterStereoCommand(CLI::App& app) {
   AddPhotoGateOptions(cmd, &o->stage.photo_gate, &o->stage.gate);
   cmd->callback([o] {
     o->stage.method = ParseStereoMethod(o->method);
-    if (o->stage.method == StereoMethod::kDiffusion ||
-        o->stage.method == StereoMethod::kNoDiff) {
+    CheckModelUse("stereo", o->stage.method, o->model);
+    if (UsesModel(o->stage.method)) {
       o->stage.model_path = o->model.empty()
                                 ? (ModelsDir() / (o->method + ".dsm")).string()
                                 : o->model;
@@ -77,11 +77,6 @@ void RegisterStereoCommand(CLI::App& app) {
             "{}: model not found (train one with `diffustereo train`, or pass "
             "--model)",
             o->stage.model_path);
-    } else if (!o->model.empty()) {
-      Fail(
-          "stereo: {}: the {} method uses no model (a model is for "
-          "--method diffusion or nodiff)",
-          o->model, o->method);
     }
     std::stringstream views(o->views);
     for (std::string v; std::getline(views, v, ',');)

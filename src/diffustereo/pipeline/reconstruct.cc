@@ -28,12 +28,7 @@ namespace fs = std::filesystem;
 void ReconstructOptions::Check() const {
   if (steps < 1 || steps > 1000)
     Fail("reconstruct: --steps must be within 1..1000, got {}", steps);
-  if (method != StereoMethod::kDiffusion && method != StereoMethod::kNoDiff &&
-      !model_path.empty())
-    Fail(
-        "reconstruct: {}: the {} method uses no model (a model is for "
-        "--method diffusion or nodiff)",
-        model_path, StereoMethodName(method));
+  CheckModelUse("reconstruct", method, model_path);
   fuse.Check();
   gate.Check();
   hull.Check();
@@ -181,10 +176,7 @@ class ReconstructRun {
   }
 
  private:
-  bool Learned() const {
-    return options_.method == StereoMethod::kDiffusion ||
-           options_.method == StereoMethod::kNoDiff;
-  }
+  bool Learned() const { return UsesModel(options_.method); }
 
   std::string ModelPath() const {
     if (!Learned()) return {};

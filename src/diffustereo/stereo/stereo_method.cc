@@ -27,4 +27,17 @@ const char* StereoMethodName(StereoMethod method) {
   return "?";
 }
 
+bool UsesModel(StereoMethod method) {
+  return method == StereoMethod::kDiffusion || method == StereoMethod::kNoDiff;
+}
+
+void CheckModelUse(const char* who, StereoMethod method,
+                   const std::string& model_path) {
+  if (!UsesModel(method) && !model_path.empty())
+    Fail(
+        "{}: {}: the {} method uses no model (a model is for --method "
+        "diffusion or nodiff)",
+        who, model_path, StereoMethodName(method));
+}
+
 }  // namespace diffustereo

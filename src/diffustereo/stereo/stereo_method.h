@@ -11,5 +11,11 @@ namespace diffustereo {
 enum class StereoMethod { kCoarse, kClassical, kNoDiff, kDiffusion };
 StereoMethod ParseStereoMethod(const std::string& name);  // throws Error
 const char* StereoMethodName(StereoMethod method);
+// diffusion and nodiff run a model; coarse and classical none.
+bool UsesModel(StereoMethod method);
+// Fails (naming `who` and the file) when a model is given to a method that
+// uses none: it would be silently ignored.
+void CheckModelUse(const char* who, StereoMethod method,
+                   const std::string& model_path);
 
 }  // namespace diffustereo

@@ -17,16 +17,10 @@ namespace diffustereo {
 namespace fs = std::filesystem;
 
 void StereoStageOptions::Check() const {
-  if ((method == StereoMethod::kDiffusion || method == StereoMethod::kNoDiff) &&
-      model_path.empty())
+  if (UsesModel(method) && model_path.empty())
     Fail("stereo: method '{}' needs a model (--model)",
          StereoMethodName(method));
-  if (method != StereoMethod::kDiffusion && method != StereoMethod::kNoDiff &&
-      !model_path.empty())
-    Fail(
-        "stereo: {}: the {} method uses no model (a model is for "
-        "--method diffusion or nodiff)",
-        model_path, StereoMethodName(method));
+  CheckModelUse("stereo", method, model_path);
   if (!(agreement_m > 0 && agreement_scale_m > 0 && seen_tolerance_m > 0))
     Fail("stereo: agreement and visibility tolerances must be positive");
   classical.Check();
