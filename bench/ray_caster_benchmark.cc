@@ -1,6 +1,8 @@
-// Depth + normals of a ~300k-triangle mesh for 8 cameras at 1024^2.
+// Depth + normals of a ~300k-triangle mesh for 8 cameras at 1024^2, and
+// the topology check every written mesh goes through, on the same mesh.
 #include <benchmark/benchmark.h>
 
+#include "diffustereo/geometry/manifold.h"
 #include "diffustereo/geometry/primitives.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/util/threads.h"
@@ -51,6 +53,16 @@ BENCHMARK(BM_Render8Views1024)
     ->Arg(1)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+
+// Boundary, manifold and crossing checks (the crossings dominate).
+void BM_AnalyzeTopology(benchmark::State& state) {
+  for (auto _ : state) {
+    const MeshTopology t = AnalyzeTopology(BenchMesh());
+    benchmark::DoNotOptimize(t.self_intersections);
+  }
+  state.counters["triangles"] = BenchMesh().NumFaces();
+}
+BENCHMARK(BM_AnalyzeTopology)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace diffustereo

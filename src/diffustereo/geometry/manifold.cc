@@ -6,10 +6,12 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
+#include <unordered_set>
 #include <utility>
 #include <vector>
 
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/threads.h"
 
 namespace diffustereo {
 
@@ -105,11 +107,29 @@ bool TrianglesIntersect(const std::array<Eigen::Vector3d, 3>& x,
   return false;
 }
 
+// Can triangles x and y meet? False when y lies strictly on one side of x's
+// plane, up to a rounding margin (the exact test below decides the rest).
+bool MayIntersect(const std::array<Eigen::Vector3d, 3>& x,
+                  const std::array<Eigen::Vector3d, 3>& y) {
+  const Eigen::Vector3d n = (x[1] - x[0]).cross(x[2] - x[0]);
+  const double scale = n.norm() * ((y[0] - x[0]).norm() + (x[1] - x[0]).norm());
+  const double margin = 1e-9 * scale;
+  const double d0 = n.dot(y[0] - x[0]), d1 = n.dot(y[1] - x[0]),
+               d2 = n.dot(y[2] - x[0]);
+  return !((d0 > margin && d1 > margin && d2 > margin) ||
+           (d0 < -margin && d1 < -margin && d2 < -margin));
+}
+
 // Pairs of faces that share no vertex and intersect (what Open3D's
-// IsSelfIntersecting counts), found through a hash of face bounds.
+// IsSelfIntersecting counts), sorted. Faces are hashed into cells of twice
+// the mean edge by their bounds; a pair is tested once, in the first cell
+// both bounds cover, and only if the bounds overlap. With `moved` (per
+// vertex), only pairs with a face on a moved vertex are tested: the others
+// cross as they did before.
 std::vector<std::pair<int, int>> SelfIntersections(
     const std::vector<Face>& faces, const std::vector<char>& alive,
-    const std::vector<Eigen::Vector3d>& positions) {
+    const std::vector<Eigen::Vector3d>& positions,
+    const std::vector<char>* moved = nullptr) {
   double edge_sum = 0;
   int64_t count = 0;
   for (size_t f = 0; f < faces.size(); ++f)
@@ -119,46 +139,84 @@ std::vector<std::pair<int, int>> SelfIntersections(
             (positions[faces[f][(k + 1) % 3]] - positions[faces[f][k]]).norm();
   if (count == 0) return {};
   const double cell = 2.0 * edge_sum / count;
-  std::vector<std::pair<uint64_t, int>> entries;
   auto coord = [&](double v) {
     return static_cast<int64_t>(std::floor(v / cell)) + (1 << 20);
   };
+  std::vector<Eigen::Vector3d> lo(faces.size()), hi(faces.size());
+  std::vector<char> active(faces.size(), 1);
   for (size_t f = 0; f < faces.size(); ++f) {
     if (!alive[f] || RepeatsVertex(faces[f])) continue;
-    Eigen::Vector3d lo = positions[faces[f][0]], hi = lo;
+    lo[f] = hi[f] = positions[faces[f][0]];
     for (int k = 1; k < 3; ++k) {
-      lo = lo.cwiseMin(positions[faces[f][k]]);
-      hi = hi.cwiseMax(positions[faces[f][k]]);
+      lo[f] = lo[f].cwiseMin(positions[faces[f][k]]);
+      hi[f] = hi[f].cwiseMax(positions[faces[f][k]]);
     }
-    for (int64_t i = coord(lo.x()); i <= coord(hi.x()); ++i)
-      for (int64_t j = coord(lo.y()); j <= coord(hi.y()); ++j)
-        for (int64_t k = coord(lo.z()); k <= coord(hi.z()); ++k)
-          entries.push_back({static_cast<uint64_t>(i) << 42 |
-                                 static_cast<uint64_t>(j) << 21 |
-                                 static_cast<uint64_t>(k),
-                             static_cast<int>(f)});
+    if (moved)
+      active[f] = (*moved)[faces[f][0]] || (*moved)[faces[f][1]] ||
+                  (*moved)[faces[f][2]];
+  }
+  auto for_cells = [&](size_t f, auto visit) {
+    for (int64_t i = coord(lo[f].x()); i <= coord(hi[f].x()); ++i)
+      for (int64_t j = coord(lo[f].y()); j <= coord(hi[f].y()); ++j)
+        for (int64_t k = coord(lo[f].z()); k <= coord(hi[f].z()); ++k)
+          visit(static_cast<uint64_t>(i) << 42 |
+                static_cast<uint64_t>(j) << 21 | static_cast<uint64_t>(k));
+  };
+  // Cells that an active face covers (all of them without `moved`).
+  std::unordered_set<uint64_t> wanted;
+  if (moved)
+    for (size_t f = 0; f < faces.size(); ++f)
+      if (alive[f] && !RepeatsVertex(faces[f]) && active[f])
+        for_cells(f, [&](uint64_t key) { wanted.insert(key); });
+  std::vector<std::pair<uint64_t, int>> entries;
+  for (size_t f = 0; f < faces.size(); ++f) {
+    if (!alive[f] || RepeatsVertex(faces[f])) continue;
+    for_cells(f, [&](uint64_t key) {
+      if (!moved || wanted.count(key))
+        entries.push_back({key, static_cast<int>(f)});
+    });
   }
   std::sort(entries.begin(), entries.end());
-  std::vector<std::pair<int, int>> hits;
-  for (size_t i = 0; i < entries.size();) {
-    size_t j = i;
-    while (j < entries.size() && entries[j].first == entries[i].first) ++j;
+  std::vector<size_t> starts;
+  for (size_t i = 0; i < entries.size(); ++i)
+    if (i == 0 || entries[i].first != entries[i - 1].first) starts.push_back(i);
+  starts.push_back(entries.size());
+  std::vector<std::vector<std::pair<int, int>>> found(NumThreads());
+  ParallelFor(static_cast<int64_t>(starts.size()) - 1, [&](int64_t c) {
+    const size_t i = starts[c], j = starts[c + 1];
+    const uint64_t key = entries[i].first;
+    const int64_t ci = static_cast<int64_t>(key >> 42),
+                  cj = static_cast<int64_t>((key >> 21) & 0x1fffff),
+                  ck = static_cast<int64_t>(key & 0x1fffff);
+    std::vector<std::pair<int, int>>& hits = found[ThreadIndex()];
     for (size_t a = i; a < j; ++a)
       for (size_t b = a + 1; b < j; ++b) {
-        const Face& x = faces[entries[a].second];
-        const Face& y = faces[entries[b].second];
+        const int fa = entries[a].second, fb = entries[b].second;
+        if (!active[fa] && !active[fb]) continue;
+        if ((lo[fa].array() > hi[fb].array()).any() ||
+            (lo[fb].array() > hi[fa].array()).any())
+          continue;
+        const Eigen::Vector3d first = lo[fa].cwiseMax(lo[fb]);
+        if (coord(first.x()) != ci || coord(first.y()) != cj ||
+            coord(first.z()) != ck)
+          continue;  // tested in that cell
+        const Face& x = faces[fa];
+        const Face& y = faces[fb];
         bool shared = false;
         for (int u : x)
           for (int v : y) shared |= u == v;
         if (shared) continue;
-        if (TrianglesIntersect(
-                {positions[x[0]], positions[x[1]], positions[x[2]]},
-                {positions[y[0]], positions[y[1]], positions[y[2]]}))
-          hits.push_back({std::min(entries[a].second, entries[b].second),
-                          std::max(entries[a].second, entries[b].second)});
+        const std::array<Eigen::Vector3d, 3> px = {
+            positions[x[0]], positions[x[1]], positions[x[2]]};
+        const std::array<Eigen::Vector3d, 3> py = {
+            positions[y[0]], positions[y[1]], positions[y[2]]};
+        if (MayIntersect(px, py) && MayIntersect(py, px) &&
+            TrianglesIntersect(px, py))
+          hits.push_back({std::min(fa, fb), std::max(fa, fb)});
       }
-    i = j;
-  }
+  });
+  std::vector<std::pair<int, int>> hits;
+  for (const auto& h : found) hits.insert(hits.end(), h.begin(), h.end());
   std::sort(hits.begin(), hits.end());
   hits.erase(std::unique(hits.begin(), hits.end()), hits.end());
   return hits;
@@ -179,6 +237,7 @@ class Repair {
 
   ManifoldRepairStats Run() {
     FillHoles();
+    DropEmptyComponents();
     RemoveDegenerateFaces();
     SplitFans();
     SplitEdgesBetweenSheets();
@@ -232,6 +291,38 @@ class Repair {
         alive_.push_back(1);
       }
       ++stats_.filled_holes;
+    }
+  }
+
+  // Components with nothing inside: fewer than the four faces of the
+  // smallest closed surface, or every face flat (a tiny Poisson blob pressed
+  // onto the hull becomes two back-to-back faces, which no collapse or flip
+  // can mend and whose crossings with the surface no smoothing undoes).
+  void DropEmptyComponents() {
+    double total = 0;
+    for (size_t f = 0; f < faces_.size(); ++f)
+      if (alive_[f]) total += AreaNormal(faces_[f]).norm();
+    const double bound =
+        kDegenerateRelativeArea * total / std::max<size_t>(1, faces_.size());
+    UnionFind vertices(positions_.size());
+    for (size_t f = 0; f < faces_.size(); ++f)
+      if (alive_[f]) {
+        vertices.Union(faces_[f][0], faces_[f][1]);
+        vertices.Union(faces_[f][0], faces_[f][2]);
+      }
+    std::vector<int> faces(positions_.size(), 0), solid(positions_.size(), 0);
+    for (size_t f = 0; f < faces_.size(); ++f)
+      if (alive_[f]) {
+        const int root = vertices.Find(faces_[f][0]);
+        ++faces[root];
+        solid[root] += AreaNormal(faces_[f]).norm() >= bound;
+      }
+    for (size_t f = 0; f < faces_.size(); ++f) {
+      if (!alive_[f]) continue;
+      const int root = vertices.Find(faces_[f][0]);
+      if (faces[root] >= 4 && solid[root] > 0) continue;
+      alive_[f] = 0;
+      ++stats_.dropped_faces;
     }
   }
 
@@ -518,8 +609,12 @@ class Repair {
   // to their neighbours' mean until nothing crosses.
   void Untangle() {
     std::vector<std::vector<int>> neighbours;
-    for (int round = 0; round < 20; ++round) {
-      const auto hits = SelfIntersections(faces_, alive_, positions_);
+    std::vector<char> mark;  // the vertices moved in the last round
+    for (int round = 0; round < 60; ++round) {
+      // Only faces on moved vertices can cross anew or stop crossing, and
+      // every crossing face's vertices move: later rounds test only those.
+      const auto hits = SelfIntersections(faces_, alive_, positions_,
+                                          round > 0 ? &mark : nullptr);
       if (hits.empty()) return;
       if (neighbours.empty()) {
         neighbours.resize(positions_.size());
@@ -530,7 +625,7 @@ class Repair {
               neighbours[faces_[f][(k + 1) % 3]].push_back(faces_[f][k]);
             }
       }
-      std::vector<char> mark(positions_.size(), 0);
+      mark.assign(positions_.size(), 0);
       for (const auto& [f, g] : hits)
         for (int h : {f, g})
           for (int v : faces_[h]) mark[v] = 1;
@@ -583,7 +678,11 @@ class Repair {
 
 }  // namespace
 
-MeshTopology AnalyzeTopology(const TriangleMesh& mesh, double relative_area) {
+namespace {
+
+// `crossings`: also count self-intersections, the costly part.
+MeshTopology Topology(const TriangleMesh& mesh, double relative_area,
+                      bool crossings) {
   MeshTopology t;
   std::vector<Face> faces(mesh.NumFaces());
   double total = 0;
@@ -614,8 +713,9 @@ MeshTopology AnalyzeTopology(const TriangleMesh& mesh, double relative_area) {
   std::vector<Eigen::Vector3d> positions(mesh.NumVertices());
   for (int v = 0; v < mesh.NumVertices(); ++v)
     positions[v] = mesh.vertices.row(v).transpose();
-  t.self_intersections =
-      static_cast<int64_t>(SelfIntersections(faces, alive, positions).size());
+  if (crossings)
+    t.self_intersections =
+        static_cast<int64_t>(SelfIntersections(faces, alive, positions).size());
   std::vector<int> root(mesh.NumVertices(), -1);
   std::vector<char> counted(mesh.NumVertices(), 0);
   for (size_t f = 0; f < faces.size(); ++f) {
@@ -631,6 +731,12 @@ MeshTopology AnalyzeTopology(const TriangleMesh& mesh, double relative_area) {
     }
   }
   return t;
+}
+
+}  // namespace
+
+MeshTopology AnalyzeTopology(const TriangleMesh& mesh, double relative_area) {
+  return Topology(mesh, relative_area, true);
 }
 
 ManifoldRepairStats& ManifoldRepairStats::operator+=(
@@ -651,7 +757,9 @@ ManifoldRepairStats RepairManifold(TriangleMesh* mesh, double separation_m) {
   // A pass can leave work for the next (a collapse next to a split), so
   // repeat while it changes something and the mesh is not yet clean.
   for (int pass = 0; pass < 4 && mesh->NumFaces() > 0; ++pass) {
-    if (pass > 0 && AnalyzeTopology(*mesh).IsClosedManifold()) break;
+    if (pass > 0 &&
+        Topology(*mesh, kDegenerateRelativeArea, false).IsClosedManifold())
+      break;
     const ManifoldRepairStats s = Repair(mesh, separation_m).Run();
     total += s;
     if (s.Changes() == 0) break;

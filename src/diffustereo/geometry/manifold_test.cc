@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <set>
 
 #include "diffustereo/geometry/isosurface.h"
@@ -130,6 +131,72 @@ TEST(Manifold, HolesAreReportedAndClosed) {
   EXPECT_TRUE(AnalyzeTopology(mesh).IsClosedManifold());
   EXPECT_EQ(EulerCharacteristic(mesh), 2);
   EXPECT_GT(SignedVolume(mesh), 0.95 * 4.0 / 3.0 * M_PI);
+}
+
+// Appends triangle (a, b, c) with its own three vertices.
+void AddTriangle(TriangleMesh* mesh, const Eigen::Vector3d& a,
+                 const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+  const int v = mesh->NumVertices();
+  mesh->vertices.conservativeResize(v + 3, 3);
+  mesh->vertices.row(v) = a.transpose();
+  mesh->vertices.row(v + 1) = b.transpose();
+  mesh->vertices.row(v + 2) = c.transpose();
+  const int f = mesh->NumFaces();
+  mesh->faces.conservativeResize(f + 1, 3);
+  mesh->faces.row(f) << v, v + 1, v + 2;
+}
+
+Eigen::Vector3d Centroid(const TriangleMesh& mesh, int f) {
+  return (mesh.vertices.row(mesh.faces(f, 0)) +
+          mesh.vertices.row(mesh.faces(f, 1)) +
+          mesh.vertices.row(mesh.faces(f, 2)))
+             .transpose() /
+         3.0;
+}
+
+TEST(Manifold, EachCrossingPairIsCountedOnce) {
+  // Thin needles through the centres of 32 faces of a sphere, each long
+  // enough to span several hash cells and too thin to reach a neighbour
+  // face: exactly 32 crossing pairs.
+  TriangleMesh mesh = MakeIcosphere(3, 0.5, Eigen::Vector3d(0.1, 1, -0.2));
+  const int sphere_faces = mesh.NumFaces();
+  const double edge = (mesh.vertices.row(mesh.faces(0, 0)) -
+                       mesh.vertices.row(mesh.faces(0, 1)))
+                          .norm();
+  ASSERT_EQ(AnalyzeTopology(mesh).self_intersections, 0);
+  for (int k = 0; k < 32; ++k) {
+    const int f = 37 * k + 5;
+    ASSERT_LT(f, sphere_faces);
+    const Eigen::Vector3d c = Centroid(mesh, f);
+    const Eigen::Vector3d n = (c - Eigen::Vector3d(0.1, 1, -0.2)).normalized();
+    const Eigen::Vector3d t = n.unitOrthogonal();
+    const double below = (0.5 + 0.7 * (k % 5)) * edge;  // up to 3.3 edges
+    AddTriangle(&mesh, c - below * n, c + 0.4 * edge * n,
+                c - below * n + 0.03 * edge * t);
+  }
+  EXPECT_EQ(AnalyzeTopology(mesh).self_intersections, 32);
+}
+
+TEST(Manifold, ComponentsWithNothingInsideAreDropped) {
+  // Two back-to-back faces crossing a sphere (what a tiny Poisson blob
+  // pressed onto the hull becomes): no collapse, flip or smoothing mends
+  // them, and they enclose nothing.
+  TriangleMesh mesh = MakeIcosphere(3, 0.5, Eigen::Vector3d::Zero());
+  const TriangleMesh sphere = mesh;
+  const Eigen::Vector3d a(0.45, -0.05, 0), b(0.55, -0.05, 0), c(0.5, 0.05, 0);
+  AddTriangle(&mesh, a, b, c);
+  const int v = mesh.NumVertices() - 3, f = mesh.NumFaces();
+  mesh.faces.conservativeResize(f + 1, 3);
+  mesh.faces.row(f) << v, v + 2, v + 1;
+  const MeshTopology before = AnalyzeTopology(mesh);
+  EXPECT_GT(before.self_intersections, 0);
+  const ManifoldRepairStats stats = RepairManifold(&mesh);
+  EXPECT_EQ(stats.dropped_faces, 2);
+  EXPECT_TRUE(AnalyzeTopology(mesh).IsWatertight());
+  // The sphere is untouched (its vertices renumbered).
+  EXPECT_EQ(mesh.NumFaces(), sphere.NumFaces());
+  EXPECT_EQ(mesh.NumVertices(), sphere.NumVertices());
+  EXPECT_DOUBLE_EQ(SignedVolume(mesh), SignedVolume(sphere));
 }
 
 }  // namespace
