@@ -27,7 +27,8 @@ void BodyFitOptions::Check() const {
   if (!(inside_sigma_m > 0 && outside_sigma_m > 0 && outside_weight >= 0 &&
         max_distance_m > 0 && silhouette_sigma_px > 0 &&
         silhouette_weight >= 0 && pose_prior_weight >= 0 &&
-        shape_prior_weight >= 0 && mask_size_px >= 32))
+        shape_prior_weight >= 0 && mask_size_px >= 32 &&
+        max_self_penetration_share >= 0))
     Fail("fit-body: scales must be positive and weights non-negative");
 }
 
@@ -699,6 +700,7 @@ void Assess(const BodyModel& model, const VectorXd& x,
   }
   fit.inside_rms_m = inside > 0 ? std::sqrt(inside2 / inside) : 0;
   fit.outside_share = OutsideShare(problem, fit.body.mesh);
+  fit.self_penetration_share = SelfPenetrationShare(fit.body);
   fit.used = true;
   if (fit.outside_share > options.max_outside_share) {
     fit.used = false;
@@ -712,6 +714,13 @@ void Assess(const BodyModel& model, const VectorXd& x,
         "only {:.0f} % of the surface points lie near the fitted body (at "
         "least {:.0f} %)",
         100 * fit.near_share, 100 * options.min_near_share);
+  } else if (fit.self_penetration_share > options.max_self_penetration_share) {
+    fit.used = false;
+    fit.reason = fmt::format(
+        "{:.1f} % of the fitted body lies inside itself (a limb through the "
+        "torso; at most {:.1f} %)",
+        100 * fit.self_penetration_share,
+        100 * options.max_self_penetration_share);
   } else if (fit.median_distance_m > options.max_median_distance_m) {
     fit.used = false;
     fit.reason = fmt::format(

@@ -48,6 +48,10 @@ struct BodyFitOptions {
   double max_outside_share = 0.03;      // rendered body pixels off the masks
   double max_median_distance_m = 0.02;  // points to the body
   double min_near_share = 0.85;         // points within max_distance_m
+  // Body vertices inside another part of the body (winding number above
+  // 1.2): a limb through the torso fits the rest of the data as well as the
+  // true pose when the points it misses are few.
+  double max_self_penetration_share = 0.01;
   int num_threads = 0;
   std::function<void(const std::string&)> progress;
   void Check() const;
@@ -68,13 +72,14 @@ struct BodyFitInput {
 struct BodyFit {
   BodyParams params;
   PosedBody body;
-  bool used = false;             // good enough to act as a prior
-  std::string reason;            // why not, when not used
-  double outside_share = 0;      // rendered body pixels outside the masks
-  double median_distance_m = 0;  // points to the body surface
-  double near_share = 0;         // points within max_distance_m
-  double inside_rms_m = 0;       // RMS depth of points inside the body
-  double start_yaw_deg = 0;      // the heading start that won
+  bool used = false;                  // good enough to act as a prior
+  std::string reason;                 // why not, when not used
+  double outside_share = 0;           // rendered body pixels outside the masks
+  double median_distance_m = 0;       // points to the body surface
+  double near_share = 0;              // points within max_distance_m
+  double inside_rms_m = 0;            // RMS depth of points inside the body
+  double self_penetration_share = 0;  // body vertices inside the body
+  double start_yaw_deg = 0;           // the heading start that won
   int points = 0, iterations = 0;
   double seconds = 0;
 };

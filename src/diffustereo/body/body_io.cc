@@ -59,7 +59,8 @@ json BodyFitJson(const BodyModel& model, const BodyFit& fit) {
               {"median_distance_mm", 1e3 * fit.median_distance_m},
               {"near_share", fit.near_share},
               {"inside_rms_mm", 1e3 * fit.inside_rms_m},
-              {"outside_mask_share", fit.outside_share}};
+              {"outside_mask_share", fit.outside_share},
+              {"self_penetration_share", fit.self_penetration_share}};
   return j;
 }
 

@@ -1,5 +1,8 @@
 #include "diffustereo/body/body_pose.h"
 
+#include <algorithm>
+
+#include "diffustereo/geometry/winding_number.h"
 #include "diffustereo/util/error.h"
 
 namespace diffustereo {
@@ -26,6 +29,23 @@ PosedBody PoseBody(const BodyModel& model, const BodyParams& params) {
          params.t)
             .transpose();
   return out;
+}
+
+double SelfPenetrationShare(const PosedBody& body, int samples) {
+  std::vector<char> used(body.mesh.NumVertices(), 0);
+  for (int f = 0; f < body.mesh.NumFaces(); ++f)
+    for (int k = 0; k < 3; ++k) used[body.mesh.faces(f, k)] = 1;
+  std::vector<int> vertices;
+  for (int v = 0; v < body.mesh.NumVertices(); ++v)
+    if (used[v]) vertices.push_back(v);
+  if (vertices.empty() || samples <= 0) return 0;
+  const size_t step =
+      std::max<size_t>(1, vertices.size() / static_cast<size_t>(samples));
+  MatrixX3dR points((vertices.size() + step - 1) / step, 3);
+  for (size_t i = 0, k = 0; i < vertices.size(); i += step, ++k)
+    points.row(k) = body.mesh.vertices.row(vertices[i]);
+  const Eigen::VectorXd w = WindingNumbers(body.mesh, points);
+  return static_cast<double>((w.array() > 1.2).count()) / w.size();
 }
 
 const std::vector<std::string>& ScoredJoints() {

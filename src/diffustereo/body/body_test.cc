@@ -104,6 +104,19 @@ TEST(BodyPose, WorldTransformMovesVerticesAndJointsAlike) {
             1e-9);
 }
 
+TEST(BodyPose, SelfPenetrationFindsALimbThroughTheTorso) {
+  BodyParams params;
+  params.bone_rotation.assign(BundledBody().bones().size(),
+                              Eigen::Matrix3d::Identity());
+  const double rest = SelfPenetrationShare(PoseBody(BundledBody(), params));
+  // The left upper arm swung down into the chest.
+  params.bone_rotation[BundledBody().BoneIndex("upperarm01.L")] =
+      Turn(Eigen::Vector3d::UnitZ(), -90);
+  const double through = SelfPenetrationShare(PoseBody(BundledBody(), params));
+  EXPECT_LT(rest, 0.002);    // measured 0.0006
+  EXPECT_GT(through, 0.02);  // measured 0.0287
+}
+
 TEST(PointGrid, NearestAgreesWithBruteForce) {
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> u(-1, 1);

@@ -78,11 +78,11 @@ void RegisterBodyCommands(CLI::App& app) {
     std::cout << fmt::format(
         "{}: body fit {} in {:.1f} s: median point distance {:.1f} mm, {:.0f} "
         "% of the points near it, {:.2f} % of its pixels outside the "
-        "masks{}\n",
+        "masks, {:.2f} % of it inside itself{}\n",
         (fs::path(o->workdir) / "body.json").string(),
         f.used ? "used" : "NOT used", f.seconds, 1e3 * f.median_distance_m,
         100 * f.near_share, 100 * f.outside_share,
-        f.used ? "" : " (" + f.reason + ")");
+        100 * f.self_penetration_share, f.used ? "" : " (" + f.reason + ")");
   });
 
   auto e = std::make_shared<EvalBodyCommandOptions>();

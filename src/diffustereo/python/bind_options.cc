@@ -157,6 +157,8 @@ void BindLowLevel(py::module_& m) {
       .Field("max_outside_share", &BodyFitOptions::max_outside_share)
       .Field("max_median_distance_m", &BodyFitOptions::max_median_distance_m)
       .Field("min_near_share", &BodyFitOptions::min_near_share)
+      .Field("max_self_penetration_share",
+             &BodyFitOptions::max_self_penetration_share)
       .Field("num_threads", &BodyFitOptions::num_threads)
       .Check();
   OptionsClass<ClothedBodyOptions>(m, "ClothedBodyOptions",

@@ -73,6 +73,7 @@ struct BodyFitOutput {
   bool used = false;
   std::string reason;
   double outside_share = 0, median_distance_m = 0, near_share = 0, seconds = 0;
+  double self_penetration_share = 0;
   TriangleMesh body, clothed;
   nlohmann::json params;
 };
@@ -123,6 +124,9 @@ void BindResults(py::module_& m) {
                     "Share of the body's pixels outside the masks")
       .def_readonly("median_distance_m", &BodyFitOutput::median_distance_m)
       .def_readonly("near_share", &BodyFitOutput::near_share)
+      .def_readonly("self_penetration_share",
+                    &BodyFitOutput::self_penetration_share,
+                    "Share of the body's vertices inside another part of it")
       .def_readonly("seconds", &BodyFitOutput::seconds)
       .def_readonly("body", &BodyFitOutput::body, "The fitted body mesh")
       .def_readonly("clothed", &BodyFitOutput::clothed,
@@ -340,6 +344,7 @@ BodyFitOutput RunFitBody(const Capture& given, const fs::path& workdir,
     out.outside_share = f.outside_share;
     out.median_distance_m = f.median_distance_m;
     out.near_share = f.near_share;
+    out.self_penetration_share = f.self_penetration_share;
     out.seconds = f.seconds;
     out.body = RemoveUnreferencedVertices(f.body.mesh);
     out.clothed = prior.clothed.mesh;
