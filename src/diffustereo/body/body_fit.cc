@@ -700,7 +700,8 @@ void Assess(const BodyModel& model, const VectorXd& x,
   }
   fit.inside_rms_m = inside > 0 ? std::sqrt(inside2 / inside) : 0;
   fit.outside_share = OutsideShare(problem, fit.body.mesh);
-  fit.self_penetration_share = SelfPenetrationShare(fit.body);
+  fit.self_penetration_share =
+      SelfPenetrationShare(fit.body, 1500, options.num_threads);
   fit.used = true;
   if (fit.outside_share > options.max_outside_share) {
     fit.used = false;
@@ -717,8 +718,8 @@ void Assess(const BodyModel& model, const VectorXd& x,
   } else if (fit.self_penetration_share > options.max_self_penetration_share) {
     fit.used = false;
     fit.reason = fmt::format(
-        "{:.1f} % of the fitted body lies inside itself (a limb through the "
-        "torso; at most {:.1f} %)",
+        "{:.2f} % of the fitted body lies inside itself (a limb through the "
+        "torso; at most {:.2f} %)",
         100 * fit.self_penetration_share,
         100 * options.max_self_penetration_share);
   } else if (fit.median_distance_m > options.max_median_distance_m) {

@@ -31,7 +31,8 @@ PosedBody PoseBody(const BodyModel& model, const BodyParams& params) {
   return out;
 }
 
-double SelfPenetrationShare(const PosedBody& body, int samples) {
+double SelfPenetrationShare(const PosedBody& body, int samples,
+                            int num_threads) {
   std::vector<char> used(body.mesh.NumVertices(), 0);
   for (int f = 0; f < body.mesh.NumFaces(); ++f)
     for (int k = 0; k < 3; ++k) used[body.mesh.faces(f, k)] = 1;
@@ -44,7 +45,7 @@ double SelfPenetrationShare(const PosedBody& body, int samples) {
   MatrixX3dR points((vertices.size() + step - 1) / step, 3);
   for (size_t i = 0, k = 0; i < vertices.size(); i += step, ++k)
     points.row(k) = body.mesh.vertices.row(vertices[i]);
-  const Eigen::VectorXd w = WindingNumbers(body.mesh, points);
+  const Eigen::VectorXd w = WindingNumbers(body.mesh, points, num_threads);
   return static_cast<double>((w.array() > 1.2).count()) / w.size();
 }
 

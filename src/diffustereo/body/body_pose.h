@@ -30,12 +30,13 @@ struct PosedBody {
 
 PosedBody PoseBody(const BodyModel& model, const BodyParams& params);
 
-// Share of the body's surface vertices (an even sample of about `samples`)
+// Share of the body's surface vertices (every (#V / samples)-th, rounded down)
 // that lie inside another part of the body, by winding number (3/2 there,
 // 1/2 on the surface elsewhere): a limb through the torso. The poses a
 // person takes stay near 0 (the skin of a bent elbow or knee touches, it
 // does not pass through).
-double SelfPenetrationShare(const PosedBody& body, int samples = 1500);
+double SelfPenetrationShare(const PosedBody& body, int samples = 1500,
+                            int num_threads = 0);
 
 // The joints scored by eval-body: the heads of these bones (shoulders,
 // elbows, wrists, hips, knees, ankles, pelvis, chest, neck, head).

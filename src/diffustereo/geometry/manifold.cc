@@ -155,12 +155,17 @@ std::vector<std::pair<int, int>> SelfIntersections(
       active[f] = (*moved)[faces[f][0]] || (*moved)[faces[f][1]] ||
                   (*moved)[faces[f][2]];
   }
+  // Packed as the cell hash; far from the origin (2^20 cells) cells alias,
+  // which costs tests, never a pair: the owner test compares packed keys.
+  auto pack = [](int64_t i, int64_t j, int64_t k) {
+    return static_cast<uint64_t>(i) << 42 | static_cast<uint64_t>(j) << 21 |
+           static_cast<uint64_t>(k);
+  };
   auto for_cells = [&](size_t f, auto visit) {
     for (int64_t i = coord(lo[f].x()); i <= coord(hi[f].x()); ++i)
       for (int64_t j = coord(lo[f].y()); j <= coord(hi[f].y()); ++j)
         for (int64_t k = coord(lo[f].z()); k <= coord(hi[f].z()); ++k)
-          visit(static_cast<uint64_t>(i) << 42 |
-                static_cast<uint64_t>(j) << 21 | static_cast<uint64_t>(k));
+          visit(pack(i, j, k));
   };
   // Cells that an active face covers (all of them without `moved`).
   std::unordered_set<uint64_t> wanted;
@@ -185,9 +190,6 @@ std::vector<std::pair<int, int>> SelfIntersections(
   ParallelFor(static_cast<int64_t>(starts.size()) - 1, [&](int64_t c) {
     const size_t i = starts[c], j = starts[c + 1];
     const uint64_t key = entries[i].first;
-    const int64_t ci = static_cast<int64_t>(key >> 42),
-                  cj = static_cast<int64_t>((key >> 21) & 0x1fffff),
-                  ck = static_cast<int64_t>(key & 0x1fffff);
     std::vector<std::pair<int, int>>& hits = found[ThreadIndex()];
     for (size_t a = i; a < j; ++a)
       for (size_t b = a + 1; b < j; ++b) {
@@ -197,8 +199,7 @@ std::vector<std::pair<int, int>> SelfIntersections(
             (lo[fb].array() > hi[fa].array()).any())
           continue;
         const Eigen::Vector3d first = lo[fa].cwiseMax(lo[fb]);
-        if (coord(first.x()) != ci || coord(first.y()) != cj ||
-            coord(first.z()) != ck)
+        if (pack(coord(first.x()), coord(first.y()), coord(first.z())) != key)
           continue;  // tested in that cell
         const Face& x = faces[fa];
         const Face& y = faces[fb];
@@ -294,10 +295,11 @@ class Repair {
     }
   }
 
-  // Components with nothing inside: fewer than the four faces of the
-  // smallest closed surface, or every face flat (a tiny Poisson blob pressed
-  // onto the hull becomes two back-to-back faces, which no collapse or flip
-  // can mend and whose crossings with the surface no smoothing undoes).
+  // Components with nothing inside: closed with fewer than the four faces
+  // of the smallest closed surface, or every face of zero area (a tiny
+  // Poisson blob pressed onto the hull becomes two back-to-back faces,
+  // which no collapse or flip can mend and whose crossings with the surface
+  // no smoothing undoes). A small open patch is kept.
   void DropEmptyComponents() {
     double total = 0;
     for (size_t f = 0; f < faces_.size(); ++f)
@@ -311,16 +313,22 @@ class Repair {
         vertices.Union(faces_[f][0], faces_[f][2]);
       }
     std::vector<int> faces(positions_.size(), 0), solid(positions_.size(), 0);
+    std::vector<char> open(positions_.size(), 0);
     for (size_t f = 0; f < faces_.size(); ++f)
       if (alive_[f]) {
         const int root = vertices.Find(faces_[f][0]);
         ++faces[root];
         solid[root] += AreaNormal(faces_[f]).norm() >= bound;
       }
+    const auto edges = SortedEdges(faces_, alive_);
+    ForEachEdge(edges, [&](uint64_t, size_t first, size_t last) {
+      if (last - first == 1)
+        open[vertices.Find(faces_[edges[first].second][0])] = 1;
+    });
     for (size_t f = 0; f < faces_.size(); ++f) {
       if (!alive_[f]) continue;
       const int root = vertices.Find(faces_[f][0]);
-      if (faces[root] >= 4 && solid[root] > 0) continue;
+      if (solid[root] > 0 && (open[root] || faces[root] >= 4)) continue;
       alive_[f] = 0;
       ++stats_.dropped_faces;
     }

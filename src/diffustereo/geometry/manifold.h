@@ -35,12 +35,12 @@ MeshTopology AnalyzeTopology(const TriangleMesh& mesh,
                              double relative_area = kDegenerateRelativeArea);
 
 struct ManifoldRepairStats {
-  int64_t collapsed_edges = 0;    // coincident corners or very short edges
-  int64_t flipped_edges = 0;      // degenerate faces with collinear corners
-  int64_t dropped_faces = 0;      // faces that repeat a vertex
-  int64_t split_vertices = 0;     // extra copies made where sheets touched
-  int64_t split_edges = 0;        // edges still between sheets after that
-  int64_t filled_holes = 0;       // boundary loops closed by a fan
+  int64_t collapsed_edges = 0;  // coincident corners or very short edges
+  int64_t flipped_edges = 0;    // degenerate faces with collinear corners
+  int64_t dropped_faces = 0;    // faces that repeat a vertex; empty components
+  int64_t split_vertices = 0;   // extra copies made where sheets touched
+  int64_t split_edges = 0;      // edges still between sheets after that
+  int64_t filled_holes = 0;     // boundary loops closed by a fan
   int64_t smoothed_vertices = 0;  // moves that undid crossing faces
   // Edits of every kind (0: the mesh was left as it was).
   int64_t Changes() const {

@@ -11,8 +11,8 @@ namespace diffustereo {
 
 // Winding numbers of `points` (#P x 3) with respect to `mesh` (#P).
 // Exact, O(#P * #F): for a few thousand points on meshes of tens of
-// thousands of faces.
+// thousands of faces. `num_threads` as NumThreads.
 Eigen::VectorXd WindingNumbers(const TriangleMesh& mesh,
-                               const MatrixX3dR& points);
+                               const MatrixX3dR& points, int num_threads = 0);
 
 }  // namespace diffustereo

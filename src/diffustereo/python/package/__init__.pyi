@@ -144,6 +144,7 @@ class BodyFitResult:
     outside_share: float
     median_distance_m: float
     near_share: float
+    self_penetration_share: float
     seconds: float
     body: Mesh
     clothed: Mesh
