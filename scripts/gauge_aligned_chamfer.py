@@ -4,7 +4,7 @@
 A refined rig keeps the given cameras' similarity frame (their centres' mean position, scale and
 orientation). With a miscalibrated rig that frame is off by the mean of the cameras' errors, and
 the whole mesh with it. This moves WORK/coarse.ply and WORK/mesh.ply by the similarity that best
-aligns WORK/cameras_refined.json's centres with CAPTURE/gt/cameras_true.json's (Umeyama) and
+aligns WORK/cameras_refined.json's centres with CAPTURE/gt/cameras_true.json's (eval-rig's) and
 evaluates them against CAPTURE/gt/mesh.ply.
 
 Usage: PYTHONPATH=build/python python3 scripts/gauge_aligned_chamfer.py WORK CAPTURE [--cli BIN]
@@ -13,25 +13,11 @@ import argparse
 import json
 import os
 import subprocess
-import sys
 import tempfile
 
 import numpy as np
 
 import diffustereo as ds
-
-
-def similarity(src, dst):
-    """s, R, t minimising |s R src + t - dst|^2 (rows are points)."""
-    ms, md = src.mean(0), dst.mean(0)
-    a, b = src - ms, dst - md
-    u, sv, vt = np.linalg.svd(b.T @ a / len(src))
-    d = np.eye(3)
-    if np.linalg.det(u @ vt) < 0:
-        d[2, 2] = -1
-    r = u @ d @ vt
-    s = np.trace(np.diag(sv) @ d) / (a ** 2).sum(1).mean()
-    return s, r, md - s * r @ ms
 
 
 def main():
@@ -40,21 +26,20 @@ def main():
     p.add_argument('capture')
     p.add_argument('--cli', default='build/bin/diffustereo')
     a = p.parse_args()
+    rig = ds.eval_rig(os.path.join(a.work, 'cameras_refined.json'),
+                      os.path.join(a.capture, 'gt', 'cameras_true.json'))
+    true_from_est = np.array(rig['true_from_estimated'])
     est = np.array([c.center for c in ds.read_cameras(os.path.join(a.work, 'cameras_refined.json'))])
-    tru = np.array([c.center for c in ds.read_cameras(os.path.join(a.capture, 'gt', 'cameras_true.json'))])
-    if len(est) != len(tru):
-        sys.exit(f'{a.work}: {len(est)} refined cameras, {len(tru)} true ones')
-    s, r, t = similarity(est, tru)
-    moved = s * est @ r.T + t
+    moved = est @ true_from_est[:3, :3].T + true_from_est[:3, 3]
     out = {'centre_shift_mm': 1e3 * float(np.linalg.norm((moved - est).mean(0))),
-           'scale': float(s)}
+           'scale': rig['scale']}
     with tempfile.TemporaryDirectory() as tmp:
         for name in ('coarse', 'mesh'):
             path = os.path.join(a.work, name + '.ply')
             if not os.path.exists(path):
                 continue
             m = ds.Mesh.load(path)
-            m.vertices = s * np.asarray(m.vertices) @ r.T + t
+            m.vertices = np.asarray(m.vertices) @ true_from_est[:3, :3].T + true_from_est[:3, 3]
             aligned = os.path.join(tmp, name + '.ply')
             m.save(aligned)
             report = os.path.join(tmp, name + '.json')

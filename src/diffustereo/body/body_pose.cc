@@ -33,12 +33,10 @@ PosedBody PoseBody(const BodyModel& model, const BodyParams& params) {
 
 double SelfPenetrationShare(const PosedBody& body, int samples,
                             int num_threads) {
-  std::vector<char> used(body.mesh.NumVertices(), 0);
-  for (int f = 0; f < body.mesh.NumFaces(); ++f)
-    for (int k = 0; k < 3; ++k) used[body.mesh.faces(f, k)] = 1;
+  // The surface's vertices in index order (helper vertices are unreferenced).
   std::vector<int> vertices;
-  for (int v = 0; v < body.mesh.NumVertices(); ++v)
-    if (used[v]) vertices.push_back(v);
+  RemoveUnreferencedVertices(body.mesh, &vertices);
+  std::sort(vertices.begin(), vertices.end());
   if (vertices.empty() || samples <= 0) return 0;
   const size_t step =
       std::max<size_t>(1, vertices.size() / static_cast<size_t>(samples));

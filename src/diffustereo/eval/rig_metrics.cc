@@ -17,6 +17,10 @@ nlohmann::json RigMetrics::ToJson() const {
                           {"center_mm", c.center_mm},
                           {"focal_percent", c.focal_percent},
                           {"principal_px", c.principal_px}});
+  nlohmann::json rows = nlohmann::json::array();
+  for (int r = 0; r < 4; ++r)
+    rows.push_back({true_from_estimated(r, 0), true_from_estimated(r, 1),
+                    true_from_estimated(r, 2), true_from_estimated(r, 3)});
   return {{"mean_rotation_deg", mean_rotation_deg},
           {"mean_center_mm", mean_center_mm},
           {"max_rotation_deg", max_rotation_deg},
@@ -24,6 +28,7 @@ nlohmann::json RigMetrics::ToJson() const {
           {"mean_focal_percent", mean_focal_percent},
           {"max_focal_percent", max_focal_percent},
           {"scale", scale},
+          {"true_from_estimated", rows},
           {"cameras", per_camera}};
 }
 
@@ -47,6 +52,7 @@ RigMetrics EvaluateRig(const Rig& estimated, const Rig& truth) {
   const Eigen::Matrix3d A = sA / s;
   RigMetrics out;
   out.scale = s;
+  out.true_from_estimated = T;
   for (int i = 0; i < n; ++i) {
     CameraPoseError e;
     e.name = truth.cameras[i].name;

@@ -26,6 +26,9 @@ struct RigMetrics {
   double max_rotation_deg = 0, max_center_mm = 0;
   double mean_focal_percent = 0, max_focal_percent = 0;
   double scale = 1;  // of the alignment (estimated -> true)
+  // The alignment itself, x_true = T x_est (homogeneous; its scale `scale`):
+  // what moves a reconstruction in the estimated frame onto the truth.
+  Eigen::Matrix4d true_from_estimated = Eigen::Matrix4d::Identity();
   nlohmann::json ToJson() const;
 };
 

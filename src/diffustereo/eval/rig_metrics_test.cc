@@ -53,6 +53,15 @@ TEST(RigMetrics, ASimilarityCostsNothingAndOneTurnedCameraIsNamed) {
   Rig estimated = Transformed(truth, 1.7, Q, Eigen::Vector3d(3, -1, 2));
   RigMetrics m = EvaluateRig(estimated, truth);
   EXPECT_NEAR(m.scale, 1 / 1.7, 1e-12);
+  // The alignment undoes the similarity: a point of the estimated frame
+  // goes back where it was.
+  const Eigen::Vector3d x(0.3, 1.2, -0.4);
+  EXPECT_LT(((m.true_from_estimated *
+              (1.7 * Q * x + Eigen::Vector3d(3, -1, 2)).homogeneous())
+                 .head<3>() -
+             x)
+                .norm(),
+            1e-9);
   EXPECT_LT(m.max_rotation_deg, 1e-9);
   EXPECT_LT(m.max_center_mm, 1e-9);
 

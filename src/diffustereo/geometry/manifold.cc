@@ -295,17 +295,20 @@ class Repair {
     }
   }
 
+  // Faces below this area are degenerate (AnalyzeTopology's bound).
+  double DegenerateAreaBound() const {
+    double total = 0;
+    for (const Face& f : faces_) total += AreaNormal(f).norm();
+    return kDegenerateRelativeArea * total / std::max<size_t>(1, faces_.size());
+  }
+
   // Components with nothing inside: closed with fewer than the four faces
   // of the smallest closed surface, or every face of zero area (a tiny
   // Poisson blob pressed onto the hull becomes two back-to-back faces,
   // which no collapse or flip can mend and whose crossings with the surface
   // no smoothing undoes). A small open patch is kept.
   void DropEmptyComponents() {
-    double total = 0;
-    for (size_t f = 0; f < faces_.size(); ++f)
-      if (alive_[f]) total += AreaNormal(faces_[f]).norm();
-    const double bound =
-        kDegenerateRelativeArea * total / std::max<size_t>(1, faces_.size());
+    const double bound = DegenerateAreaBound();
     UnionFind vertices(positions_.size());
     for (size_t f = 0; f < faces_.size(); ++f)
       if (alive_[f]) {
@@ -335,10 +338,7 @@ class Repair {
   }
 
   void RemoveDegenerateFaces() {
-    double total = 0;
-    for (const Face& f : faces_) total += AreaNormal(f).norm();
-    const double bound =
-        kDegenerateRelativeArea * total / std::max<size_t>(1, faces_.size());
+    const double bound = DegenerateAreaBound();
     double edge_sum = 0;
     for (const Face& f : faces_)
       for (int k = 0; k < 3; ++k)
