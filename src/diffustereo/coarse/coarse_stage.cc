@@ -5,6 +5,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <unordered_set>
 
 #include "diffustereo/geometry/manifold.h"
@@ -254,6 +255,9 @@ struct HullMatches {
   VisualHullStats hull_stats;
   RigRefinementReport refinement;
   bool refined_rig_used = false;
+  // The first camera's image size the refinement saw (its pixel figures are
+  // pixels of it).
+  int refinement_width = 0, refinement_height = 0;
   // rig_s: all that testing and refining the rig adds (its tracks, bundle
   // adjustments, coarser matches, the refined rig's hull and last round).
   double rig_s = 0, hull_s = 0, match_s = 0;
@@ -263,14 +267,53 @@ struct HullMatches {
 // on the longest side (smaller images keep too few tracks).
 double TestScale(const Rig& rig, const CoarseOptions& options) {
   double side = 0;
-  for (const Camera& c : rig.cameras) {
-    const double longest = std::max(c.width, c.height);
-    const double scale = options.mvs.scale > 0
-                             ? options.mvs.scale
-                             : std::min(1.0, 1024.0 / longest);
-    side = std::max(side, longest * scale * options.mvs.relative_scale);
-  }
+  for (const Camera& c : rig.cameras)
+    side = std::max(
+        side, std::max(c.width, c.height) * MatchingScale(c, options.mvs));
   return std::min(1.0, std::max(options.refine_match_scale, 512.0 / side));
+}
+
+// What the rig refinement sees: the images and masks at the full matching
+// scale. Its pixel bounds were chosen there, and on 4K images each patch
+// would cover a quarter of the surface for 16x the pixels, while the depths
+// it follows are no finer.
+struct RefinementViews {
+  std::vector<cv::Mat> images, masks;
+  std::vector<int> width, height;  // per camera; the given size: not resized
+};
+
+RefinementViews ViewsForRefinement(const Rig& rig,
+                                   const std::vector<cv::Mat>& images,
+                                   const std::vector<cv::Mat>& masks,
+                                   const MvsOptions& mvs) {
+  RefinementViews v;
+  for (size_t i = 0; i < rig.cameras.size(); ++i) {
+    const Camera& c = rig.cameras[i];
+    const Camera small = ScaledCamera(c, MatchingScale(c, mvs));
+    v.width.push_back(small.width);
+    v.height.push_back(small.height);
+    if (small.width == c.width && small.height == c.height) {
+      v.images.push_back(images[i]);
+      v.masks.push_back(masks[i]);
+      continue;
+    }
+    const cv::Size size(small.width, small.height);
+    cv::Mat image, mask;
+    cv::resize(images[i], image, size, 0, 0, cv::INTER_AREA);
+    cv::resize(masks[i], mask, size, 0, 0, cv::INTER_AREA);
+    v.images.push_back(image);
+    v.masks.push_back(mask >= 128);
+  }
+  return v;
+}
+
+// `rig`'s cameras at the sizes in `width`, `height`.
+Rig ResizedRig(const Rig& rig, const std::vector<int>& width,
+               const std::vector<int>& height) {
+  Rig out = rig;
+  for (size_t i = 0; i < rig.cameras.size(); ++i)
+    out.cameras[i] = ResizedCamera(rig.cameras[i], width[i], height[i]);
+  return out;
 }
 
 HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
@@ -321,6 +364,16 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   // pixels agree. The chosen rig alone is then matched at the full scale,
   // and a refined one gets a last round from those finer depths (tracks
   // seeded by them fit better).
+  RefinementViews views;
+  std::vector<int> full_width, full_height;
+  timed(&out.rig_s,
+        [&] { views = ViewsForRefinement(rig, images, masks, options.mvs); });
+  for (const Camera& c : rig.cameras) {
+    full_width.push_back(c.width);
+    full_height.push_back(c.height);
+  }
+  out.refinement_width = views.width[0];
+  out.refinement_height = views.height[0];
   MvsOptions test_mvs = options.mvs;
   test_mvs.relative_scale *= TestScale(rig, options);
   const bool test_is_full =
@@ -350,11 +403,13 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
                       mvs.relative_scale));
       Rig refined;
       timed(&out.rig_s, [&] {
-        refined =
+        const Rig small = ResizedRig(out.rig, views.width, views.height);
+        refined = ResizedRig(
             options.refinement_dense
-                ? RefineRigFromDepths(out.rig, images, masks,
+                ? RefineRigFromDepths(small, views.images, views.masks,
                                       current.raw_depth_m, refinement, &rep)
-                : RefineRig(out.rig, images, masks, refinement, &rep);
+                : RefineRig(small, views.images, views.masks, refinement, &rep),
+            full_width, full_height);
       });
       tracks_s += rep.tracks_s;
       adjust_s += rep.adjust_s;
@@ -701,6 +756,8 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
     if (hm.refinement.pairs > 0 || hm.refinement.refined) {
       info["rig_refinement"] = RefinementJson(hm.refinement);
       info["rig_refinement"]["used"] = hm.refined_rig_used;
+      info["rig_refinement"]["image_size"] = {hm.refinement_width,
+                                              hm.refinement_height};
       info["rig_refinement"]["intrinsics"] =
           options.refinement.refine_intrinsics;
       if (hm.refined_rig_used) {
@@ -737,7 +794,7 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
 
   // Coarse depth per view, then the pair maps.
   start = std::chrono::steady_clock::now();
-  say("coarse depth and pair maps");
+  say(options.write_pair_maps ? "coarse depth and pair maps" : "coarse depth");
   const std::vector<cv::Mat> depth =
       WriteCoarseDepths(result.rig, result.mesh, workdir, options);
   WritePairMaps(capture, result.rig, depth, workdir, options, &result, &info);

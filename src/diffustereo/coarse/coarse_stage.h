@@ -89,7 +89,7 @@ struct CoarseOptions {
   std::string coarse_mesh;         // use this mesh (world frame) instead
   double beta_m = kEpipolarBetaM;  // depth step for the epipolar direction
   double visibility_tolerance_m = kVisibilityToleranceM;
-  bool write_pair_maps = true;
+  bool write_pair_maps = true;  // WORKDIR/pairs/ (training, inspection)
   std::function<void(const std::string&)> progress;
   void Check() const;
 };

@@ -2,14 +2,18 @@
 
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+
 #include "diffustereo/body/test_body.h"
 #include "diffustereo/eval/rig_metrics.h"
 #include "diffustereo/geometry/primitives.h"
+#include "diffustereo/io/capture.h"
 #include "diffustereo/io/image.h"
 #include "diffustereo/io/mesh_io.h"
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/synth/synth_capture.h"
 #include "diffustereo/util/error.h"
+#include "diffustereo/util/file.h"
 
 namespace diffustereo {
 namespace {
@@ -140,9 +144,47 @@ TEST(CoarseStage, ARefinedRigIsWhatTheDepthsAndLaterStagesUse) {
   const CoarseResult kept = RunCoarse(capture, work, options);
   EXPECT_FALSE(std::filesystem::exists(RefinedCamerasPath(work)));
   EXPECT_EQ((kept.rig.cameras[0].R - given.cameras[0].R).norm(), 0);
-  EXPECT_LT(DepthDifference(work, given.cameras[0],
-                            ReadMesh(work / "coarse.ply")),
-            1e-6);
+  EXPECT_LT(
+      DepthDifference(work, given.cameras[0], ReadMesh(work / "coarse.ply")),
+      1e-6);
+  std::filesystem::remove_all(cap);
+}
+
+TEST(CoarseStage, TheRigIsRefinedAtTheMatchingResolution) {
+  const auto cap = std::filesystem::temp_directory_path() /
+                   ("ds_coarse_half_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(cap);
+  SynthOptions synth;
+  synth.seed = 1002;
+  synth.resolution = 640;
+  synth.supersample = 1;
+  synth.person.subdivisions = 1;
+  synth.calib_noise_mm = 4;
+  synth.calib_noise_deg = 0.3;
+  SynthesizeCapture(&BundledBody(), synth, cap);
+  const Capture capture = ReadCapture(cap);
+  const Rig given = capture.UndistortedRig();
+  const Rig truth = ReadCamerasJson(cap / "gt" / "cameras_true.json");
+  CoarseOptions options;
+  options.hull.voxel_m = 0.01;
+  options.body.enabled = false;
+  options.write_pair_maps = false;
+  options.mvs.scale = 0.5;
+  const auto work = cap / "work";
+  const CoarseResult result = RunCoarse(capture, work, options);
+  // The refinement saw the images at the matching size (its pixel bounds
+  // are that resolution's); the rig it returns is at the full size.
+  const nlohmann::json info =
+      nlohmann::json::parse(ReadFile(work / "coarse.json"));
+  ASSERT_TRUE(info.contains("rig_refinement"));
+  EXPECT_EQ(info["rig_refinement"]["image_size"],
+            nlohmann::json::array({320, 320}));
+  EXPECT_EQ(result.rig.cameras[0].width, 640);
+  // Measured: 0.299 deg from the truth as given, 0.230 refined (0.77 x; this
+  // small, plainly rendered person pins the rig no better at full size:
+  // 0.231 with one round at 640 px).
+  EXPECT_LT(EvaluateRig(result.rig, truth).mean_rotation_deg,
+            0.85 * EvaluateRig(given, truth).mean_rotation_deg);
   std::filesystem::remove_all(cap);
 }
 

@@ -453,6 +453,13 @@ cv::Mat MatchView(const Camera& m, const cv::Mat& image_m,
   return match.depth;
 }
 
+double MatchingScale(const Camera& camera, const MvsOptions& options) {
+  return options.relative_scale *
+         (options.scale > 0
+              ? options.scale
+              : std::min(1.0, 1024.0 / std::max(camera.width, camera.height)));
+}
+
 MvsResult MatchViews(const Rig& rig, const std::vector<cv::Mat>& images,
                      const BandFunction& band, const MvsOptions& options,
                      const std::function<void(const std::string&)>& progress) {
@@ -464,12 +471,7 @@ MvsResult MatchViews(const Rig& rig, const std::vector<cv::Mat>& images,
   std::vector<cv::Mat> gray(nv);
   for (int i = 0; i < nv; ++i) {
     const Camera& c = rig.cameras[i];
-    const double scale =
-        options.relative_scale *
-        (options.scale > 0
-             ? options.scale
-             : std::min(1.0, 1024.0 / std::max(c.width, c.height)));
-    res.cameras.push_back(ScaledCamera(c, scale));
+    res.cameras.push_back(ScaledCamera(c, MatchingScale(c, options)));
     cv::Mat small;
     cv::resize(images[i], small,
                cv::Size(res.cameras[i].width, res.cameras[i].height), 0, 0,

@@ -63,6 +63,9 @@ struct MvsOptions {
   void Check() const;
 };
 
+// The matching resolution of `camera` / its image resolution.
+double MatchingScale(const Camera& camera, const MvsOptions& options);
+
 struct MvsStats {
   double band_s = 0, match_s = 0, check_s = 0;
   int64_t pixels = 0;      // pixels searched

@@ -36,6 +36,10 @@ void RegisterFuseCommand(CLI::App& app) {
   cmd->add_option("--poisson-depth", o->fuse.poisson_depth,
                   "Poisson octree depth (0 = from the image size)")
       ->capture_default_str();
+  cmd->add_option("--voxel", o->fuse.voxel_m,
+                  "Points are averaged on a grid of this size (m) before "
+                  "Poisson; 0 = every point")
+      ->capture_default_str();
   cmd->add_flag(
       "--no-icp", [o](int64_t) { o->fuse.icp = false; },
       "Skip the non-rigid ICP between views");

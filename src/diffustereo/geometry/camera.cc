@@ -126,9 +126,15 @@ Eigen::Vector3d Camera::PixelRay(const Eigen::Vector2d& pixel) const {
 }
 
 Camera ScaledCamera(const Camera& camera, double scale) {
+  return ResizedCamera(
+      camera, std::max(1, static_cast<int>(std::lround(camera.width * scale))),
+      std::max(1, static_cast<int>(std::lround(camera.height * scale))));
+}
+
+Camera ResizedCamera(const Camera& camera, int width, int height) {
   Camera c = camera;
-  c.width = std::max(1, static_cast<int>(std::lround(camera.width * scale)));
-  c.height = std::max(1, static_cast<int>(std::lround(camera.height * scale)));
+  c.width = width;
+  c.height = height;
   const double sx = static_cast<double>(c.width) / camera.width;
   const double sy = static_cast<double>(c.height) / camera.height;
   // Pixel centres at integers: u' + 0.5 = s (u + 0.5).

@@ -67,5 +67,8 @@ struct Camera {
 
 // A camera for an image resized by `scale` (pixel centres stay at integers).
 Camera ScaledCamera(const Camera& camera, double scale);
+// The same for an image resized to width x height (e.g. back to the size
+// a scaled camera came from).
+Camera ResizedCamera(const Camera& camera, int width, int height);
 
 }  // namespace diffustereo

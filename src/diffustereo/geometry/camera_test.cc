@@ -49,6 +49,21 @@ TEST(Camera, RayPassesThroughUnprojectedPoint) {
   EXPECT_GT(v.dot(ray), 0);
 }
 
+TEST(Camera, ResizingKeepsPixelCentresAndUndoesItself) {
+  const Camera camera = TestCamera(false);
+  const Camera small = ScaledCamera(camera, 0.25);
+  ASSERT_EQ(small.width, 160);
+  ASSERT_EQ(small.height, 120);
+  // A full-size pixel u lands at (u + 0.5) / 4 - 0.5 in the small image.
+  const Eigen::Vector3d X = camera.Unproject({101.0, 57.0}, 2.0);
+  const Eigen::Vector2d p = small.Project(X);
+  EXPECT_NEAR(p.x(), (101.0 + 0.5) / 4 - 0.5, 1e-9);
+  EXPECT_NEAR(p.y(), (57.0 + 0.5) / 4 - 0.5, 1e-9);
+  const Camera back = ResizedCamera(small, camera.width, camera.height);
+  EXPECT_EQ(back.width, camera.width);
+  EXPECT_LT((back.K - camera.K).norm(), 1e-12);
+}
+
 TEST(Camera, CentreAndViewDirection) {
   const Camera camera = LookAtCamera("c", 100, 100, 80, {1, 2, 3}, {1, 2, 0});
   EXPECT_LT((camera.Center() - Eigen::Vector3d(1, 2, 3)).norm(), 1e-12);

@@ -273,8 +273,8 @@ class ReconstructRun {
     progress_.Stage(1, NumStages(),
                     options_.coarse_method == CoarseMethod::kMvs &&
                             options_.coarse_mesh.empty()
-                        ? "coarse (visual hull, matching, meshing, pair maps)"
-                        : "coarse (visual hull, coarse depth, pair maps)");
+                        ? "coarse (visual hull, matching, meshing)"
+                        : "coarse (visual hull, coarse depth)");
     const auto start = Clock::now();
     StageTiming t{"coarse", 0, true};
     if (!CoarseDone()) {
@@ -288,6 +288,10 @@ class ReconstructRun {
       coarse.body.enabled = options_.body_prior;
       coarse.refine_rig = options_.refine_rig;
       coarse.refinement.refine_intrinsics = options_.refine_intrinsics;
+      // The stereo stage makes its own pair data; the maps on disk are for
+      // training and inspection (`coarse`), and at 4K they are 0.5 GB and
+      // a minute of writing.
+      coarse.write_pair_maps = false;
       coarse.progress = [&](const std::string& s) { progress_.Show(s, -1); };
       RunCoarse(capture_, work_, coarse);
       fs::remove(out_ / "hull.ply", ec);

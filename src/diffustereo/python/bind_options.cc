@@ -234,6 +234,9 @@ void BindLowLevel(py::module_& m) {
                                  "The classical (matching) stereo.")
       .Field("band_m", &ClassicalOptions::band_m)
       .Field("matcher", &ClassicalOptions::matcher)
+      .Field("coarse_side_px", &ClassicalOptions::coarse_side_px)
+      .Field("fine_band_m", &ClassicalOptions::fine_band_m)
+      .Field("fine_window_radius", &ClassicalOptions::fine_window_radius)
       .Check();
   OptionsClass<MeshEvalOptions>(m, "MeshEvalOptions",
                                 "Mesh metrics against ground truth.")

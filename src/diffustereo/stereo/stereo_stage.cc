@@ -11,6 +11,7 @@
 #include "diffustereo/util/file.h"
 #include "diffustereo/util/interrupt.h"
 #include "diffustereo/util/log.h"
+#include "diffustereo/util/threads.h"
 
 namespace diffustereo {
 
@@ -241,39 +242,62 @@ void RunStereo(const Capture& given, const fs::path& workdir,
     }
     const auto start = std::chrono::steady_clock::now();
     const cv::Mat mask = capture.LoadMask(m);
-    std::vector<PairRefinement> refined;
-    std::vector<cv::Mat> seen;
-    int64_t moved = 0, kept = 0;
-    for (const CameraPair& pair : pairs) {
-      if (pair.m != m) continue;
-      ThrowIfInterrupted();
-      if (options.progress)
-        options.progress(fmt::format("{} -> {} ({})", name,
-                                     rig.cameras[pair.n].name,
-                                     StereoMethodName(options.method)));
+    std::vector<CameraPair> view_pairs;
+    std::string partners;
+    for (const CameraPair& pair : pairs)
+      if (pair.m == m) {
+        view_pairs.push_back(pair);
+        partners += (partners.empty() ? "" : ", ") + rig.cameras[pair.n].name;
+      }
+    const int np = static_cast<int>(view_pairs.size());
+    std::vector<PairRefinement> refined(np);
+    std::vector<cv::Mat> seen(np);
+    std::vector<PhotoGateReport> gates(np);
+    auto refine = [&](int64_t k) {
+      const CameraPair& pair = view_pairs[k];
       const PairData data =
           MakePairData(rig.cameras[m], rig.cameras[pair.n], images[m],
                        images[pair.n], mask, coarse[m], cv::Mat(), cv::Mat());
       switch (options.method) {
         case StereoMethod::kCoarse:
-          refined.push_back(FinishRefinement(
-              data, cv::Mat::zeros(data.valid.size(), CV_32F)));
+          refined[k] =
+              FinishRefinement(data, cv::Mat::zeros(data.valid.size(), CV_32F));
           break;
         case StereoMethod::kClassical:
-          refined.push_back(RefineClassical(data, options.classical));
+          refined[k] = RefineClassical(data, options.classical);
           break;
         default:
-          refined.push_back(RefineWithModel(*model, data, options.inference));
+          refined[k] = RefineWithModel(*model, data, options.inference);
       }
-      if (PhotoGateApplies(options.photo_gate, options.method)) {
-        const PhotoGateReport g =
-            GateByPhotoConsistency(data, options.gate, &refined.back());
-        moved += g.moved;
-        kept += g.kept;
+      if (PhotoGateApplies(options.photo_gate, options.method))
+        gates[k] = GateByPhotoConsistency(data, options.gate, &refined[k]);
+      seen[k] = VisibilityMask(rig.cameras[m], coarse[m], rig.cameras[pair.n],
+                               coarse[pair.n], options.seen_tolerance_m);
+    };
+    // A view's pairs side by side for the methods that run on our own
+    // threads (the classical matcher is serial within a pair); a model's
+    // pairs one after the other, each using torch's threads.
+    auto say = [&](const std::string& to) {
+      if (options.progress)
+        options.progress(fmt::format("{} -> {} ({})", name, to,
+                                     StereoMethodName(options.method)));
+    };
+    if (options.method == StereoMethod::kClassical ||
+        options.method == StereoMethod::kCoarse) {
+      ThrowIfInterrupted();
+      if (np > 0) say(partners);
+      ParallelFor(np, refine);
+    } else {
+      for (int k = 0; k < np; ++k) {
+        ThrowIfInterrupted();
+        say(rig.cameras[view_pairs[k].n].name);
+        refine(k);
       }
-      seen.push_back(VisibilityMask(rig.cameras[m], coarse[m],
-                                    rig.cameras[pair.n], coarse[pair.n],
-                                    options.seen_tolerance_m));
+    }
+    int64_t moved = 0, kept = 0;
+    for (const PhotoGateReport& g : gates) {
+      moved += g.moved;
+      kept += g.kept;
     }
     FusedDepth fused;
     if (refined.empty()) {

@@ -133,6 +133,71 @@ TEST(Classical, RecoversSubPixelShiftOnTexturedPlane) {
   EXPECT_LT(errors[errors.size() / 2], 0.1);
 }
 
+// Median |refined - GT| residual (px) over matched pixels, and their count.
+std::pair<double, size_t> MatchedResidualError(const PairData& pair,
+                                               const PairRefinement& r,
+                                               const cv::Mat& matched) {
+  std::vector<double> errors;
+  for (int y = 8; y < pair.valid.rows - 8; ++y)
+    for (int x = 8; x < pair.valid.cols - 8; ++x)
+      if (pair.gt_weight.at<uint8_t>(y, x) && matched.at<uint8_t>(y, x))
+        errors.push_back(std::abs(r.residual_px.at<float>(y, x) -
+                                  pair.gt_residual.at<float>(y, x)));
+  if (errors.empty()) return {1e9, 0};
+  std::nth_element(errors.begin(), errors.begin() + errors.size() / 2,
+                   errors.end());
+  return {errors[errors.size() / 2], errors.size()};
+}
+
+TEST(Classical, CoarseToFineFindsWhatTheFullSearchFinds) {
+  // The coarse plane 2 cm off, found by the half-size pass and sharpened at
+  // full size (a first pass under ~240 px has too few labels to find it).
+  const PairData pair = PlanePair(0.02, 0.0, 640, 512);
+  ClassicalOptions full, staged;
+  full.coarse_side_px = 1024;
+  staged.coarse_side_px = 320;
+  cv::Mat matched_full, matched_staged;
+  const auto [full_err, full_n] = MatchedResidualError(
+      pair, RefineClassical(pair, full, &matched_full), matched_full);
+  const auto [staged_err, staged_n] = MatchedResidualError(
+      pair, RefineClassical(pair, staged, &matched_staged), matched_staged);
+  // Measured: full search 0.129 px median on 294.6 k pixels, coarse to fine
+  // 0.113 px on 292.0 k.
+  EXPECT_LT(full_err, 0.16);
+  EXPECT_LT(staged_err, 0.16);
+  EXPECT_GT(staged_n, 0.95 * full_n);
+  staged.fine_band_m = 0.05;  // wider than the first pass's band
+  EXPECT_THROW(staged.Check(), Error);
+}
+
+TEST(Classical, UpsampledDepthIsBilinearOnSurfacesAndNeverAcrossEdges) {
+  // Left: a ramp at 1 m; right: a step to 2 m; one hole.
+  cv::Mat depth(4, 8, CV_32F);
+  for (int y = 0; y < 4; ++y)
+    for (int x = 0; x < 8; ++x)
+      depth.at<float>(y, x) = x < 4 ? 1.0f + 0.001f * x : 2.0f;
+  depth.at<float>(0, 7) = 0;
+  const cv::Mat up = UpsampleDepth(depth, cv::Size(32, 16), 0.01);
+  for (int y = 0; y < 16; ++y)
+    for (int x = 0; x < 32; ++x) {
+      const float d = up.at<float>(y, x);
+      // Source coordinate of the pixel's centre.
+      const double u = std::clamp((x + 0.5) / 4 - 0.5, 0.0, 7.0);
+      if (u <= 3) {
+        EXPECT_NEAR(d, 1.0 + 0.001 * u, 1e-6) << x << "," << y;
+      } else if (u >= 4 && !(y < 4 && x >= 26)) {
+        EXPECT_FLOAT_EQ(d, 2.0f) << x << "," << y;
+      } else if (u > 3 && u < 4) {
+        // Between the surfaces: the nearest one's depth, nothing between.
+        EXPECT_TRUE(std::abs(d - 2.0f) < 1e-6 ||
+                    std::abs(d - (1.0f + 0.003f)) < 1e-6)
+            << d;
+      }
+    }
+  // The hole stays a hole where it is the nearest sample.
+  EXPECT_EQ(up.at<float>(0, 31), 0.0f);
+}
+
 TEST(StereoModel, SaveLoadRoundTripAndRefusals) {
   StereoModelConfig config = TinyConfig();
   config.trained_on = {{"captures", 3}};
