@@ -55,6 +55,9 @@ void CoarseOptions::Check() const {
          refine_match_scale);
   if (refine_rounds < 1 || refine_rounds > 10)
     Fail("coarse: --refine-rounds must be within 1..10, got {}", refine_rounds);
+  if (refinement_side_px != 0 && refinement_side_px < 64)
+    Fail("coarse: the rig refinement's image size {} px must be 0 or >= 64",
+         refinement_side_px);
   if (!(beta_m > 0 && beta_m < 0.5))
     Fail("coarse: beta {} m must be within (0, 0.5)", beta_m);
   if (!(visibility_tolerance_m > 0))
@@ -273,10 +276,10 @@ double TestScale(const Rig& rig, const CoarseOptions& options) {
   return std::min(1.0, std::max(options.refine_match_scale, 512.0 / side));
 }
 
-// What the rig refinement sees: the images and masks at the full matching
-// scale. Its pixel bounds were chosen there, and on 4K images each patch
-// would cover a quarter of the surface for 16x the pixels, while the depths
-// it follows are no finer.
+// What the rig refinement sees: the images and masks at most side_px on
+// their longest side. Its pixel bounds were chosen at 1024 px, and on 4K
+// images each patch would cover a sixteenth of the surface, while the
+// depths it follows are no finer.
 struct RefinementViews {
   std::vector<cv::Mat> images, masks;
   std::vector<int> width, height;  // per camera; the given size: not resized
@@ -285,11 +288,13 @@ struct RefinementViews {
 RefinementViews ViewsForRefinement(const Rig& rig,
                                    const std::vector<cv::Mat>& images,
                                    const std::vector<cv::Mat>& masks,
-                                   const MvsOptions& mvs) {
+                                   int side_px) {
   RefinementViews v;
   for (size_t i = 0; i < rig.cameras.size(); ++i) {
     const Camera& c = rig.cameras[i];
-    const Camera small = ScaledCamera(c, MatchingScale(c, mvs));
+    const double longest = std::max(c.width, c.height);
+    const Camera small =
+        ScaledCamera(c, side_px > 0 ? std::min(1.0, side_px / longest) : 1.0);
     v.width.push_back(small.width);
     v.height.push_back(small.height);
     if (small.width == c.width && small.height == c.height) {
@@ -366,8 +371,9 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   // seeded by them fit better).
   RefinementViews views;
   std::vector<int> full_width, full_height;
-  timed(&out.rig_s,
-        [&] { views = ViewsForRefinement(rig, images, masks, options.mvs); });
+  timed(&out.rig_s, [&] {
+    views = ViewsForRefinement(rig, images, masks, options.refinement_side_px);
+  });
   for (const Camera& c : rig.cameras) {
     full_width.push_back(c.width);
     full_height.push_back(c.height);

@@ -67,6 +67,10 @@ struct CoarseOptions {
   // of SIFT, and at most this many rounds of refine-and-match.
   bool refinement_dense = true;
   int refine_rounds = 3;
+  // The refinement sees the images resized to at most this longest side
+  // (px; 0 = full size): its pixel bounds hold there, whatever the
+  // matching scale.
+  int refinement_side_px = 1024;
   // kMvs: fit the body model to the matches and let the clothed body
   // complete what no view matched (--no-body-prior: the hull does).
   BodyPriorOptions body;

@@ -169,11 +169,12 @@ TEST(CoarseStage, TheRigIsRefinedAtTheMatchingResolution) {
   options.hull.voxel_m = 0.01;
   options.body.enabled = false;
   options.write_pair_maps = false;
-  options.mvs.scale = 0.5;
+  options.mvs.scale = 0.5;  // matched at 320 px, as a 4K capture at 1024
+  options.refinement_side_px = 320;
   const auto work = cap / "work";
   const CoarseResult result = RunCoarse(capture, work, options);
-  // The refinement saw the images at the matching size (its pixel bounds
-  // are that resolution's); the rig it returns is at the full size.
+  // The refinement saw the images at 320 px (its pixel bounds are that
+  // resolution's); the rig it returns is at the full size.
   const nlohmann::json info =
       nlohmann::json::parse(ReadFile(work / "coarse.json"));
   ASSERT_TRUE(info.contains("rig_refinement"));

@@ -48,6 +48,8 @@ void FuseOptions::Check() const {
   if (!(trim_distance_m >= 0)) Fail("fusion: trim distance must be >= 0");
   if (poisson_depth != 0 && (poisson_depth < 5 || poisson_depth > 12))
     Fail("fusion: Poisson depth must be within 5..12, got {}", poisson_depth);
+  if (!(voxel_m >= 0 && voxel_m <= 0.05))
+    Fail("fusion: point voxel {} m must be within [0, 0.05]", voxel_m);
   if (!(completion_radius_m > 0))
     Fail("fusion: completion radius must be positive");
   if (!(stray_share >= 0 && stray_share <= 1 && stray_distance_m >= 0))

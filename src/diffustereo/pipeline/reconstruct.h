@@ -12,7 +12,8 @@
 //   report.html, report/   the report (opens offline)
 //   mesh_textured.obj/.mtl/_texture.png, mesh.glb, texture.json
 //                          with `texture`: the mesh textured (texture_stage.h)
-//   work/                  the stages' working files (pair maps, ...)
+//   work/                  the stages' working files (coarse depths,
+//                          matches, stereo/<method>/; no pair maps)
 // A stage whose outputs exist is skipped unless `force`; a stage that runs
 // makes every later stage run too.
 #pragma once

@@ -258,6 +258,7 @@ void BindStageOptions(py::module_& m) {
       .Field("refine_rig", &CoarseOptions::refine_rig)
       .Field("refine_below_share", &CoarseOptions::refine_below_share)
       .Field("refine_match_scale", &CoarseOptions::refine_match_scale)
+      .Field("refinement_side_px", &CoarseOptions::refinement_side_px)
       .Field("refinement", &CoarseOptions::refinement)
       .Field("refinement_dense", &CoarseOptions::refinement_dense)
       .Field("refine_rounds", &CoarseOptions::refine_rounds)

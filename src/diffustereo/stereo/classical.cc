@@ -22,9 +22,8 @@ void ClassicalOptions::Check() const {
   if (coarse_side_px < 64)
     Fail("classical: coarse pass size {} px must be at least 64",
          coarse_side_px);
-  if (!(fine_band_m > 0 && fine_band_m <= band_m))
-    Fail("classical: fine band {} m must be within (0, band {} m]", fine_band_m,
-         band_m);
+  if (!(fine_band_m > 0 && fine_band_m <= 0.1))
+    Fail("classical: fine band {} m must be within (0, 0.1]", fine_band_m);
   if (fine_window_radius < 1 || fine_window_radius > 15)
     Fail("classical: fine window radius {} must be within 1..15",
          fine_window_radius);

@@ -16,7 +16,7 @@ struct ClassicalOptions {
   double band_m = 0.03;
   MvsOptions matcher = StrictMatcher();
   // A 4K view searched over the whole band at full resolution takes about
-  // 50 s per pair and a 3 GB cost volume; the coarse pass has found the
+  // 33 s per pair with a 96-label cost volume; the first pass has found the
   // surface to a fraction of its pixel, so full resolution only sharpens it.
   int coarse_side_px = 1024;  // longest side of the first pass
   double fine_band_m = 0.004;

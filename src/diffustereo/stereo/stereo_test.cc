@@ -166,7 +166,7 @@ TEST(Classical, CoarseToFineFindsWhatTheFullSearchFinds) {
   EXPECT_LT(full_err, 0.16);
   EXPECT_LT(staged_err, 0.16);
   EXPECT_GT(staged_n, 0.95 * full_n);
-  staged.fine_band_m = 0.05;  // wider than the first pass's band
+  staged.fine_band_m = 0;
   EXPECT_THROW(staged.Check(), Error);
 }
 
