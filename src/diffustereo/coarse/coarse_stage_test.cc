@@ -108,18 +108,24 @@ double DepthDifference(const std::filesystem::path& work, const Camera& camera,
   return cv::norm(expected, written, cv::NORM_INF);
 }
 
-TEST(CoarseStage, ARefinedRigIsWhatTheDepthsAndLaterStagesUse) {
-  const auto cap = std::filesystem::temp_directory_path() /
-                   ("ds_coarse_noisy_" + std::to_string(::getpid()));
+// A small, plainly rendered person whose cameras.json is off by 4 mm /
+// 0.3 deg per camera.
+void SynthesizeNoisyPerson(const std::filesystem::path& cap, int resolution) {
   std::filesystem::remove_all(cap);
   SynthOptions synth;
   synth.seed = 1002;
-  synth.resolution = 320;
+  synth.resolution = resolution;
   synth.supersample = 1;
   synth.person.subdivisions = 1;
   synth.calib_noise_mm = 4;
   synth.calib_noise_deg = 0.3;
   SynthesizeCapture(&BundledBody(), synth, cap);
+}
+
+TEST(CoarseStage, ARefinedRigIsWhatTheDepthsAndLaterStagesUse) {
+  const auto cap = std::filesystem::temp_directory_path() /
+                   ("ds_coarse_noisy_" + std::to_string(::getpid()));
+  SynthesizeNoisyPerson(cap, 320);
   Capture capture = ReadCapture(cap);
   const Rig given = capture.UndistortedRig();
   const auto work = cap / "work";
@@ -153,15 +159,7 @@ TEST(CoarseStage, ARefinedRigIsWhatTheDepthsAndLaterStagesUse) {
 TEST(CoarseStage, TheRigIsRefinedAtTheMatchingResolution) {
   const auto cap = std::filesystem::temp_directory_path() /
                    ("ds_coarse_half_" + std::to_string(::getpid()));
-  std::filesystem::remove_all(cap);
-  SynthOptions synth;
-  synth.seed = 1002;
-  synth.resolution = 640;
-  synth.supersample = 1;
-  synth.person.subdivisions = 1;
-  synth.calib_noise_mm = 4;
-  synth.calib_noise_deg = 0.3;
-  SynthesizeCapture(&BundledBody(), synth, cap);
+  SynthesizeNoisyPerson(cap, 640);
   const Capture capture = ReadCapture(cap);
   const Rig given = capture.UndistortedRig();
   const Rig truth = ReadCamerasJson(cap / "gt" / "cameras_true.json");

@@ -115,24 +115,6 @@ TEST(StereoPair, GroundTruthResidualGivesGroundTruthDepth) {
   EXPECT_LT(exact_err, 2e-4);
 }
 
-TEST(Classical, RecoversSubPixelShiftOnTexturedPlane) {
-  const PairData pair = PlanePair(0.02, 0.0, 320, 256);
-  cv::Mat matched;
-  const PairRefinement r = RefineClassical(pair, ClassicalOptions{}, &matched);
-  std::vector<double> errors;
-  for (int y = 8; y < pair.valid.rows - 8; ++y)
-    for (int x = 8; x < pair.valid.cols - 8; ++x)
-      if (pair.gt_weight.at<uint8_t>(y, x) && matched.at<uint8_t>(y, x))
-        errors.push_back(std::abs(r.residual_px.at<float>(y, x) -
-                                  pair.gt_residual.at<float>(y, x)));
-  ASSERT_GT(errors.size(), 5000u);
-  std::sort(errors.begin(), errors.end());
-  // The coarse plane is a few pixels off; the matcher finds it sub-pixel.
-  double mean_gt = cv::mean(cv::abs(pair.gt_residual), pair.gt_weight)[0];
-  EXPECT_GT(mean_gt, 1.5);
-  EXPECT_LT(errors[errors.size() / 2], 0.1);
-}
-
 // Median |refined - GT| residual (px) over matched pixels, and their count.
 std::pair<double, size_t> MatchedResidualError(const PairData& pair,
                                                const PairRefinement& r,
@@ -147,6 +129,18 @@ std::pair<double, size_t> MatchedResidualError(const PairData& pair,
   std::nth_element(errors.begin(), errors.begin() + errors.size() / 2,
                    errors.end());
   return {errors[errors.size() / 2], errors.size()};
+}
+
+TEST(Classical, RecoversSubPixelShiftOnTexturedPlane) {
+  const PairData pair = PlanePair(0.02, 0.0, 320, 256);
+  cv::Mat matched;
+  const auto [median, count] = MatchedResidualError(
+      pair, RefineClassical(pair, ClassicalOptions{}, &matched), matched);
+  ASSERT_GT(count, 5000u);
+  // The coarse plane is a few pixels off; the matcher finds it sub-pixel.
+  double mean_gt = cv::mean(cv::abs(pair.gt_residual), pair.gt_weight)[0];
+  EXPECT_GT(mean_gt, 1.5);
+  EXPECT_LT(median, 0.1);
 }
 
 TEST(Classical, CoarseToFineFindsWhatTheFullSearchFinds) {
