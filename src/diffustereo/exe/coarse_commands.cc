@@ -67,8 +67,8 @@ void RegisterCoarseCommands(CLI::App& app) {
                   "hull (visual hull) | mvs (matching inside the hull)")
       ->capture_default_str();
   cmd->add_option("--match-scale", o->coarse.mvs.scale,
-                  "mvs: matching resolution / image resolution (0 = longest "
-                  "side 512 px)")
+                  "mvs: matching resolution / image resolution (0 = full "
+                  "resolution up to a longest side of 1024 px)")
       ->capture_default_str();
   cmd->add_option("--consistency", o->coarse.mvs.consistency_m,
                   "mvs: depth agreement between views (metres)")
