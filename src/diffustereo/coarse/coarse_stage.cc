@@ -1,6 +1,7 @@
 #include "diffustereo/coarse/coarse_stage.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <nlohmann/json.hpp>
@@ -260,7 +261,7 @@ struct HullMatches {
   bool refined_rig_used = false;
   // The first camera's image size the refinement saw (its pixel figures are
   // pixels of it).
-  int refinement_width = 0, refinement_height = 0;
+  std::array<int, 2> refinement_size{0, 0};
   // rig_s: all that testing and refining the rig adds (its tracks, bundle
   // adjustments, coarser matches, the refined rig's hull and last round).
   double rig_s = 0, hull_s = 0, match_s = 0;
@@ -281,8 +282,8 @@ double TestScale(const Rig& rig, const CoarseOptions& options) {
 // images each patch would cover a sixteenth of the surface, while the
 // depths it follows are no finer.
 struct RefinementViews {
+  Rig rig;  // the given rig at the views' sizes
   std::vector<cv::Mat> images, masks;
-  std::vector<int> width, height;  // per camera; the given size: not resized
 };
 
 RefinementViews ViewsForRefinement(const Rig& rig,
@@ -290,13 +291,11 @@ RefinementViews ViewsForRefinement(const Rig& rig,
                                    const std::vector<cv::Mat>& masks,
                                    int side_px) {
   RefinementViews v;
+  v.rig = rig;
   for (size_t i = 0; i < rig.cameras.size(); ++i) {
     const Camera& c = rig.cameras[i];
-    const double longest = std::max(c.width, c.height);
-    const Camera small =
-        ScaledCamera(c, side_px > 0 ? std::min(1.0, side_px / longest) : 1.0);
-    v.width.push_back(small.width);
-    v.height.push_back(small.height);
+    v.rig.cameras[i] = ScaledCamera(c, ScaleToFit(c, side_px));
+    const Camera& small = v.rig.cameras[i];
     if (small.width == c.width && small.height == c.height) {
       v.images.push_back(images[i]);
       v.masks.push_back(masks[i]);
@@ -312,12 +311,12 @@ RefinementViews ViewsForRefinement(const Rig& rig,
   return v;
 }
 
-// `rig`'s cameras at the sizes in `width`, `height`.
-Rig ResizedRig(const Rig& rig, const std::vector<int>& width,
-               const std::vector<int>& height) {
+// `rig`'s cameras at the image sizes of `like`'s.
+Rig ResizedLike(const Rig& rig, const Rig& like) {
   Rig out = rig;
   for (size_t i = 0; i < rig.cameras.size(); ++i)
-    out.cameras[i] = ResizedCamera(rig.cameras[i], width[i], height[i]);
+    out.cameras[i] = ResizedCamera(rig.cameras[i], like.cameras[i].width,
+                                   like.cameras[i].height);
   return out;
 }
 
@@ -370,16 +369,11 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   // and a refined one gets a last round from those finer depths (tracks
   // seeded by them fit better).
   RefinementViews views;
-  std::vector<int> full_width, full_height;
   timed(&out.rig_s, [&] {
     views = ViewsForRefinement(rig, images, masks, options.refinement_side_px);
   });
-  for (const Camera& c : rig.cameras) {
-    full_width.push_back(c.width);
-    full_height.push_back(c.height);
-  }
-  out.refinement_width = views.width[0];
-  out.refinement_height = views.height[0];
+  out.refinement_size = {views.rig.cameras[0].width,
+                         views.rig.cameras[0].height};
   MvsOptions test_mvs = options.mvs;
   test_mvs.relative_scale *= TestScale(rig, options);
   const bool test_is_full =
@@ -409,13 +403,13 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
                       mvs.relative_scale));
       Rig refined;
       timed(&out.rig_s, [&] {
-        const Rig small = ResizedRig(out.rig, views.width, views.height);
-        refined = ResizedRig(
+        const Rig small = ResizedLike(out.rig, views.rig);
+        refined = ResizedLike(
             options.refinement_dense
                 ? RefineRigFromDepths(small, views.images, views.masks,
                                       current.raw_depth_m, refinement, &rep)
                 : RefineRig(small, views.images, views.masks, refinement, &rep),
-            full_width, full_height);
+            rig);
       });
       tracks_s += rep.tracks_s;
       adjust_s += rep.adjust_s;
@@ -762,8 +756,7 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
     if (hm.refinement.pairs > 0 || hm.refinement.refined) {
       info["rig_refinement"] = RefinementJson(hm.refinement);
       info["rig_refinement"]["used"] = hm.refined_rig_used;
-      info["rig_refinement"]["image_size"] = {hm.refinement_width,
-                                              hm.refinement_height};
+      info["rig_refinement"]["image_size"] = hm.refinement_size;
       info["rig_refinement"]["intrinsics"] =
           options.refinement.refine_intrinsics;
       if (hm.refined_rig_used) {

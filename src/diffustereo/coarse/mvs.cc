@@ -455,9 +455,7 @@ cv::Mat MatchView(const Camera& m, const cv::Mat& image_m,
 
 double MatchingScale(const Camera& camera, const MvsOptions& options) {
   return options.relative_scale *
-         (options.scale > 0
-              ? options.scale
-              : std::min(1.0, 1024.0 / std::max(camera.width, camera.height)));
+         (options.scale > 0 ? options.scale : ScaleToFit(camera, 1024));
 }
 
 MvsResult MatchViews(const Rig& rig, const std::vector<cv::Mat>& images,

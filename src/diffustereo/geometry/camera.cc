@@ -131,6 +131,11 @@ Camera ScaledCamera(const Camera& camera, double scale) {
       std::max(1, static_cast<int>(std::lround(camera.height * scale))));
 }
 
+double ScaleToFit(const Camera& camera, double longest_px) {
+  if (longest_px <= 0) return 1;
+  return std::min(1.0, longest_px / std::max(camera.width, camera.height));
+}
+
 Camera ResizedCamera(const Camera& camera, int width, int height) {
   Camera c = camera;
   c.width = width;

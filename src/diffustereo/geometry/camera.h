@@ -67,6 +67,9 @@ struct Camera {
 
 // A camera for an image resized by `scale` (pixel centres stay at integers).
 Camera ScaledCamera(const Camera& camera, double scale);
+// The scale (<= 1) that brings the camera's longest side to at most
+// `longest_px`; 1 for longest_px <= 0.
+double ScaleToFit(const Camera& camera, double longest_px);
 // The same for an image resized to width x height (e.g. back to the size
 // a scaled camera came from).
 Camera ResizedCamera(const Camera& camera, int width, int height);

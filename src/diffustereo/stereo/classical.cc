@@ -40,14 +40,14 @@ cv::Mat UpsampleDepth(const cv::Mat& depth_m, cv::Size size,
   ParallelFor(size.height, [&](int64_t y) {
     // Pixel centres at integers: u' + 0.5 = s (u + 0.5).
     const double v = std::clamp((y + 0.5) * sy - 0.5, 0.0, h - 1.0);
-    const int y0 = std::min(static_cast<int>(v), h - 2 < 0 ? 0 : h - 2);
+    const int y0 = std::min(static_cast<int>(v), std::max(h - 2, 0));
     const int y1 = std::min(y0 + 1, h - 1);
     const double fy = v - y0;
     const int yn = fy < 0.5 ? y0 : y1;
     float* row = out.ptr<float>(static_cast<int>(y));
     for (int x = 0; x < size.width; ++x) {
       const double u = std::clamp((x + 0.5) * sx - 0.5, 0.0, w - 1.0);
-      const int x0 = std::min(static_cast<int>(u), w - 2 < 0 ? 0 : w - 2);
+      const int x0 = std::min(static_cast<int>(u), std::max(w - 2, 0));
       const int x1 = std::min(x0 + 1, w - 1);
       const double fx = u - x0;
       const float nearest = depth_m.at<float>(yn, fx < 0.5 ? x0 : x1);
@@ -76,20 +76,15 @@ cv::Mat MatchAround(const Camera& m, const cv::Mat& image_m, const Camera& n,
   return MatchView(m, image_m, {n}, {image_n}, near[0], far[0], matcher);
 }
 
-double CoarseScale(const Camera& c, int side_px) {
-  return std::min(1.0,
-                  static_cast<double>(side_px) / std::max(c.width, c.height));
-}
-
 // Coarse to fine (see the header). Only what the full resolution matches
 // is kept: the first pass's depth alone is no better than the coarse
 // surface (results.md, "4K captures").
 cv::Mat MatchCoarseToFine(const PairData& pair, const cv::Mat& coarse,
                           const ClassicalOptions& options) {
   const Camera m =
-      ScaledCamera(pair.m, CoarseScale(pair.m, options.coarse_side_px));
+      ScaledCamera(pair.m, ScaleToFit(pair.m, options.coarse_side_px));
   const Camera n =
-      ScaledCamera(pair.n, CoarseScale(pair.n, options.coarse_side_px));
+      ScaledCamera(pair.n, ScaleToFit(pair.n, options.coarse_side_px));
   cv::Mat image_m, image_n, coarse_small;
   cv::resize(pair.image_m, image_m, cv::Size(m.width, m.height), 0, 0,
              cv::INTER_AREA);

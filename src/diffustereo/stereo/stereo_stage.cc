@@ -243,11 +243,12 @@ void RunStereo(const Capture& given, const fs::path& workdir,
     const auto start = std::chrono::steady_clock::now();
     const cv::Mat mask = capture.LoadMask(m);
     std::vector<CameraPair> view_pairs;
-    std::string partners;
+    std::string partner_names;
     for (const CameraPair& pair : pairs)
       if (pair.m == m) {
         view_pairs.push_back(pair);
-        partners += (partners.empty() ? "" : ", ") + rig.cameras[pair.n].name;
+        partner_names +=
+            (partner_names.empty() ? "" : ", ") + rig.cameras[pair.n].name;
       }
     const int np = static_cast<int>(view_pairs.size());
     std::vector<PairRefinement> refined(np);
@@ -285,7 +286,7 @@ void RunStereo(const Capture& given, const fs::path& workdir,
     if (options.method == StereoMethod::kClassical ||
         options.method == StereoMethod::kCoarse) {
       ThrowIfInterrupted();
-      if (np > 0) say(partners);
+      if (np > 0) say(partner_names);
       ParallelFor(np, refine);
     } else {
       for (int k = 0; k < np; ++k) {
