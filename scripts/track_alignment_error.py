@@ -1,13 +1,18 @@
 """How far dense-track alignments land from the true correspondence.
 
-Usage: python3 scripts/track_alignment_error.py CAPTURE WORKDIR A B
+Usage: python3 scripts/track_alignment_error.py CAPTURE WORKDIR A B [SHIFT [PYR]]
 CAPTURE: a generated capture (gt/depth, gt/cameras_true.json or cameras.json);
 WORKDIR: its `coarse` work directory (mvs/depth: the matched depth);
 A, B: camera indices. Samples every 6th pixel of A inside its eroded mask,
-starts 1 px off (what a calibration error does locally) and prints, per
+starts SHIFT px off (normal per axis, 1 by default: what a calibration error
+does locally; PYR 1: the translations are aligned on the half-size images
+first) and prints, per
 alignment (affine from the depth's local plane, as OpenCV's ECC; every patch
 pixel by the true, the matched or the smoothed matched depth and one
-translation), the error percentiles in pixels. Needs numpy and OpenCV.
+translation), the error percentiles in pixels; for the translations also
+`bias` (the error along the start's offset: > 0 where the alignment stops
+short of the truth) and `far` (the share more than 0.5 px off). Needs numpy
+and OpenCV.
 """
 import sys, os, json
 import numpy as np, cv2
@@ -24,7 +29,7 @@ def project(c, X):
     u = Y @ c['K'].T
     return u[:, :2] / u[:, 2:3]
 
-cap = sys.argv[1]; work = sys.argv[2]; a, b = int(sys.argv[3]), int(sys.argv[4])
+SIG = float(sys.argv[5]) if len(sys.argv) > 5 else 1.0; cap = sys.argv[1]; work = sys.argv[2]; a, b = int(sys.argv[3]), int(sys.argv[4])
 true = load_rig(f'{cap}/gt/cameras_true.json' if os.path.exists(f'{cap}/gt/cameras_true.json') else f'{cap}/cameras.json')
 names = [c['name'] for c in true]
 def img(i): return cv2.cvtColor(cv2.imread(f'{cap}/images/{names[i]}.png'), cv2.COLOR_BGR2GRAY).astype(np.float64)
@@ -46,8 +51,15 @@ def bil(I, x, y):
     x0 = np.floor(x).astype(int); y0 = np.floor(y).astype(int); fx = x - x0; fy = y - y0
     return (1-fy)*((1-fx)*I[y0,x0] + fx*I[y0,x0+1]) + fy*((1-fx)*I[y0+1,x0] + fx*I[y0+1,x0+1])
 gxB = np.zeros_like(GB); gyB = np.zeros_like(GB); gxB[:,1:-1] = 0.5*(GB[:,2:]-GB[:,:-2]); gyB[1:-1] = 0.5*(GB[2:]-GB[:-2])
-def align_trans(T, px, py, its=30):
-    Tz = T - T.mean(); t = np.zeros(2)
+def align_trans(T, px, py, its=30, G=None, t0=None):
+    global GB, gxB, gyB
+    if G is not None: GB_, gx_, gy_ = GB, gxB, gyB; GB, gxB, gyB = G
+    try:
+        return _align(T, px, py, its, t0)
+    finally:
+        if G is not None: GB, gxB, gyB = GB_, gx_, gy_
+def _align(T, px, py, its, t0):
+    Tz = T - T.mean(); t = np.zeros(2) if t0 is None else t0.copy()
     for _ in range(its):
         x = px + t[0]; y = py + t[1]
         if x.min() < 1 or y.min() < 1 or x.max() > GB.shape[1]-3 or y.max() > GB.shape[0]-3: return None, 0
@@ -59,6 +71,9 @@ def align_trans(T, px, py, its=30):
         t += d
         if np.linalg.norm(d) < 1e-3: break
     return t, rho
+PYR = int(sys.argv[6]) if len(sys.argv) > 6 else 0
+GA1 = cv2.pyrDown(GA); GB1 = cv2.pyrDown(GB)
+gxB1 = np.zeros_like(GB1); gyB1 = np.zeros_like(GB1); gxB1[:,1:-1] = 0.5*(GB1[:,2:]-GB1[:,:-2]); gyB1[1:-1] = 0.5*(GB1[2:]-GB1[:-2])
 crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-4)
 import collections
 res = collections.defaultdict(list)
@@ -74,7 +89,7 @@ for s in sel:
     ix, iy = int(round(pb[0])), int(round(pb[1]))
     if not (40 < ix < 984 and 40 < iy < 984): continue
     if abs(db[iy, ix] - zb) > 0.01: continue
-    shift = rng.normal(0, 1.0, 2)   # what a calibration error does locally
+    shift = rng.normal(0, SIG, 2)   # what a calibration error does locally
     T = GA[y-h:y+h+1, x-h:x+h+1].ravel()
     for dep, tag in [(da, 'gt'), (dm, 'm'), (dm, 'mq'), (dms, 'ms')]:
         # affine J from depth samples 6 px away (production)
@@ -105,9 +120,26 @@ for s in sel:
         P = project(true[b], unproj(true[a], np.c_[x + uu, y + vv], np.where(bad, dc, dd)))
         lin = pc - shift + (np.c_[uu, vv] @ J.T)
         P[bad] = lin[bad]
-        t, rho = align_trans(T, P[:, 0] + shift[0], P[:, 1] + shift[1])
+        t0 = None
+        if PYR:
+            # level 1: patch of A1 around (x/2, y/2), predictions at level 0 pixels x+2u
+            xa, ya = (x + 0.5) / 2 - 0.5, (y + 0.5) / 2 - 0.5
+            T1 = bil(GA1, xa + uu, ya + vv)
+            xs0, ys0 = (xa + uu + 0.5) * 2 - 0.5, (ya + vv + 0.5) * 2 - 0.5
+            dd1 = bil(dep.astype(np.float64), xs0, ys0)
+            bad1 = ~(dd1 > 0) | (np.abs(dd1 - dc) > 0.02)
+            P1 = project(true[b], unproj(true[a], np.c_[xs0, ys0], np.where(bad1, dc, dd1)))
+            lin1 = pc - shift + (np.c_[xs0 - x, ys0 - y] @ J.T)
+            P1[bad1] = lin1[bad1]
+            P1 = (P1 + shift + 0.5) / 2 - 0.5
+            t1, rho1 = align_trans(T1, P1[:, 0], P1[:, 1], G=(GB1, gxB1, gyB1))
+            if t1 is None or rho1 < 0.8: continue
+            t0 = 2 * t1
+        t, rho = align_trans(T, P[:, 0] + shift[0], P[:, 1] + shift[1], t0=t0)
         if t is not None and rho >= 0.9:
             centre = P[(2*h+1)*h + h] + shift + t
             res['pix_' + tag].append(np.linalg.norm(centre - pb))
+            res['bias_' + tag].append(np.dot(centre - pb, shift) / np.linalg.norm(shift))
+            res['far_' + tag].append(float(np.linalg.norm(centre - pb) > 0.5))
 for k, e in res.items():
     e = np.array(e); print(f'{k}: kept {len(e)} err pct50/75/90 {np.round(np.percentile(e, [50, 75, 90]), 3)} mean {e.mean():.3f}')

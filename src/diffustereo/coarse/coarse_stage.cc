@@ -56,6 +56,9 @@ void CoarseOptions::Check() const {
          refine_match_scale);
   if (refine_rounds < 1 || refine_rounds > 10)
     Fail("coarse: --refine-rounds must be within 1..10, got {}", refine_rounds);
+  if (!(feature_epipolar_px > 0 && feature_epipolar_px <= 100))
+    Fail("coarse: --feature-epipolar must be within (0, 100] px, got {}",
+         feature_epipolar_px);
   if (refinement_side_px != 0 && refinement_side_px < 64)
     Fail("coarse: the rig refinement's image size {} px must be 0 or >= 64",
          refinement_side_px);
@@ -259,6 +262,7 @@ struct HullMatches {
   VisualHullStats hull_stats;
   RigRefinementReport refinement;
   bool refined_rig_used = false;
+  bool feature_round = false;  // a kept round of SIFT matches came first
   // The first camera's image size the refinement saw (its pixel figures are
   // pixels of it).
   std::array<int, 2> refinement_size{0, 0};
@@ -402,14 +406,40 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
           std::lround(refinement.dense_step_px * options.mvs.relative_scale /
                       mvs.relative_scale));
       Rig refined;
+      bool by_features = false;
       timed(&out.rig_s, [&] {
         const Rig small = ResizedLike(out.rig, views.rig);
-        refined = ResizedLike(
-            options.refinement_dense
-                ? RefineRigFromDepths(small, views.images, views.masks,
-                                      current.raw_depth_m, refinement, &rep)
-                : RefineRig(small, views.images, views.masks, refinement, &rep),
-            rig);
+        Rig r = options.refinement_dense
+                    ? RefineRigFromDepths(small, views.images, views.masks,
+                                          current.raw_depth_m, refinement, &rep)
+                    : RefineRig(small, views.images, views.masks, refinement,
+                                &rep);
+        if (options.refinement_dense && options.feature_fallback && !tested &&
+            !rep.refined && rep.pairs < static_cast<int>(rig.cameras.size())) {
+          say(fmt::format(
+              "the matches connect {} view pairs: matching SIFT features",
+              rep.pairs));
+          RigRefinementOptions features = refinement;
+          features.keep_below_px = 0;
+          features.max_epipolar_px = options.feature_epipolar_px;
+          RigRefinementReport feature_rep;
+          const Rig f = RefineRig(small, views.images, views.masks, features,
+                                  &feature_rep);
+          if (!feature_rep.refined)
+            say(fmt::format("SIFT: {} view pairs with {} matches, too few",
+                            feature_rep.pairs, feature_rep.observations / 2));
+          if (feature_rep.refined) {
+            feature_rep.tracks_s += rep.tracks_s;
+            feature_rep.adjust_s += rep.adjust_s;
+            first = rep;  // the dense test's residual and suspects
+            WarnOfSuspectCameras(out.rig, rep);
+            tested = true;
+            rep = feature_rep;
+            r = f;
+            by_features = true;
+          }
+        }
+        refined = ResizedLike(r, rig);
       });
       tracks_s += rep.tracks_s;
       adjust_s += rep.adjust_s;
@@ -418,7 +448,16 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
         WarnOfSuspectCameras(out.rig, rep);
         tested = true;
       }
-      if (!rep.refined) break;
+      if (!rep.refined) {
+        say(fmt::format(
+            "rig {} at {:.2f} x: {} view pairs connected by {} observations, "
+            "epipolar median {:.2f} px",
+            out.refined_rig_used || by_features ? "not refined further"
+                                                : "kept",
+            mvs.relative_scale, rep.pairs, rep.observations,
+            rep.epipolar_median_px));
+        break;
+      }
       MvsResult again = match(refined, hull, mvs, &out.rig_s);
       const double share_again = ConsistentShare(again.stats);
       say(fmt::format(
@@ -427,6 +466,7 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
           rep.rms_before_px, rep.rms_after_px, 100 * share_again,
           mvs.relative_scale, share_again > share ? "kept" : "not kept"));
       if (share_again <= share) break;
+      out.feature_round |= by_features;
       // The report: the first round's residual before, the last one's
       // after, and how far the cameras moved from the given rig.
       out.refinement = rep;
@@ -756,6 +796,7 @@ CoarseResult RunCoarse(const Capture& capture, const fs::path& workdir,
     if (hm.refinement.pairs > 0 || hm.refinement.refined) {
       info["rig_refinement"] = RefinementJson(hm.refinement);
       info["rig_refinement"]["used"] = hm.refined_rig_used;
+      info["rig_refinement"]["feature_round"] = hm.feature_round;
       info["rig_refinement"]["image_size"] = hm.refinement_size;
       info["rig_refinement"]["intrinsics"] =
           options.refinement.refine_intrinsics;

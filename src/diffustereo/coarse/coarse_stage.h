@@ -67,6 +67,13 @@ struct CoarseOptions {
   // of SIFT, and at most this many rounds of refine-and-match.
   bool refinement_dense = true;
   int refine_rounds = 3;
+  // Dense: where the first round's tracks connect fewer view pairs than
+  // there are cameras (the rig is so far off that matching found too little
+  // to seed them, e.g. 0.3 deg at 1024^2), one round of SIFT matches
+  // (RefineRig, within feature_epipolar_px of the given epipolar lines)
+  // comes first; it is kept, like any round, only if more pixels agree.
+  bool feature_fallback = true;
+  double feature_epipolar_px = 16;
   // The refinement sees the images resized to at most this longest side
   // (px; 0 = full size): its pixel bounds hold there, whatever the
   // matching scale.

@@ -108,6 +108,13 @@ double DepthDifference(const std::filesystem::path& work, const Camera& camera,
   return cv::norm(expected, written, cv::NORM_INF);
 }
 
+// The share of the searched pixels that matched consistently, from
+// coarse.json.
+double ConsistentShareOf(const nlohmann::json& info) {
+  return info["mvs"]["consistent"].get<double>() /
+         info["mvs"]["pixels"].get<double>();
+}
+
 // A small, plainly rendered person whose cameras.json is off by 4 mm /
 // 0.3 deg per camera.
 void SynthesizeNoisyPerson(const std::filesystem::path& cap, int resolution) {
@@ -184,6 +191,38 @@ TEST(CoarseStage, TheRigIsRefinedAtTheMatchingResolution) {
   // 0.231 with one round at 640 px).
   EXPECT_LT(EvaluateRig(result.rig, truth).mean_rotation_deg,
             0.85 * EvaluateRig(given, truth).mean_rotation_deg);
+  std::filesystem::remove_all(cap);
+}
+
+// Dense tracks that connect too few view pairs (here made so by a
+// correlation bound few alignments reach; on people at 1024^2, a rig
+// 0.3 deg off): a round of SIFT matches starts the refinement, and is kept
+// because more pixels then agree.
+TEST(CoarseStage, TooFewDenseTracksStartTheRefinementFromFeatures) {
+  const auto cap = std::filesystem::temp_directory_path() /
+                   ("ds_coarse_features_" + std::to_string(::getpid()));
+  SynthesizeNoisyPerson(cap, 640);
+  const Capture capture = ReadCapture(cap);
+  const Rig given = capture.UndistortedRig();
+  const Rig truth = ReadCamerasJson(cap / "gt" / "cameras_true.json");
+  CoarseOptions options;
+  options.hull.voxel_m = 0.01;
+  options.body.enabled = false;
+  options.write_pair_maps = false;
+  options.refinement.min_correlation = 0.995;
+  const auto work = cap / "work";
+  const CoarseResult result = RunCoarse(capture, work, options);
+  const nlohmann::json info =
+      nlohmann::json::parse(ReadFile(work / "coarse.json"));
+  ASSERT_TRUE(info.contains("rig_refinement"));
+  EXPECT_TRUE(info["rig_refinement"]["feature_round"].get<bool>());
+  EXPECT_TRUE(info["rig_refinement"]["used"].get<bool>());
+  // Measured: 40 % of the pixels consistent (31 % with the given rig at
+  // the test scale, 32 % at the full scale without the SIFT round); mean
+  // rotation error 0.299 -> 0.270 deg.
+  EXPECT_GT(ConsistentShareOf(info), 0.36);
+  EXPECT_LT(EvaluateRig(result.rig, truth).mean_rotation_deg,
+            0.95 * EvaluateRig(given, truth).mean_rotation_deg);
   std::filesystem::remove_all(cap);
 }
 

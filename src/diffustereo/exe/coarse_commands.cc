@@ -116,6 +116,14 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_flag("!--refine-sift", o->coarse.refinement_dense,
                 "mvs: refine the rig from SIFT matches instead of the dense "
                 "matched depth");
+  cmd->add_flag("!--no-feature-fallback", o->coarse.feature_fallback,
+                "mvs: never start the dense refinement with a round of SIFT "
+                "matches, even when the matches connect too few views");
+  cmd->add_option("--feature-epipolar", o->coarse.feature_epipolar_px,
+                  "mvs: that SIFT round's matches lie within this distance "
+                  "of the given epipolar lines (px of the refinement's "
+                  "images)")
+      ->capture_default_str();
   cmd->add_flag("--refine-intrinsics", o->coarse.refinement.refine_intrinsics,
                 "mvs: refine each camera's focal length and principal point "
                 "too, not only its pose");

@@ -262,6 +262,8 @@ void BindStageOptions(py::module_& m) {
       .Field("refinement", &CoarseOptions::refinement)
       .Field("refinement_dense", &CoarseOptions::refinement_dense)
       .Field("refine_rounds", &CoarseOptions::refine_rounds)
+      .Field("feature_fallback", &CoarseOptions::feature_fallback)
+      .Field("feature_epipolar_px", &CoarseOptions::feature_epipolar_px)
       .Field("body", &CoarseOptions::body)
       .Field("fuse", &CoarseOptions::fuse)
       .Field("carve_with_raw", &CoarseOptions::carve_with_raw)
