@@ -56,6 +56,9 @@ void CoarseOptions::Check() const {
          refine_match_scale);
   if (refine_rounds < 1 || refine_rounds > 10)
     Fail("coarse: --refine-rounds must be within 1..10, got {}", refine_rounds);
+  if (feature_full_rounds < 1 || feature_full_rounds > 10)
+    Fail("coarse: --feature-full-rounds must be within 1..10, got {}",
+         feature_full_rounds);
   if (!(feature_epipolar_px > 0 && feature_epipolar_px <= 100))
     Fail("coarse: --feature-epipolar must be within (0, 100] px, got {}",
          feature_epipolar_px);
@@ -490,7 +493,11 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
     if (!test_is_full) {
       current = match(out.rig, out.hull, options.mvs, &out.match_s);
       share = ConsistentShare(current.stats);
-      if (polish && out.refined_rig_used) refine(1, out.hull, options.mvs);
+      // A rig that needed the SIFT round is still far off: more full-scale
+      // rounds, each kept only while more pixels agree.
+      if (polish && out.refined_rig_used)
+        refine(out.feature_round ? options.feature_full_rounds : 1, out.hull,
+               options.mvs);
     } else if (out.refined_rig_used) {
       // The rounds matched inside the given rig's hull.
       current = match(out.rig, out.hull, options.mvs, &out.rig_s);

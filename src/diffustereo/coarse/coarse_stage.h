@@ -72,8 +72,11 @@ struct CoarseOptions {
   // to seed them, e.g. 0.3 deg at 1024^2), one round of SIFT matches
   // (RefineRig, within feature_epipolar_px of the given epipolar lines)
   // comes first; it is kept, like any round, only if more pixels agree.
+  // A rig that needed it gets up to feature_full_rounds last rounds at the
+  // full scale instead of one.
   bool feature_fallback = true;
   double feature_epipolar_px = 16;
+  int feature_full_rounds = 4;
   // The refinement sees the images resized to at most this longest side
   // (px; 0 = full size): its pixel bounds hold there, whatever the
   // matching scale.

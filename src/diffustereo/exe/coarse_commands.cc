@@ -124,6 +124,10 @@ void RegisterCoarseCommands(CLI::App& app) {
                   "of the given epipolar lines (px of the refinement's "
                   "images)")
       ->capture_default_str();
+  cmd->add_option("--feature-full-rounds", o->coarse.feature_full_rounds,
+                  "mvs: most last rounds at the full scale for a rig that "
+                  "needed the SIFT round")
+      ->capture_default_str();
   cmd->add_flag("--refine-intrinsics", o->coarse.refinement.refine_intrinsics,
                 "mvs: refine each camera's focal length and principal point "
                 "too, not only its pose");

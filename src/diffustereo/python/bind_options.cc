@@ -264,6 +264,7 @@ void BindStageOptions(py::module_& m) {
       .Field("refine_rounds", &CoarseOptions::refine_rounds)
       .Field("feature_fallback", &CoarseOptions::feature_fallback)
       .Field("feature_epipolar_px", &CoarseOptions::feature_epipolar_px)
+      .Field("feature_full_rounds", &CoarseOptions::feature_full_rounds)
       .Field("body", &CoarseOptions::body)
       .Field("fuse", &CoarseOptions::fuse)
       .Field("carve_with_raw", &CoarseOptions::carve_with_raw)
