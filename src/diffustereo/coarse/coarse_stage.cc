@@ -56,9 +56,12 @@ void CoarseOptions::Check() const {
          refine_match_scale);
   if (refine_rounds < 1 || refine_rounds > 10)
     Fail("coarse: --refine-rounds must be within 1..10, got {}", refine_rounds);
-  if (feature_full_rounds < 1 || feature_full_rounds > 10)
-    Fail("coarse: --feature-full-rounds must be within 1..10, got {}",
-         feature_full_rounds);
+  if (full_scale_rounds < 1 || full_scale_rounds > 10)
+    Fail("coarse: --full-scale-rounds must be within 1..10, got {}",
+         full_scale_rounds);
+  if (!(full_scale_min_gain >= 0 && full_scale_min_gain <= 1))
+    Fail("coarse: --full-scale-min-gain must be within 0..1, got {}",
+         full_scale_min_gain);
   if (!(feature_epipolar_px > 0 && feature_epipolar_px <= 100))
     Fail("coarse: --feature-epipolar must be within (0, 100] px, got {}",
          feature_epipolar_px);
@@ -391,9 +394,11 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   RigRefinementReport first;
   bool tested = false;
   double tracks_s = 0, adjust_s = 0;  // every round's
-  // Up to `rounds` rounds of refine-and-match from `current`.
+  // Up to `rounds` rounds of refine-and-match from `current`, each kept
+  // while the consistent share grows, the next only after a gain of at least
+  // `min_gain`.
   auto refine = [&](int rounds, const TriangleMesh& hull,
-                    const MvsOptions& mvs) {
+                    const MvsOptions& mvs, double min_gain = 0) {
     for (int round = 0; round < rounds; ++round) {
       RigRefinementReport rep;
       // Only the given rig can be consistent enough to keep as is; a
@@ -412,15 +417,16 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
       bool by_features = false;
       timed(&out.rig_s, [&] {
         const Rig small = ResizedLike(out.rig, views.rig);
-        Rig r = options.refinement_dense
-                    ? RefineRigFromDepths(small, views.images, views.masks,
-                                          current.raw_depth_m, refinement, &rep)
-                    : RefineRig(small, views.images, views.masks, refinement,
-                                &rep);
+        Rig r =
+            options.refinement_dense
+                ? RefineRigFromDepths(small, views.images, views.masks,
+                                      current.raw_depth_m, refinement, &rep)
+                : RefineRig(small, views.images, views.masks, refinement, &rep);
         if (options.refinement_dense && options.feature_fallback && !tested &&
             !rep.refined && rep.pairs < static_cast<int>(rig.cameras.size())) {
           say(fmt::format(
-              "the matches connect {} view pairs: matching SIFT features",
+              "the dense tracks connect {} view pairs, fewer than the "
+              "cameras: matching SIFT features first",
               rep.pairs));
           RigRefinementOptions features = refinement;
           features.keep_below_px = 0;
@@ -428,10 +434,10 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
           RigRefinementReport feature_rep;
           const Rig f = RefineRig(small, views.images, views.masks, features,
                                   &feature_rep);
-          if (!feature_rep.refined)
+          if (!feature_rep.refined) {
             say(fmt::format("SIFT: {} view pairs with {} matches, too few",
                             feature_rep.pairs, feature_rep.observations / 2));
-          if (feature_rep.refined) {
+          } else {
             feature_rep.tracks_s += rep.tracks_s;
             feature_rep.adjust_s += rep.adjust_s;
             first = rep;  // the dense test's residual and suspects
@@ -469,6 +475,7 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
           rep.rms_before_px, rep.rms_after_px, 100 * share_again,
           mvs.relative_scale, share_again > share ? "kept" : "not kept"));
       if (share_again <= share) break;
+      const bool gained_enough = share_again - share >= min_gain;
       out.feature_round |= by_features;
       // The report: the first round's residual before, the last one's
       // after, and how far the cameras moved from the given rig.
@@ -480,6 +487,7 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
       out.rig = refined;
       current = std::move(again);
       share = share_again;
+      if (!gained_enough) break;
     }
   };
   if (share < options.refine_below_share) {
@@ -493,11 +501,11 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
     if (!test_is_full) {
       current = match(out.rig, out.hull, options.mvs, &out.match_s);
       share = ConsistentShare(current.stats);
-      // A rig that needed the SIFT round is still far off: more full-scale
-      // rounds, each kept only while more pixels agree.
+      say(fmt::format("the chosen rig at full scale: {:.0f} % consistent",
+                      100 * share));
       if (polish && out.refined_rig_used)
-        refine(out.feature_round ? options.feature_full_rounds : 1, out.hull,
-               options.mvs);
+        refine(options.full_scale_rounds, out.hull, options.mvs,
+               options.full_scale_min_gain);
     } else if (out.refined_rig_used) {
       // The rounds matched inside the given rig's hull.
       current = match(out.rig, out.hull, options.mvs, &out.rig_s);

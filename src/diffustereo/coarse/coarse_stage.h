@@ -72,11 +72,14 @@ struct CoarseOptions {
   // to seed them, e.g. 0.3 deg at 1024^2), one round of SIFT matches
   // (RefineRig, within feature_epipolar_px of the given epipolar lines)
   // comes first; it is kept, like any round, only if more pixels agree.
-  // A rig that needed it gets up to feature_full_rounds last rounds at the
-  // full scale instead of one.
   bool feature_fallback = true;
   double feature_epipolar_px = 16;
-  int feature_full_rounds = 4;
+  // A refined rig's last rounds at the full scale: the first always, each
+  // further one (up to full_scale_rounds in all) while the one before raised
+  // the consistent share by at least full_scale_min_gain (a rig still far
+  // off, as after the SIFT round; a nearly right one gains about 0.01).
+  int full_scale_rounds = 4;
+  double full_scale_min_gain = 0.02;
   // The refinement sees the images resized to at most this longest side
   // (px; 0 = full size): its pixel bounds hold there, whatever the
   // matching scale.

@@ -124,9 +124,12 @@ void RegisterCoarseCommands(CLI::App& app) {
                   "of the given epipolar lines (px of the refinement's "
                   "images)")
       ->capture_default_str();
-  cmd->add_option("--feature-full-rounds", o->coarse.feature_full_rounds,
-                  "mvs: most last rounds at the full scale for a rig that "
-                  "needed the SIFT round")
+  cmd->add_option("--full-scale-rounds", o->coarse.full_scale_rounds,
+                  "mvs: most last rounds at the full scale for a refined rig")
+      ->capture_default_str();
+  cmd->add_option("--full-scale-min-gain", o->coarse.full_scale_min_gain,
+                  "mvs: another full-scale round only after one that raised "
+                  "the consistent share by this much")
       ->capture_default_str();
   cmd->add_flag("--refine-intrinsics", o->coarse.refinement.refine_intrinsics,
                 "mvs: refine each camera's focal length and principal point "
