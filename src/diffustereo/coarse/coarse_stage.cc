@@ -376,8 +376,8 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   // The rig is chosen first on matches at a coarser scale (a fraction of
   // the cost, inside the given rig's hull): tested, and refined while more
   // pixels agree. The chosen rig alone is then matched at the full scale,
-  // and a refined one gets a last round from those finer depths (tracks
-  // seeded by them fit better).
+  // and a refined one gets last rounds from those finer depths (tracks
+  // seeded by them fit better) while they gain.
   RefinementViews views;
   timed(&out.rig_s, [&] {
     views = ViewsForRefinement(rig, images, masks, options.refinement_side_px);
@@ -397,8 +397,8 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   // Up to `rounds` rounds of refine-and-match from `current`, each kept
   // while the consistent share grows, the next only after a gain of at least
   // `min_gain`.
-  auto refine = [&](int rounds, const TriangleMesh& hull,
-                    const MvsOptions& mvs, double min_gain = 0) {
+  auto refine = [&](int rounds, const TriangleMesh& hull, const MvsOptions& mvs,
+                    double min_gain = 0) {
     for (int round = 0; round < rounds; ++round) {
       RigRefinementReport rep;
       // Only the given rig can be consistent enough to keep as is; a
@@ -422,8 +422,11 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
                 ? RefineRigFromDepths(small, views.images, views.masks,
                                       current.raw_depth_m, refinement, &rep)
                 : RefineRig(small, views.images, views.masks, refinement, &rep);
+        // Too few tracks, and those there are say the rig is off (a good
+        // rig on plain or small images also connects few pairs).
         if (options.refinement_dense && options.feature_fallback && !tested &&
-            !rep.refined && rep.pairs < static_cast<int>(rig.cameras.size())) {
+            !rep.refined && rep.pairs < static_cast<int>(rig.cameras.size()) &&
+            rep.epipolar_median_px >= options.refinement.dense_keep_below_px) {
           say(fmt::format(
               "the dense tracks connect {} view pairs, fewer than the "
               "cameras: matching SIFT features first",
@@ -432,11 +435,16 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
           features.keep_below_px = 0;
           features.max_epipolar_px = options.feature_epipolar_px;
           RigRefinementReport feature_rep;
+          const auto sift_start = std::chrono::steady_clock::now();
           const Rig f = RefineRig(small, views.images, views.masks, features,
                                   &feature_rep);
+          // Matching and adjusting the features count as tracks_s.
+          feature_rep.tracks_s = Seconds(sift_start);
           if (!feature_rep.refined) {
-            say(fmt::format("SIFT: {} view pairs with {} matches, too few",
-                            feature_rep.pairs, feature_rep.observations / 2));
+            say(fmt::format(
+                "SIFT: {} view pairs with enough matches ({} observations), "
+                "too few: the rig stays",
+                feature_rep.pairs, feature_rep.observations));
           } else {
             feature_rep.tracks_s += rep.tracks_s;
             feature_rep.adjust_s += rep.adjust_s;
@@ -461,8 +469,7 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
         say(fmt::format(
             "rig {} at {:.2f} x: {} view pairs connected by {} observations, "
             "epipolar median {:.2f} px",
-            out.refined_rig_used || by_features ? "not refined further"
-                                                : "kept",
+            out.refined_rig_used ? "not refined further" : "kept",
             mvs.relative_scale, rep.pairs, rep.observations,
             rep.epipolar_median_px));
         break;

@@ -56,20 +56,24 @@ struct CoarseOptions {
   // already below refinement.dense_keep_below_px, as a good rig's is),
   // matched again, and kept while more pixels agree (shares at the test
   // scale). The chosen rig's hull and matches at the full scale make the
-  // coarse mesh, its depths and pair maps (a refined rig gets one last round
-  // from them, in the same hull), and it is the rig the later stages use
+  // coarse mesh, its depths and pair maps (a refined rig gets last rounds
+  // from them, in the same hull: full_scale_rounds), and it is the rig the
+  // later stages use
   // (cameras_refined.json when refined).
   bool refine_rig = true;
   double refine_below_share = 1;
   double refine_match_scale = 0.5;
   RigRefinementOptions refinement;
   // Correspondences from the matched depth (RefineRigFromDepths) instead
-  // of SIFT, and at most this many rounds of refine-and-match.
+  // of SIFT, and at most this many rounds of refine-and-match at the test
+  // scale and the first one at the full scale.
   bool refinement_dense = true;
   int refine_rounds = 3;
   // Dense: where the first round's tracks connect fewer view pairs than
-  // there are cameras (the rig is so far off that matching found too little
-  // to seed them, e.g. 0.3 deg at 1024^2), one round of SIFT matches
+  // there are cameras and those it found do not fit the given rig (median
+  // epipolar distance >= refinement.dense_keep_below_px: the rig is so far
+  // off that matching found too little to seed them, e.g. 0.3 deg at
+  // 1024^2), one round of SIFT matches (one of the test-scale rounds)
   // (RefineRig, within feature_epipolar_px of the given epipolar lines)
   // comes first; it is kept, like any round, only if more pixels agree.
   bool feature_fallback = true;

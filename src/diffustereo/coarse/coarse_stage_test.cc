@@ -194,35 +194,56 @@ TEST(CoarseStage, TheRigIsRefinedAtTheMatchingResolution) {
   std::filesystem::remove_all(cap);
 }
 
-// Dense tracks that connect too few view pairs (here made so by a
-// correlation bound few alignments reach; on people at 1024^2, a rig
-// 0.3 deg off): a round of SIFT matches starts the refinement, and is kept
-// because more pixels then agree.
+// Dense tracks that connect too few view pairs and do not fit the given rig
+// (here made so by a correlation bound few alignments reach; on people at
+// 1024^2, a rig 0.3 deg off): a round of SIFT matches starts the
+// refinement, and is kept because more pixels then agree. The same capture
+// with exact cameras also connects too few pairs, but its tracks fit: no
+// SIFT round, the rig is kept.
 TEST(CoarseStage, TooFewDenseTracksStartTheRefinementFromFeatures) {
   const auto cap = std::filesystem::temp_directory_path() /
                    ("ds_coarse_features_" + std::to_string(::getpid()));
   SynthesizeNoisyPerson(cap, 640);
-  const Capture capture = ReadCapture(cap);
-  const Rig given = capture.UndistortedRig();
   const Rig truth = ReadCamerasJson(cap / "gt" / "cameras_true.json");
   CoarseOptions options;
   options.hull.voxel_m = 0.01;
   options.body.enabled = false;
   options.write_pair_maps = false;
-  options.refinement.min_correlation = 0.995;
+  options.refinement.min_correlation = 0.99;
+  std::vector<std::string> messages;
+  options.progress = [&](const std::string& m) { messages.push_back(m); };
+  auto said = [&](const std::string& text) {
+    for (const std::string& m : messages)
+      if (m.find(text) != std::string::npos) return true;
+    return false;
+  };
   const auto work = cap / "work";
-  const CoarseResult result = RunCoarse(capture, work, options);
-  const nlohmann::json info =
-      nlohmann::json::parse(ReadFile(work / "coarse.json"));
-  ASSERT_TRUE(info.contains("rig_refinement"));
-  EXPECT_TRUE(info["rig_refinement"]["feature_round"].get<bool>());
-  EXPECT_TRUE(info["rig_refinement"]["used"].get<bool>());
-  // Measured: 40 % of the pixels consistent (31 % with the given rig at
-  // the test scale, 32 % at the full scale without the SIFT round); mean
-  // rotation error 0.299 -> 0.270 deg.
-  EXPECT_GT(ConsistentShareOf(info), 0.36);
-  EXPECT_LT(EvaluateRig(result.rig, truth).mean_rotation_deg,
-            0.95 * EvaluateRig(given, truth).mean_rotation_deg);
+  {
+    const Capture capture = ReadCapture(cap);
+    const Rig given = capture.UndistortedRig();
+    const CoarseResult result = RunCoarse(capture, work, options);
+    EXPECT_TRUE(said("matching SIFT features first"));
+    const nlohmann::json info =
+        nlohmann::json::parse(ReadFile(work / "coarse.json"));
+    EXPECT_TRUE(info.at("rig_refinement").at("feature_round").get<bool>());
+    EXPECT_TRUE(info.at("rig_refinement").at("used").get<bool>());
+    // Measured: 40 % of the pixels consistent (31 % with the given rig at
+    // the test scale, 32 % at the full scale without the SIFT round); mean
+    // rotation error 0.299 -> 0.270 deg.
+    EXPECT_GT(ConsistentShareOf(info), 0.36);
+    EXPECT_LT(EvaluateRig(result.rig, truth).mean_rotation_deg,
+              0.95 * EvaluateRig(given, truth).mean_rotation_deg);
+  }
+  // Exact cameras: 5 view pairs connected, epipolar median 0.09 px.
+  std::filesystem::copy_file(cap / "gt" / "cameras_true.json",
+                             cap / "cameras.json",
+                             std::filesystem::copy_options::overwrite_existing);
+  messages.clear();
+  const Capture exact = ReadCapture(cap);
+  const CoarseResult kept = RunCoarse(exact, work, options);
+  EXPECT_FALSE(said("SIFT"));
+  EXPECT_FALSE(std::filesystem::exists(RefinedCamerasPath(work)));
+  EXPECT_EQ((kept.rig.cameras[0].R - truth.cameras[0].R).norm(), 0);
   std::filesystem::remove_all(cap);
 }
 

@@ -125,7 +125,8 @@ void RegisterCoarseCommands(CLI::App& app) {
                   "images)")
       ->capture_default_str();
   cmd->add_option("--full-scale-rounds", o->coarse.full_scale_rounds,
-                  "mvs: most last rounds at the full scale for a refined rig")
+                  "mvs: most last rounds at the full scale for a refined rig "
+                  "(not when the test scale is the full one)")
       ->capture_default_str();
   cmd->add_option("--full-scale-min-gain", o->coarse.full_scale_min_gain,
                   "mvs: another full-scale round only after one that raised "
@@ -134,8 +135,10 @@ void RegisterCoarseCommands(CLI::App& app) {
   cmd->add_flag("--refine-intrinsics", o->coarse.refinement.refine_intrinsics,
                 "mvs: refine each camera's focal length and principal point "
                 "too, not only its pose");
-  cmd->add_option("--refine-rounds", o->coarse.refine_rounds,
-                  "mvs: most rounds of refining the rig and matching again")
+  cmd->add_option(
+         "--refine-rounds", o->coarse.refine_rounds,
+         "mvs: most rounds of refining the rig and matching again at the "
+         "test scale, and the first at the full scale")
       ->capture_default_str();
   cmd->add_option("--refine-match-scale", o->coarse.refine_match_scale,
                   "mvs: the rig is tested and refined on matches at this "
