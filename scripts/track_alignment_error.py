@@ -139,7 +139,7 @@ for s in sel:
         if t is not None and rho >= 0.9:
             centre = P[(2*h+1)*h + h] + shift + t
             res['pix_' + tag].append(np.linalg.norm(centre - pb))
-            res['bias_' + tag].append(np.dot(centre - pb, shift) / np.linalg.norm(shift))
+            res['bias_' + tag].append(np.dot(centre - pb, shift) / max(np.linalg.norm(shift), 1e-12))
             res['far_' + tag].append(float(np.linalg.norm(centre - pb) > 0.5))
 for k, e in res.items():
     e = np.array(e); print(f'{k}: kept {len(e)} err pct50/75/90 {np.round(np.percentile(e, [50, 75, 90]), 3)} mean {e.mean():.3f}')
