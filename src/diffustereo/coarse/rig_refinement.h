@@ -29,10 +29,13 @@ struct RigRefinementOptions {
   double prior_center_m = 0.002;
   // Also each camera's focal length and principal point (--refine-
   // intrinsics), with the same kind of prior: a relative focal change of
-  // prior_focal, or a principal point shift of prior_principal_px.
+  // prior_focal, or a principal point shift of prior_principal_px. A
+  // shifted principal point and a small turn move a person in the middle
+  // of the image alike, so a loose prior lets the two drift together over
+  // the rounds (focal noise of 1 %: 0.7 px with 5 px, 0.1 px with 0.5 px).
   bool refine_intrinsics = false;
   double prior_focal = 0.05;
-  double prior_principal_px = 5;
+  double prior_principal_px = 0.5;
   int min_matches = 30;  // per pair; fewer: the pair is skipped
   // SIFT matches: below this reprojection RMS (px) with the given rig, it
   // is kept as is.

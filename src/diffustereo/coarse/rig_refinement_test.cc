@@ -171,10 +171,17 @@ TEST(RigRefinement, FocalLengthsOffByOnePercentAreRecovered) {
   const RigMetrics before = EvaluateRig(noisy, scene.rig);
   const RigMetrics after = EvaluateRig(refined, scene.rig);
   EXPECT_NEAR(before.mean_focal_percent, 1, 1e-9);
-  // Measured 0.042 % mean, 0.078 % worst.
+  // Measured 0.047 % mean, 0.095 % worst.
   EXPECT_LT(after.mean_focal_percent, 0.08);
   EXPECT_LT(after.max_focal_percent, 0.15);
   EXPECT_LT(EpipolarError(refined, scene.rig), 0.2);
+  // A shifted principal point and a turn move the image alike; the prior
+  // keeps the one from standing in for the other. Measured 0.12 px mean,
+  // 0.20 worst, 0.020 degrees; with a 5 px prior 0.68 / 1.08 px and 0.041
+  // degrees, for the same epipolar error.
+  EXPECT_LT(after.mean_principal_px, 0.25);
+  EXPECT_LT(after.max_principal_px, 0.4);
+  EXPECT_LT(after.mean_rotation_deg, 0.03);
 
   options.refine_intrinsics = false;
   options.dense_step_px = 12;  // a quarter of the alignments: enough here

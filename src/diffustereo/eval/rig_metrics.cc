@@ -27,6 +27,8 @@ nlohmann::json RigMetrics::ToJson() const {
           {"max_center_mm", max_center_mm},
           {"mean_focal_percent", mean_focal_percent},
           {"max_focal_percent", max_focal_percent},
+          {"mean_principal_px", mean_principal_px},
+          {"max_principal_px", max_principal_px},
           {"scale", scale},
           {"true_from_estimated", rows},
           {"cameras", per_camera}};
@@ -68,6 +70,8 @@ RigMetrics EvaluateRig(const Rig& estimated, const Rig& truth) {
         (est[i]->K.block<2, 1>(0, 2) - t.K.block<2, 1>(0, 2)).norm();
     out.mean_focal_percent += e.focal_percent / n;
     out.max_focal_percent = std::max(out.max_focal_percent, e.focal_percent);
+    out.mean_principal_px += e.principal_px / n;
+    out.max_principal_px = std::max(out.max_principal_px, e.principal_px);
     out.mean_rotation_deg += e.rotation_deg / n;
     out.mean_center_mm += e.center_mm / n;
     out.max_rotation_deg = std::max(out.max_rotation_deg, e.rotation_deg);

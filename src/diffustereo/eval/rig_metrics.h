@@ -25,6 +25,7 @@ struct RigMetrics {
   double mean_rotation_deg = 0, mean_center_mm = 0;
   double max_rotation_deg = 0, max_center_mm = 0;
   double mean_focal_percent = 0, max_focal_percent = 0;
+  double mean_principal_px = 0, max_principal_px = 0;
   double scale = 1;  // of the alignment (estimated -> true)
   // The alignment itself, x_true = T x_est (homogeneous; its scale `scale`):
   // what moves a reconstruction in the estimated frame onto the truth.

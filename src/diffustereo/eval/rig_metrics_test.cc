@@ -90,6 +90,8 @@ TEST(RigMetrics, ASimilarityCostsNothingAndOneTurnedCameraIsNamed) {
   EXPECT_NEAR(m.cameras[5].focal_percent, 1, 1e-9);
   EXPECT_NEAR(m.cameras[5].principal_px, 5, 1e-9);
   EXPECT_NEAR(m.mean_focal_percent, 1.0 / 8, 1e-9);
+  EXPECT_NEAR(m.mean_principal_px, 5.0 / 8, 1e-9);
+  EXPECT_NEAR(m.max_principal_px, 5, 1e-9);
   EXPECT_NEAR(m.cameras[3].rotation_deg, 0.2, 1e-9);
   EXPECT_EQ(m.cameras[4].focal_percent, 0);
 }

@@ -267,14 +267,17 @@ void RegisterCoarseCommands(CLI::App& app) {
   eval_rig->callback([g] {
     const RigMetrics m =
         EvaluateRig(ReadCamerasJson(g->estimated), ReadCamerasJson(g->truth));
-    std::cout << fmt::format("{:<12} {:>12} {:>10} {:>10}\n", "camera",
-                             "rotation_deg", "center_mm", "focal_%");
+    std::cout << fmt::format("{:<12} {:>12} {:>10} {:>10} {:>12}\n", "camera",
+                             "rotation_deg", "center_mm", "focal_%",
+                             "principal_px");
+    constexpr const char* kRow =
+        "{:<12} {:>12.4f} {:>10.2f} {:>10.3f} {:>12.2f}\n";
     for (const CameraPoseError& c : m.cameras)
-      std::cout << fmt::format("{:<12} {:>12.4f} {:>10.2f} {:>10.3f}\n", c.name,
-                               c.rotation_deg, c.center_mm, c.focal_percent);
-    std::cout << fmt::format("{:<12} {:>12.4f} {:>10.2f} {:>10.3f}\n", "mean",
-                             m.mean_rotation_deg, m.mean_center_mm,
-                             m.mean_focal_percent);
+      std::cout << fmt::format(kRow, c.name, c.rotation_deg, c.center_mm,
+                               c.focal_percent, c.principal_px);
+    std::cout << fmt::format(kRow, "mean", m.mean_rotation_deg,
+                             m.mean_center_mm, m.mean_focal_percent,
+                             m.mean_principal_px);
     if (!g->json.empty()) WriteFileAtomic(g->json, m.ToJson().dump(2) + "\n");
   });
 
