@@ -417,11 +417,19 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
       bool by_features = false;
       timed(&out.rig_s, [&] {
         const Rig small = ResizedLike(out.rig, views.rig);
-        Rig r =
-            options.refinement_dense
-                ? RefineRigFromDepths(small, views.images, views.masks,
-                                      current.raw_depth_m, refinement, &rep)
-                : RefineRig(small, views.images, views.masks, refinement, &rep);
+        // Refining intrinsics, each round's prior holds the cameras near
+        // the calibration: focal length and distance (and all focal lengths
+        // and the person's size) trade off, and priors around each round's
+        // start let the rig drift along them. For poses alone the rounds'
+        // own priors gave slightly better meshes.
+        const Rig* calibration =
+            refinement.refine_intrinsics ? &views.rig : nullptr;
+        Rig r = options.refinement_dense
+                    ? RefineRigFromDepths(small, views.images, views.masks,
+                                          current.raw_depth_m, refinement, &rep,
+                                          calibration)
+                    : RefineRig(small, views.images, views.masks, refinement,
+                                &rep, calibration);
         // Too few tracks, and those there are say the rig is off (a good
         // rig on plain or small images also connects few pairs).
         if (options.refinement_dense && options.feature_fallback && !tested &&
@@ -437,7 +445,7 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
           RigRefinementReport feature_rep;
           const auto sift_start = std::chrono::steady_clock::now();
           const Rig f = RefineRig(small, views.images, views.masks, features,
-                                  &feature_rep);
+                                  &feature_rep, calibration);
           // Matching and adjusting the features count as tracks_s.
           feature_rep.tracks_s = Seconds(sift_start);
           if (!feature_rep.refined) {

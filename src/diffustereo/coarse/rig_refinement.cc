@@ -6,6 +6,7 @@
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <map>
@@ -158,26 +159,45 @@ struct ReprojectionError {
   }
 };
 
+// Both priors hold a camera near its calibration: `pose` and `intrinsics`
+// are increments on the current camera, which is already `offset` from it
+// (small angles and shifts add).
 struct PosePrior {
   double rotation_rad, center_m;
+  std::array<double, 6> offset{};
   template <typename T>
   bool operator()(const T* pose, T* residual) const {
-    for (int k = 0; k < 3; ++k) residual[k] = pose[k] / T(rotation_rad);
-    for (int k = 0; k < 3; ++k) residual[3 + k] = pose[3 + k] / T(center_m);
+    for (int k = 0; k < 3; ++k)
+      residual[k] = (pose[k] + T(offset[k])) / T(rotation_rad);
+    for (int k = 0; k < 3; ++k)
+      residual[3 + k] = (pose[3 + k] + T(offset[3 + k])) / T(center_m);
     return true;
   }
 };
 
 struct IntrinsicsPrior {
   double focal, principal_px;
+  std::array<double, 3> offset{};
   template <typename T>
   bool operator()(const T* intrinsics, T* residual) const {
-    residual[0] = intrinsics[0] / T(focal);
-    residual[1] = intrinsics[1] / T(principal_px);
-    residual[2] = intrinsics[2] / T(principal_px);
+    residual[0] = (intrinsics[0] + T(offset[0])) / T(focal);
+    residual[1] = (intrinsics[1] + T(offset[1])) / T(principal_px);
+    residual[2] = (intrinsics[2] + T(offset[2])) / T(principal_px);
     return true;
   }
 };
+
+// How far `current` is from `calibration` in the increments' terms.
+void PriorOffsets(const Camera& current, const Camera& calibration,
+                  std::array<double, 6>* pose, std::array<double, 3>* k) {
+  const Eigen::AngleAxisd turn(current.R * calibration.R.transpose());
+  const Eigen::Vector3d omega = turn.angle() * turn.axis();
+  const Eigen::Vector3d dc = current.Center() - calibration.Center();
+  *pose = {omega.x(), omega.y(), omega.z(), dc.x(), dc.y(), dc.z()};
+  *k = {current.K(0, 0) / calibration.K(0, 0) - 1,
+        current.K(0, 2) - calibration.K(0, 2),
+        current.K(1, 2) - calibration.K(1, 2)};
+}
 
 struct Observation {
   int camera, point;
@@ -245,7 +265,7 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
               const std::vector<Observation>& obs,
               const RigRefinementOptions& options, KeepMeasure measure,
               double below, RigRefinementReport rep,
-              RigRefinementReport* report) {
+              RigRefinementReport* report, const Rig* calibration) {
   const int n = static_cast<int>(rig.cameras.size());
   rep.observations = static_cast<int>(obs.size());
   rep.rms_before_px = ReprojectionRms(rig, points, obs);
@@ -271,11 +291,14 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
           new ceres::HuberLoss(options.huber_px), pose[o.camera].data(),
           intrinsics[o.camera].data(), points[o.point].data());
     }
-    const PosePrior prior{options.prior_rotation_deg * M_PI / 180,
-                          options.prior_center_m};
-    const IntrinsicsPrior intrinsics_prior{options.prior_focal,
-                                           options.prior_principal_px};
     for (int i = 0; i < n; ++i) {
+      PosePrior prior{options.prior_rotation_deg * M_PI / 180,
+                      options.prior_center_m};
+      IntrinsicsPrior intrinsics_prior{options.prior_focal,
+                                       options.prior_principal_px};
+      if (calibration)
+        PriorOffsets(rig.cameras[i], calibration->cameras[i], &prior.offset,
+                     &intrinsics_prior.offset);
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PosePrior, 6, 6>(
                                    new PosePrior(prior)),
                                nullptr, pose[i].data());
@@ -385,8 +408,8 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
 
 Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
               const std::vector<cv::Mat>& masks,
-              const RigRefinementOptions& options,
-              RigRefinementReport* report) {
+              const RigRefinementOptions& options, RigRefinementReport* report,
+              const Rig* calibration) {
   options.Check();
   const int n = static_cast<int>(rig.cameras.size());
   DS_CHECK(static_cast<int>(images.size()) == n &&
@@ -438,7 +461,7 @@ Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
   }
   return AdjustRig(rig, std::move(points), obs, options,
                    &RigRefinementReport::rms_before_px, options.keep_below_px,
-                   rep, report);
+                   rep, report, calibration);
 }
 
 namespace {
@@ -736,7 +759,7 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
                         const std::vector<cv::Mat>& masks,
                         const std::vector<cv::Mat>& depth_m,
                         const RigRefinementOptions& options,
-                        RigRefinementReport* report) {
+                        RigRefinementReport* report, const Rig* calibration) {
   options.Check();
   const int n = static_cast<int>(rig.cameras.size());
   DS_CHECK(static_cast<int>(images.size()) == n &&
@@ -780,9 +803,10 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
   rep.pairs += all.pairs;
   rep.epipolar_median_px = all.epipolar_median_px;
   rep.tracks_s += seconds();
-  const Rig out = AdjustRig(rig, std::move(all.points), all.obs, options,
-                            &RigRefinementReport::epipolar_median_px,
-                            options.dense_keep_below_px, rep, report);
+  const Rig out =
+      AdjustRig(rig, std::move(all.points), all.obs, options,
+                &RigRefinementReport::epipolar_median_px,
+                options.dense_keep_below_px, rep, report, calibration);
   if (report) report->adjust_s = seconds();
   return out;
 }

@@ -113,11 +113,15 @@ void SetLargestChanges(const Rig& given, const Rig& refined,
 
 // `rig` in ring order with its undistorted images (BGR8) and masks (CV_8U,
 // 255 = person). Returns the refined rig (the given one if there was too
-// little to match, or it was already consistent).
+// little to match, or it was already consistent). The prior holds each
+// camera near `calibration` (the same cameras; `rig` when null), so that
+// rounds that start from a refined rig do not drift along what the images
+// cannot tell apart.
 Rig RefineRig(const Rig& rig, const std::vector<cv::Mat>& images,
               const std::vector<cv::Mat>& masks,
               const RigRefinementOptions& options,
-              RigRefinementReport* report = nullptr);
+              RigRefinementReport* report = nullptr,
+              const Rig* calibration = nullptr);
 
 // The same bundle adjustment on dense correspondences instead of SIFT:
 // `depth_m` (one per camera, CV_32F, 0 = none, any size with the camera's
@@ -129,6 +133,7 @@ Rig RefineRigFromDepths(const Rig& rig, const std::vector<cv::Mat>& images,
                         const std::vector<cv::Mat>& masks,
                         const std::vector<cv::Mat>& depth_m,
                         const RigRefinementOptions& options,
-                        RigRefinementReport* report = nullptr);
+                        RigRefinementReport* report = nullptr,
+                        const Rig* calibration = nullptr);
 
 }  // namespace diffustereo

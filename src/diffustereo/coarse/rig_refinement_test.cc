@@ -238,4 +238,43 @@ TEST(RigRefinement, NothingToMatchKeepsTheRig) {
 }
 
 }  // namespace
+// A camera moved 6 mm along its axis with its focal length shortened to
+// match (a dolly zoom) looks nearly the same: the images cannot undo it. A
+// prior around the rig a round starts from keeps it; one around the
+// calibration brings the camera back (what later rounds of --refine-
+// intrinsics rely on).
+TEST(RigRefinement, ThePriorHoldsTheCamerasNearTheirCalibration) {
+  const TestScene scene = MakeRingScene(384);
+  Rig start = scene.rig;
+  Camera& c = start.cameras[2];
+  const Eigen::Vector3d center = c.Center();
+  const Eigen::Vector3d axis = c.R.row(2).transpose();
+  const double step_m = 0.006, zoom = 1 - step_m / center.norm();
+  c.t = -c.R * (center + step_m * axis);
+  c.K(0, 0) *= zoom;
+  c.K(1, 1) *= zoom;
+  // Measured 0.011 px: nothing for the tracks to see.
+  EXPECT_LT(EpipolarError(start, scene.rig), 0.03);
+  const CameraPoseError moved = EvaluateRig(start, scene.rig).cameras[2];
+  EXPECT_GT(moved.center_mm, 4);  // 4.50 after the similarity alignment
+
+  RigRefinementOptions options;
+  options.refine_intrinsics = true;
+  options.dense_keep_below_px = 0;
+  RigRefinementReport report;
+  const Rig from_start = RefineRigFromDepths(start, scene.images, scene.masks,
+                                             scene.depth_m, options, &report);
+  const Rig from_calibration =
+      RefineRigFromDepths(start, scene.images, scene.masks, scene.depth_m,
+                          options, &report, &scene.rig);
+  const CameraPoseError kept = EvaluateRig(from_start, scene.rig).cameras[2];
+  const CameraPoseError back =
+      EvaluateRig(from_calibration, scene.rig).cameras[2];
+  // Measured 4.37 mm / 0.26 % against 0.19 mm / 0.024 % (0.27 % given).
+  EXPECT_GT(kept.center_mm, 0.8 * moved.center_mm);
+  EXPECT_GT(kept.focal_percent, 0.2);
+  EXPECT_LT(back.center_mm, 0.5);
+  EXPECT_LT(back.focal_percent, 0.05);
+}
+
 }  // namespace diffustereo
