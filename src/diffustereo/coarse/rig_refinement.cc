@@ -159,9 +159,10 @@ struct ReprojectionError {
   }
 };
 
-// Both priors hold a camera near its calibration: `pose` and `intrinsics`
-// are increments on the current camera, which is already `offset` from it
-// (small angles and shifts add).
+// Both priors hold a camera near a reference (its calibration, or the
+// camera the adjustment starts from): `pose` and `intrinsics` are
+// increments on the starting camera, which is already `offset` from the
+// reference (small angles and shifts add).
 struct PosePrior {
   double rotation_rad, center_m;
   std::array<double, 6> offset{};
@@ -267,6 +268,12 @@ Rig AdjustRig(const Rig& rig, std::vector<Eigen::Vector3d> points,
               double below, RigRefinementReport rep,
               RigRefinementReport* report, const Rig* calibration) {
   const int n = static_cast<int>(rig.cameras.size());
+  if (calibration) {
+    DS_CHECK(static_cast<int>(calibration->cameras.size()) == n);
+    for (int i = 0; i < n; ++i)
+      DS_CHECK(calibration->cameras[i].width == rig.cameras[i].width &&
+               calibration->cameras[i].height == rig.cameras[i].height);
+  }
   rep.observations = static_cast<int>(obs.size());
   rep.rms_before_px = ReprojectionRms(rig, points, obs);
   rep.rms_after_px = rep.rms_before_px;
