@@ -330,6 +330,44 @@ Rig ResizedLike(const Rig& rig, const Rig& like) {
   return out;
 }
 
+// The SIFT round that starts a rig too far off for the dense tracks
+// (`dense` their report): RefineRig within feature_epipolar_px of the given
+// epipolar lines, without a keep test. Where it refines, `dense` and `rig`
+// become its report (its time as tracks_s, the dense attempt's added) and
+// rig.
+bool RefineFromFeatures(const Rig& small, const RefinementViews& views,
+                        const RigRefinementOptions& refinement,
+                        const CoarseOptions& options, const Rig* calibration,
+                        RigRefinementReport* dense, Rig* rig) {
+  auto say = [&](const std::string& s) {
+    if (options.progress) options.progress(s);
+  };
+  say(fmt::format(
+      "the dense tracks connect {} view pairs, fewer than the cameras: "
+      "matching SIFT features first",
+      dense->pairs));
+  RigRefinementOptions features = refinement;
+  features.keep_below_px = 0;
+  features.max_epipolar_px = options.feature_epipolar_px;
+  RigRefinementReport rep;
+  const auto start = std::chrono::steady_clock::now();
+  const Rig refined =
+      RefineRig(small, views.images, views.masks, features, &rep, calibration);
+  rep.tracks_s = Seconds(start);
+  if (!rep.refined) {
+    say(fmt::format(
+        "SIFT: {} view pairs with enough matches ({} observations), too few: "
+        "the rig stays",
+        rep.pairs, rep.observations));
+    return false;
+  }
+  rep.tracks_s += dense->tracks_s;
+  rep.adjust_s += dense->adjust_s;
+  *dense = rep;
+  *rig = refined;
+  return true;
+}
+
 HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
                         const std::vector<cv::Mat>& masks,
                         const CoarseOptions& options) {
@@ -435,32 +473,12 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
         if (options.refinement_dense && options.feature_fallback && !tested &&
             !rep.refined && rep.pairs < static_cast<int>(rig.cameras.size()) &&
             rep.epipolar_median_px >= options.refinement.dense_keep_below_px) {
-          say(fmt::format(
-              "the dense tracks connect {} view pairs, fewer than the "
-              "cameras: matching SIFT features first",
-              rep.pairs));
-          RigRefinementOptions features = refinement;
-          features.keep_below_px = 0;
-          features.max_epipolar_px = options.feature_epipolar_px;
-          RigRefinementReport feature_rep;
-          const auto sift_start = std::chrono::steady_clock::now();
-          const Rig f = RefineRig(small, views.images, views.masks, features,
-                                  &feature_rep, calibration);
-          // Matching and adjusting the features count as tracks_s.
-          feature_rep.tracks_s = Seconds(sift_start);
-          if (!feature_rep.refined) {
-            say(fmt::format(
-                "SIFT: {} view pairs with enough matches ({} observations), "
-                "too few: the rig stays",
-                feature_rep.pairs, feature_rep.observations));
-          } else {
-            feature_rep.tracks_s += rep.tracks_s;
-            feature_rep.adjust_s += rep.adjust_s;
-            first = rep;  // the dense test's residual and suspects
-            WarnOfSuspectCameras(out.rig, rep);
+          const RigRefinementReport dense = rep;
+          if (RefineFromFeatures(small, views, refinement, options, calibration,
+                                 &rep, &r)) {
+            first = dense;  // the dense test's residual and suspects
+            WarnOfSuspectCameras(out.rig, dense);
             tested = true;
-            rep = feature_rep;
-            r = f;
             by_features = true;
           }
         }
