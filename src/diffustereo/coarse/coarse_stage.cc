@@ -432,6 +432,13 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
   RigRefinementReport first;
   bool tested = false;
   double tracks_s = 0, adjust_s = 0;  // every round's
+  // Refining intrinsics, every round's prior holds the cameras near the
+  // calibration: focal length and distance (and all focal lengths and the
+  // person's size) trade off, and priors around each round's start let the
+  // rig drift along them. For poses alone the rounds' own priors gave
+  // slightly better meshes.
+  const Rig* calibration =
+      options.refinement.refine_intrinsics ? &views.rig : nullptr;
   // Up to `rounds` rounds of refine-and-match from `current`, each kept
   // while the consistent share grows, the next only after a gain of at least
   // `min_gain`.
@@ -455,13 +462,6 @@ HullMatches MatchInHull(const Rig& rig, const std::vector<cv::Mat>& images,
       bool by_features = false;
       timed(&out.rig_s, [&] {
         const Rig small = ResizedLike(out.rig, views.rig);
-        // Refining intrinsics, each round's prior holds the cameras near
-        // the calibration: focal length and distance (and all focal lengths
-        // and the person's size) trade off, and priors around each round's
-        // start let the rig drift along them. For poses alone the rounds'
-        // own priors gave slightly better meshes.
-        const Rig* calibration =
-            refinement.refine_intrinsics ? &views.rig : nullptr;
         Rig r = options.refinement_dense
                     ? RefineRigFromDepths(small, views.images, views.masks,
                                           current.raw_depth_m, refinement, &rep,
