@@ -673,12 +673,15 @@ nlohmann::json RefinementJson(const RigRefinementReport& r) {
 }  // namespace
 
 TriangleMesh RingCoarseMesh(const Capture& capture,
-                            const CoarseOptions& options) {
+                            const CoarseOptions& options,
+                            std::vector<cv::Mat>* unmatched) {
   const Rig rig = capture.UndistortedRig();
   Rig ring;
   std::vector<cv::Mat> masks, images;
+  std::vector<int> ring_index;
   for (size_t i = 0; i < rig.cameras.size(); ++i)
     if (rig.cameras[i].name.rfind("extra", 0) != 0) {
+      ring_index.push_back(static_cast<int>(i));
       ring.cameras.push_back(rig.cameras[i]);
       masks.push_back(capture.LoadMask(static_cast<int>(i)));
       if (options.method == CoarseMethod::kMvs)
@@ -691,6 +694,14 @@ TriangleMesh RingCoarseMesh(const Capture& capture,
   CoarseOptions given = options;
   given.refine_rig = false;
   const HullMatches hm = MatchInHull(ring, images, masks, given);
+  if (unmatched) {
+    unmatched->assign(rig.cameras.size(), cv::Mat());
+    for (size_t k = 0; k < ring_index.size(); ++k) {
+      const Camera& c = rig.cameras[ring_index[k]];
+      (*unmatched)[ring_index[k]] =
+          UnmatchedMask(hm.match.status[k], cv::Size(c.width, c.height));
+    }
+  }
   if (!options.body.enabled)
     return CoarseFromMatches(hm.rig, hm.match, hm.hull, options);
   const BodyPrior prior = FitBodyPrior(hm.rig, masks, hm.match, hm.hull,

@@ -145,8 +145,11 @@ TriangleMesh CoarseFromMatches(const Rig& rig, const MvsResult& match,
 // ring cameras (not those named extra*), refined by matching when
 // options.method is kMvs, with the given cameras (no rig refinement: the
 // mesh is rendered into them). No files; for evaluation and training.
+// `unmatched` (optional, kMvs): per camera of the capture, UnmatchedMask at
+// its image size (empty for the extra cameras).
 TriangleMesh RingCoarseMesh(const Capture& capture,
-                            const CoarseOptions& options);
+                            const CoarseOptions& options,
+                            std::vector<cv::Mat>* unmatched = nullptr);
 
 // Runs the stage on `capture` and writes WORKDIR (coarse.json last).
 CoarseResult RunCoarse(const Capture& capture,

@@ -453,6 +453,17 @@ cv::Mat MatchView(const Camera& m, const cv::Mat& image_m,
   return match.depth;
 }
 
+cv::Mat UnmatchedMask(const cv::Mat& status, cv::Size size) {
+  DS_CHECK(status.type() == CV_8U);
+  const cv::Mat searched =
+      status != static_cast<uint8_t>(MatchStatus::kNoSearch);
+  const cv::Mat kept = status == static_cast<uint8_t>(MatchStatus::kConsistent);
+  cv::Mat mask = searched & ~kept;
+  if (mask.size() != size)
+    cv::resize(mask, mask, size, 0, 0, cv::INTER_NEAREST);
+  return mask;
+}
+
 double MatchingScale(const Camera& camera, const MvsOptions& options) {
   return options.relative_scale *
          (options.scale > 0 ? options.scale : ScaleToFit(camera, 1024));

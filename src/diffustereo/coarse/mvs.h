@@ -84,6 +84,10 @@ enum class MatchStatus : uint8_t {
   kConsistent = 6,    // kept
 };
 
+// CV_8U, 255 where a status map (CV_8U MatchStatus) says the matcher
+// searched but kept no consistent depth, at `size` (nearest neighbour).
+cv::Mat UnmatchedMask(const cv::Mat& status, cv::Size size);
+
 // Per view of the (undistorted) rig, at the matching resolution.
 struct MvsResult {
   std::vector<Camera> cameras;       // ScaledCamera of each view

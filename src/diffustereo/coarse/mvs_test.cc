@@ -213,6 +213,20 @@ TEST(Mvs, AWrongMaskOrAMiscalibratedCameraDoesNotPullTheMeshAway) {
   }
 }
 
+TEST(Mvs, UnmatchedMaskIsWhereTheMatcherSearchedButKeptNothing) {
+  // One row per status, at half size: upsampled by nearest neighbour.
+  cv::Mat status(7, 4, CV_8U);
+  for (int s = 0; s < 7; ++s) status.row(s).setTo(s);
+  const cv::Mat mask = UnmatchedMask(status, cv::Size(8, 14));
+  ASSERT_EQ(mask.size(), cv::Size(8, 14));
+  for (int y = 0; y < 14; ++y) {
+    const auto s = static_cast<MatchStatus>(y / 2);
+    const bool unmatched =
+        s != MatchStatus::kNoSearch && s != MatchStatus::kConsistent;
+    EXPECT_EQ(cv::countNonZero(mask.row(y)), unmatched ? 8 : 0) << "row " << y;
+  }
+}
+
 TEST(Mvs, BadOptionsAreRefused) {
   MvsOptions o;
   o.window_radius = 0;

@@ -39,7 +39,11 @@ void PrintReconstructSummary(const ReconstructResult& r) {
 
 void AddReconstructOptions(CLI::App* cmd, ReconstructCliOptions& o) {
   cmd->add_option("--method", o.method,
-                  "Stereo: classical | diffusion | nodiff | coarse")
+                  "Stereo: classical | diffusion | nodiff | costnet | coarse")
+      ->capture_default_str();
+  cmd->add_option("--min-confidence", o.reconstruct.min_confidence,
+                  "costnet: pixels whose label holds less probability keep "
+                  "the coarse depth")
       ->capture_default_str();
   cmd->add_option("--model", o.reconstruct.model_path,
                   "Stereo model (default: the bundled models/<method>.dsm)");

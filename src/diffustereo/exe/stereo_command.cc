@@ -51,7 +51,11 @@ void RegisterStereoCommand(CLI::App& app) {
   cmd->add_option("workdir", o->workdir, "Work directory of `coarse`")
       ->required();
   cmd->add_option("--method", o->method,
-                  "diffusion | nodiff | classical | coarse")
+                  "diffusion | nodiff | costnet | classical | coarse")
+      ->capture_default_str();
+  cmd->add_option("--min-confidence", o->stage.inference.min_confidence,
+                  "costnet: pixels whose label holds less probability keep "
+                  "the coarse depth")
       ->capture_default_str();
   cmd->add_option("--model", o->model,
                   "Model file (default: models/<method>.dsm of the install)");
@@ -95,7 +99,7 @@ void RegisterStereoCommand(CLI::App& app) {
 void RegisterEvalStereoCommand(CLI::App& app) {
   struct Options {
     std::vector<std::string> data;
-    std::string model, nodiff_model, json,
+    std::string model, nodiff_model, costnet_model, json,
         methods = "coarse,classical,nodiff,diffusion", coarse_method = "mvs";
     StereoEvalOptions eval;
   };
@@ -111,6 +115,12 @@ void RegisterEvalStereoCommand(CLI::App& app) {
                   "Diffusion model (default models/diffusion.dsm)");
   cmd->add_option("--nodiff-model", o->nodiff_model,
                   "nodiff model (default models/nodiff.dsm)");
+  cmd->add_option("--costnet-model", o->costnet_model,
+                  "costnet model (default models/costnet.dsm)");
+  cmd->add_option("--min-confidence", o->eval.inference.min_confidence,
+                  "costnet: pixels whose label holds less probability keep "
+                  "the coarse flow")
+      ->capture_default_str();
   cmd->add_option("--methods", o->methods, "Rows to compute")
       ->capture_default_str();
   cmd->add_flag("--deterministic", o->eval.inference.deterministic,
@@ -136,6 +146,9 @@ void RegisterEvalStereoCommand(CLI::App& app) {
     o->eval.models["nodiff"] = o->nodiff_model.empty()
                                    ? (ModelsDir() / "nodiff.dsm").string()
                                    : o->nodiff_model;
+    o->eval.models["costnet"] = o->costnet_model.empty()
+                                    ? (ModelsDir() / "costnet.dsm").string()
+                                    : o->costnet_model;
     o->eval.progress = [](const std::string& s) { LogInfo("  {}", s); };
     const nlohmann::json result = EvaluateStereo(o->eval);
     std::cout << FormatStereoTable(result);

@@ -31,7 +31,20 @@ void RegisterTrainCommand(CLI::App& app) {
   cmd->add_option("--steps", o->training.steps, "Total optimiser steps")
       ->capture_default_str();
   cmd->add_flag("--resume", o->training.resume, "Continue the run in --output");
-  cmd->add_option("--method", o->training.method, "diffusion | nodiff")
+  cmd->add_option("--method", o->training.method,
+                  "diffusion | nodiff | costnet")
+      ->capture_default_str();
+  cmd->add_option("--levels", o->training.config.levels, "UNet resolutions")
+      ->capture_default_str();
+  cmd->add_option("--cost-radius", o->training.config.cost_radius,
+                  "costnet: labels on each side of the coarse flow")
+      ->capture_default_str();
+  cmd->add_option("--cost-step", o->training.config.cost_step_px,
+                  "costnet: pixels between labels along the epipolar line")
+      ->capture_default_str();
+  cmd->add_option("--unmatched-weight", o->training.train.unmatched_weight,
+                  "costnet: extra loss weight of pixels the coarse stage did "
+                  "not match")
       ->capture_default_str();
   cmd->add_option("--seed", o->training.seed, "Seed")->capture_default_str();
   cmd->add_option("--refresh-every", o->training.refresh_every,
@@ -124,7 +137,13 @@ void RegisterTrainCommand(CLI::App& app) {
   cmd->add_option("--threads", o->training.train.num_threads,
                   "Threads (0: all cores)")
       ->capture_default_str();
-  cmd->callback([o] {
+  cmd->callback([o, cmd] {
+    if (o->training.method == "costnet") {
+      // A costnet reads ZNCC curves, not learned features.
+      if (cmd->count("--feature-channels") == 0)
+        o->training.config.feature_channels = 0;
+      if (cmd->count("--zncc-window") == 0) o->training.config.zncc_window = 7;
+    }
     for (const auto& d : o->data) o->training.data.push_back(d);
     for (const auto& d : o->validation) o->training.validation.push_back(d);
     o->training.model_path = o->out;

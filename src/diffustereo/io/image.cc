@@ -55,6 +55,10 @@ cv::Mat ReadMaskImage(const fs::path& path) {
   return mask;
 }
 
+cv::Mat ReadGreyImage(const fs::path& path) {
+  return ReadAny(path, cv::IMREAD_GRAYSCALE, "grey image");
+}
+
 cv::Mat ReadFloatMap(const fs::path& path) {
   cv::Mat map;
   if (LowerExtension(path) == ".npy") {

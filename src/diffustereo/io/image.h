@@ -13,6 +13,9 @@ cv::Mat ReadColorImage(const std::filesystem::path& path);
 // 8-bit single channel, values 0 or 255 (thresholded at 128: JPEG masks).
 // Colour masks are converted to grey first.
 cv::Mat ReadMaskImage(const std::filesystem::path& path);
+// 8-bit single channel as stored (label maps such as the coarse stage's
+// status maps).
+cv::Mat ReadGreyImage(const std::filesystem::path& path);
 // Float32 single-channel map (depth in metres) from .tiff/.tif (32-bit float)
 // or .npy; throws Error if the file is not single-channel float.
 cv::Mat ReadFloatMap(const std::filesystem::path& path);

@@ -375,6 +375,7 @@ class ReconstructRun {
       stage.method = options_.method;
       stage.model_path = model_path_;
       stage.inference.steps = options_.steps;
+      stage.inference.min_confidence = options_.min_confidence;
       stage.inference.num_threads = options_.num_threads;
       stage.photo_gate = options_.photo_gate;
       stage.gate = options_.gate;

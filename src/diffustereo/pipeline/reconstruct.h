@@ -28,6 +28,7 @@
 #include "diffustereo/eval/mesh_metrics.h"
 #include "diffustereo/fusion/fusion.h"
 #include "diffustereo/segment/capture_masks.h"
+#include "diffustereo/stereo/inference.h"
 #include "diffustereo/stereo/photo_gate.h"
 #include "diffustereo/stereo/stereo_method.h"
 #include "diffustereo/texture/texture_stage.h"
@@ -40,6 +41,7 @@ struct ReconstructOptions {
   StereoMethod method = StereoMethod::kClassical;
   std::string model_path;  // "" = the bundled models/<method>.dsm
   int steps = 10;          // reverse diffusion steps
+  double min_confidence = InferenceOptions().min_confidence;  // costnet
   bool photo_gate = true;  // see StereoStageOptions
   PhotoGateOptions gate;
   std::string coarse_mesh;  // use this coarse mesh instead of the hull

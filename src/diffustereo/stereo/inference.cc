@@ -100,6 +100,53 @@ cv::Mat RegionToFull(const torch::Tensor& map, const Tiling& t,
   return full;
 }
 
+// costnet over the tiled region: (residual px, confidence), 2 x H x W.
+torch::Tensor TiledCostNet(const StereoNets& m, const RegionTensors& region,
+                           const Tiling& tiling) {
+  using torch::indexing::Slice;
+  torch::Tensor out = torch::zeros({2, region.height, region.width});
+  const int tw = tiling.core_w + 2 * tiling.margin;
+  const int th = tiling.core_h + 2 * tiling.margin;
+  const int mg = tiling.margin;
+  for (int j = 0; j < tiling.ny; ++j) {
+    for (int i = 0; i < tiling.nx; ++i) {
+      ThrowIfInterrupted();
+      const int dx = i * tiling.core_w, dy = j * tiling.core_h;
+      const RegionTensors tile = SliceRegion(region, dx, dy, tw, th);
+      if (tile.valid.sum().item<float>() == 0) continue;
+      const torch::Tensor logits =
+          CostNetLogits(m, CostNetInput(m, tile).unsqueeze(0))[0];
+      const auto [residual, confidence] = DecodeCostNet(m.config, logits);
+      const torch::Tensor both = torch::cat({residual, confidence}, 0);
+      out.index_put_({Slice(), Slice(dy + mg, dy + mg + tiling.core_h),
+                      Slice(dx + mg, dx + mg + tiling.core_w)},
+                     both.index({Slice(), Slice(mg, mg + tiling.core_h),
+                                 Slice(mg, mg + tiling.core_w)}));
+    }
+  }
+  return out * region.valid;
+}
+
+PairRefinement RefineWithCostNet(const StereoModel& model, const PairData& pair,
+                                 const InferenceOptions& options) {
+  const StereoNets& m = NetsOf(model);
+  const Tiling tiling = MakeTiling(model, pair, options.tile);
+  const FullTensors full = MakeFullWithFeatures(m, pair);
+  const RegionTensors region =
+      MakeRegion(full, GlobalInputs{}, torch::Tensor(), tiling.x0, tiling.y0,
+                 tiling.width, tiling.height);
+  const torch::Tensor out = TiledCostNet(m, region, tiling);
+  cv::Mat residual =
+      RegionToFull(out.narrow(0, 0, 1), tiling, pair.valid.size());
+  const cv::Mat confidence =
+      RegionToFull(out.narrow(0, 1, 1), tiling, pair.valid.size());
+  residual.setTo(0, confidence < options.min_confidence);
+  PairRefinement r = FinishRefinement(pair, residual);
+  r.confidence = confidence;
+  if (options.on_step) options.on_step(1, 1);
+  return r;
+}
+
 }  // namespace
 
 void InferenceOptions::Check(int T) const {
@@ -128,11 +175,16 @@ cv::Mat PredictY0(const StereoModel& model, const PairData& pair,
 
 PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
                                const InferenceOptions& options) {
-  options.Check(model.config().T);
+  if (!model.config().IsCostNet()) options.Check(model.config().T);
+  if (!(options.min_confidence >= 0 && options.min_confidence <= 1))
+    Fail("stereo: --min-confidence must be within [0, 1], got {}",
+         options.min_confidence);
   if (cv::countNonZero(pair.valid) == 0)
     return FinishRefinement(pair, cv::Mat::zeros(pair.valid.size(), CV_32F));
   torch::NoGradGuard no_grad;
   torch::set_num_threads(NumThreads(options.num_threads));
+  if (model.config().IsCostNet())
+    return RefineWithCostNet(model, pair, options);
   const StereoNets& m = NetsOf(model);
   const Tiling tiling = MakeTiling(model, pair, options.tile);
   const FullTensors full = MakeFullWithFeatures(m, pair);

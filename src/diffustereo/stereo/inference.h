@@ -19,12 +19,16 @@ struct InferenceOptions {
   // false: the DDPM posterior step with fresh noise (the paper); true: the
   // deterministic DDIM step (eta = 0) from the same start noise.
   bool deterministic = false;
+  // costnet: pixels whose decoded label holds less probability keep the
+  // coarse flow.
+  double min_confidence = 0.5;
   // Called after each reverse step with (steps done, steps in all).
   std::function<void(int, int)> on_step;
   void Check(int T) const;
 };
 
-// The method comes from the model: diffusion or nodiff.
+// The method comes from the model: diffusion, nodiff (both `steps` reverse
+// steps) or costnet (one pass; the result has a confidence).
 PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
                                const InferenceOptions& options);
 

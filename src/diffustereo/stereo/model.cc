@@ -109,13 +109,22 @@ torch::Tensor FeatureNetImpl::forward(const torch::Tensor& image) {
 
 StereoNets::StereoNets(const StereoModelConfig& c)
     : config(c), schedule(DiffusionSchedule::Quadratic(c.T)) {
+  root = std::make_shared<torch::nn::Module>("StereoModel");
+  if (c.IsCostNet()) {
+    const int labels = c.NumOffsets();
+    diffusion =
+        UNet(kCostNetBase + labels, labels, c.base_channels, c.levels, 0);
+    root->register_module("costnet", diffusion.ptr());
+    // The logits start as the ZNCC curve itself (winner-take-all).
+    cost_gain = root->register_parameter("cost_gain", torch::full({1}, 8.0f));
+    return;
+  }
   global = UNet(kGlobalInputs, 1, c.base_channels, c.levels, 0);
   global_features = torch::nn::Conv2d(torch::nn::Conv2dOptions(
       c.base_channels, std::max(1, c.global_channels), 1));
   diffusion = UNet(kDiffusionBase + c.global_channels + c.CorrelationChannels(),
                    1, c.base_channels, c.levels, c.time_dim);
   time = TimeEmbedding(c.time_dim);
-  root = std::make_shared<torch::nn::Module>("StereoModel");
   root->register_module("global", global.ptr());
   root->register_module("global_features", global_features.ptr());
   root->register_module("diffusion", diffusion.ptr());
@@ -349,6 +358,12 @@ torch::Tensor ImageFeatures(const StereoNets& model,
 }
 
 std::vector<double> CorrelationOffsets(const StereoModelConfig& config) {
+  if (config.IsCostNet()) {
+    std::vector<double> labels;
+    for (int k = -config.cost_radius; k <= config.cost_radius; ++k)
+      labels.push_back(k * config.cost_step_px);
+    return labels;
+  }
   std::vector<double> out = {0.0};
   for (double spacing : config.corr_spacings_px)
     for (int k = -config.corr_radius; k <= config.corr_radius; ++k)
@@ -474,6 +489,47 @@ torch::Tensor DiffusionInput(const StereoNets& model, const RegionTensors& r,
   return torch::cat(parts, 0);
 }
 
+torch::Tensor CostNetInput(const StereoNets& model, const RegionTensors& r) {
+  DS_CHECK(model.config.IsCostNet());
+  const auto [qx, qy] =
+      SamplePoints(model, r, torch::zeros({1, r.height, r.width}));
+  const torch::Tensor& v = r.valid;
+  const torch::Tensor unmatched =
+      r.unmatched.defined() ? r.unmatched : torch::zeros_like(v);
+  return torch::cat(
+      {r.image_m * v, r.epipolar, v, unmatched * v, Zncc(model, r, qx, qy) * v},
+      0);
+}
+
+torch::Tensor CostNetLogits(const StereoNets& model,
+                            const torch::Tensor& input) {
+  const int labels = model.config.NumOffsets();
+  const torch::Tensor cost = input.narrow(1, kCostNetBase, labels);
+  return model.diffusion->forward(input, torch::Tensor()).first +
+         model.cost_gain * cost;
+}
+
+std::pair<torch::Tensor, torch::Tensor> DecodeCostNet(
+    const StereoModelConfig& config, const torch::Tensor& logits) {
+  const int labels = config.NumOffsets();
+  const torch::Tensor p = torch::softmax(logits, 0);
+  const torch::Tensor best = p.argmax(0, true);
+  std::vector<torch::Tensor> idx;
+  for (int k = -kCostNetPeak; k <= kCostNetPeak; ++k)
+    idx.push_back((best + k).clamp(0, labels - 1));
+  const torch::Tensor index = torch::cat(idx, 0);
+  // Labels clamped at the ends count once.
+  const torch::Tensor offset = torch::arange(-kCostNetPeak, kCostNetPeak + 1)
+                                   .view({-1, 1, 1})
+                                   .expand_as(index);
+  const torch::Tensor unique = ((best + offset) == index).to(torch::kFloat);
+  const torch::Tensor pw = p.gather(0, index) * unique;
+  const torch::Tensor mass = pw.sum(0, true);
+  const torch::Tensor label_px =
+      (index.to(torch::kFloat) - config.cost_radius) * config.cost_step_px;
+  return {(pw * label_px).sum(0, true) / mass.clamp_min(1e-6), mass};
+}
+
 // ---------------------------------------------------------------- regions
 
 torch::Tensor CropPad(const torch::Tensor& full, int x0, int y0, int w, int h) {
@@ -499,6 +555,11 @@ FullTensors MakeFull(const PairData& pair) {
   pair.valid.convertTo(v, CV_32F, 1.0 / 255);
   f.valid = MatTensor(v);
   f.image_n = ImageTensor(pair.image_n).unsqueeze(0);
+  if (!pair.unmatched.empty()) {
+    cv::Mat u;
+    pair.unmatched.convertTo(u, CV_32F, 1.0 / 255);
+    f.unmatched = MatTensor(u);
+  }
   return f;
 }
 
@@ -561,7 +622,10 @@ RegionTensors MakeRegion(const FullTensors& full, const GlobalInputs& global,
   r.valid = CropPad(full.valid, x0, y0, w, h);
   r.image_n = full.image_n;
   r.grey_n = full.grey_n;
-  r.global = GlobalOverRegion(global, global_low_res, x0, y0, w, h);
+  if (full.unmatched.defined())
+    r.unmatched = CropPad(full.unmatched, x0, y0, w, h);
+  if (global_low_res.defined())
+    r.global = GlobalOverRegion(global, global_low_res, x0, y0, w, h);
   if (full.feat_m.defined()) {
     r.feat_m = CropPad(full.feat_m, x0, y0, w, h);
     r.feat_n = full.feat_n;
@@ -584,7 +648,8 @@ RegionTensors SliceRegion(const RegionTensors& r, int dx, int dy, int w,
   out.flow = s(r.flow);
   out.epipolar = s(r.epipolar);
   out.valid = s(r.valid);
-  out.global = s(r.global);
+  if (r.global.defined()) out.global = s(r.global);
+  if (r.unmatched.defined()) out.unmatched = s(r.unmatched);
   if (r.feat_m.defined()) out.feat_m = s(r.feat_m);
   return out;
 }

@@ -10,8 +10,17 @@
 namespace diffustereo {
 
 void StereoModelConfig::Check() const {
-  if (method != "diffusion" && method != "nodiff")
-    Fail("model: method must be 'diffusion' or 'nodiff', got '{}'", method);
+  if (method != "diffusion" && method != "nodiff" && method != "costnet")
+    Fail("model: method must be 'diffusion', 'nodiff' or 'costnet', got '{}'",
+         method);
+  if (IsCostNet()) {
+    if (zncc_window == 0 || feature_channels != 0)
+      Fail("model: a costnet needs zncc_window > 0 and no feature_channels");
+    if (cost_radius < 1 || cost_radius > 64)
+      Fail("model: cost_radius {} out of range 1..64", cost_radius);
+    if (!(cost_step_px > 0 && cost_step_px <= 4))
+      Fail("model: cost_step_px {} out of range (0, 4]", cost_step_px);
+  }
   if (base_channels < 2 || base_channels > 256)
     Fail("model: base_channels {} out of range", base_channels);
   if (levels < 1 || levels > 6) Fail("model: levels {} out of range", levels);
@@ -31,7 +40,7 @@ void StereoModelConfig::Check() const {
   if (zncc_window != 0 &&
       (zncc_window < 3 || zncc_window > 15 || zncc_window % 2 == 0))
     Fail("model: zncc_window {} must be 0 or odd in 3..15", zncc_window);
-  if (feature_channels > 0 || zncc_window > 0) {
+  if (!IsCostNet() && (feature_channels > 0 || zncc_window > 0)) {
     if (corr_radius < 0 || corr_radius > 16)
       Fail("model: corr_radius {} out of range", corr_radius);
     if (corr_spacings_px.empty() || corr_spacings_px.size() > 8)
@@ -57,6 +66,8 @@ nlohmann::json StereoModelConfig::ToJson() const {
           {"corr_radius", corr_radius},
           {"corr_spacings_px", corr_spacings_px},
           {"zncc_window", zncc_window},
+          {"cost_radius", cost_radius},
+          {"cost_step_px", cost_step_px},
           {"trained_on", trained_on},
           {"train_steps", train_steps}};
 }
@@ -82,6 +93,8 @@ StereoModelConfig StereoModelConfig::FromJson(const nlohmann::json& j,
     if (j.contains("corr_spacings_px"))
       c.corr_spacings_px = j.at("corr_spacings_px").get<std::vector<double>>();
     c.zncc_window = j.value("zncc_window", 0);
+    c.cost_radius = j.value("cost_radius", 24);
+    c.cost_step_px = j.value("cost_step_px", 0.5);
     c.trained_on = j.value("trained_on", nlohmann::json::object());
     c.train_steps = j.value("train_steps", int64_t{0});
   } catch (const nlohmann::json::exception& e) {

@@ -17,13 +17,15 @@
 namespace diffustereo {
 
 struct StereoModelConfig {
-  std::string method = "diffusion";  // "diffusion" or "nodiff"
-  int base_channels = 12;            // UNet width at full resolution
-  int levels = 3;                    // UNet resolutions (full, 1/2, 1/4, ...)
-  int global_channels = 8;           // features the global net hands down
-  int global_size = 128;             // global level works on a G x G crop
-  int time_dim = 32;                 // 2..1024, even
-  int T = 30;                        // diffusion steps in training
+  // "diffusion", "nodiff", or "costnet": a cost-volume classifier over
+  // residual labels around the coarse flow (one pass, no time steps).
+  std::string method = "diffusion";
+  int base_channels = 12;   // UNet width at full resolution
+  int levels = 3;           // UNet resolutions (full, 1/2, 1/4, ...)
+  int global_channels = 8;  // features the global net hands down
+  int global_size = 128;    // global level works on a G x G crop
+  int time_dim = 32;        // 2..1024, even
+  int T = 30;               // diffusion steps in training
   // y = residual / scale; y_T ~ N(0, 1). 4 px: the matching coarse stage
   // is off by 1.2-2 px on average, 92-95 % of pixels within 3 px.
   double residual_scale_px = 4;
@@ -42,7 +44,13 @@ struct StereoModelConfig {
   // zncc_window^2 windows of m and of n warped there. Needs no training, so
   // it is informative from the first step, where learned features are not.
   int zncc_window = 0;
+  // costnet: ZNCC (zncc_window) at the coarse flow + k * cost_step_px along
+  // e, k = -cost_radius..cost_radius, one label each.
+  int cost_radius = 24;
+  double cost_step_px = 0.5;
+  bool IsCostNet() const { return method == "costnet"; }
   int NumOffsets() const {
+    if (IsCostNet()) return 2 * cost_radius + 1;
     return static_cast<int>(corr_spacings_px.size()) * 2 * corr_radius + 1;
   }
   int CorrelationChannels() const {

@@ -56,7 +56,9 @@ TORCH_MODULE(FeatureNet);
 
 constexpr int kGlobalInputs = 12;  // Im 3, In warped 3, diff 3, e 2, valid 1
 constexpr int kDiffusionBase =
-    14;  // Im 3, Iw 3, diff 3, y 1, e 2, valid 1, Rg 1
+    14;                          // Im 3, Iw 3, diff 3, y 1, e 2, valid 1, Rg 1
+constexpr int kCostNetBase = 7;  // Im 3, e 2, valid 1, unmatched 1
+constexpr int kCostNetPeak = 2;  // labels each side of the winner decoded
 
 // The networks behind a StereoModel.
 struct StereoNets {
@@ -68,7 +70,10 @@ struct StereoNets {
       nullptr};  // base -> global_channels
   mutable UNet diffusion{nullptr};
   mutable TimeEmbedding time{nullptr};
-  mutable FeatureNet features{nullptr};     // only if config.feature_channels
+  mutable FeatureNet features{nullptr};  // only if config.feature_channels
+  // costnet: `diffusion` is the cost net (no global level, no time), and the
+  // logits are its output + cost_gain * the ZNCC curve.
+  torch::Tensor cost_gain;
   std::shared_ptr<torch::nn::Module> root;  // every module, named, for saving
 
   explicit StereoNets(const StereoModelConfig& c);
@@ -82,13 +87,15 @@ StereoNets& NetsOf(StereoModel* model);
 // Per-pair tensors of a rectangular region of view m (#C x H x W).
 struct RegionTensors {
   int x0 = 0, y0 = 0, width = 0, height = 0;  // region in m's pixels
-  torch::Tensor image_m;   // 3 x H x W in [-1, 1], 0 outside the image
-  torch::Tensor flow;      // 2 x H x W
-  torch::Tensor epipolar;  // 2 x H x W
-  torch::Tensor valid;     // 1 x H x W (0/1)
-  torch::Tensor global;    // (1 + Cg) x H x W: upsampled R_g and features
-  torch::Tensor image_n;   // 1 x 3 x Hn x Wn in [-1, 1]: all of view n
-  torch::Tensor grey_n;    // 1 x 1 x Hn x Wn, its grey (ZNCC; may be empty)
+  torch::Tensor image_m;    // 3 x H x W in [-1, 1], 0 outside the image
+  torch::Tensor flow;       // 2 x H x W
+  torch::Tensor epipolar;   // 2 x H x W
+  torch::Tensor valid;      // 1 x H x W (0/1)
+  torch::Tensor global;     // (1 + Cg) x H x W: upsampled R_g and features
+  torch::Tensor image_n;    // 1 x 3 x Hn x Wn in [-1, 1]: all of view n
+  torch::Tensor grey_n;     // 1 x 1 x Hn x Wn, its grey (ZNCC; may be empty)
+  torch::Tensor unmatched;  // 1 x H x W: no consistent coarse match (may be
+                            // undefined: unknown, read as 0)
   // With matching evidence: m's features over the region (F x H x W) and
   // n's over a window of n whose pixel (0, 0) is n's (feat_n_x0, feat_n_y0).
   torch::Tensor feat_m;  // F x H x W
@@ -107,6 +114,18 @@ torch::Tensor Correlation(const StereoNets& model, const RegionTensors& r,
 
 // Mean of the colour channels: ... x 3 x H x W -> ... x 1 x H x W.
 torch::Tensor GreyImage(const torch::Tensor& image);
+
+// costnet: the input over a region, kCostNetBase + labels channels
+// (Im, e, valid, unmatched, then the ZNCC curve at the coarse flow).
+torch::Tensor CostNetInput(const StereoNets& model, const RegionTensors& r);
+// #B x labels x H x W logits from #B x channels x H x W inputs.
+torch::Tensor CostNetLogits(const StereoNets& model,
+                            const torch::Tensor& input);
+// One pair's logits (labels x H x W) -> (residual px, confidence), each
+// 1 x H x W: the mean label of the winner's +-kCostNetPeak labels under the
+// softmax, and the probability they hold.
+std::pair<torch::Tensor, torch::Tensor> DecodeCostNet(
+    const StereoModelConfig& config, const torch::Tensor& logits);
 
 // ZNCC of grey windows of m with n warped to (qx, qy) + o e, for every offset
 // o of the config: #O x H x W (needs image_m, image_n, epipolar).
@@ -151,6 +170,7 @@ torch::Tensor DiffusionInput(const StereoNets& model, const RegionTensors& r,
 // A whole pair as tensors (#C x H x W of m; image_n 1 x 3 x Hn x Wn).
 struct FullTensors {
   torch::Tensor image_m, flow, epipolar, valid, image_n;
+  torch::Tensor unmatched;       // from PairData::unmatched (may be undefined)
   torch::Tensor grey_n;          // inference with ZNCC evidence
   torch::Tensor feat_m, feat_n;  // inference with matching evidence
 };

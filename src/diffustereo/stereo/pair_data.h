@@ -19,6 +19,9 @@ struct PairData {
   cv::Mat valid;             // CV_8U: coarse depth > 0 and the flow exists
   cv::Mat flow;              // CV_32FC2 coarse flow x_c (pixels of n)
   cv::Mat epipolar;          // CV_32FC2 unit e^m
+  // CV_8U, 255 where the coarse stage found no consistent match in m (may
+  // be empty: unknown). Set by the caller; costnet reads it.
+  cv::Mat unmatched;
   // Supervision, for training and evaluation (may be empty):
   cv::Mat gt_residual;  // CV_32F: (x_gt - x_c) . e, pixels
   cv::Mat gt_weight;    // CV_8U: GT visible in n and valid
@@ -38,6 +41,9 @@ struct PairRefinement {
   cv::Mat residual_px;  // CV_32F along e (0 where invalid)
   cv::Mat flow;         // CV_32FC2 refined flow
   cv::Mat depth;        // CV_32F refined depth of m (0 = none)
+  // CV_32F in [0, 1] for methods that rate their pixels (costnet); empty
+  // otherwise.
+  cv::Mat confidence;
 };
 
 // Flow x_c + e r and its triangulated depth.

@@ -59,7 +59,7 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
   std::map<std::string, std::optional<StereoModel>> models;
   for (const std::string& method : options.methods) {
     const StereoMethod m = ParseStereoMethod(method);
-    if (m == StereoMethod::kDiffusion || m == StereoMethod::kNoDiff) {
+    if (UsesModel(m)) {
       const auto it = options.models.find(method);
       if (it == options.models.end() || !fs::exists(it->second))
         Fail("eval-stereo: no model for '{}' ({})", method,
@@ -68,7 +68,8 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
       models[method].emplace(StereoModel::Load(it->second));
     }
   }
-  std::map<std::string, std::map<std::string, FlowErrorStats>> table;
+  std::map<std::string, std::map<std::string, FlowErrorStats>> table,
+      unmatched_table;
   std::map<std::string, double> seconds;
   std::map<std::string, int> runs;
   for (const fs::path& dir : captures) {
@@ -84,7 +85,9 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
         options.coarse_matching ? CoarseMethod::kMvs : CoarseMethod::kHull;
     if (options.progress)
       options.progress(fmt::format("{}: coarse", dir.filename().string()));
-    const TriangleMesh coarse_mesh = RingCoarseMesh(capture, coarse);
+    std::vector<cv::Mat> unmatched;
+    const TriangleMesh coarse_mesh = RingCoarseMesh(
+        capture, coarse, options.coarse_matching ? &unmatched : nullptr);
     const RayCaster caster(coarse_mesh);
     RenderOptions render;
     render.normals = render.ids = false;
@@ -95,10 +98,11 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
       const std::string& name = rig.cameras[n].name;
       if (name.rfind("extra", 0) != 0) continue;
       const std::string angle = name.substr(5);
-      const PairData pair =
+      PairData pair =
           MakePairData(rig.cameras[m], rig.cameras[n], image_m,
                        capture.LoadImage(static_cast<int>(n)), mask_m, coarse_m,
                        gt_m, capture.LoadGtDepth(static_cast<int>(n)));
+      if (!unmatched.empty()) pair.unmatched = unmatched[m];
       const PairMaps gt = ComputePairMaps(rig.cameras[m], rig.cameras[n], gt_m);
       for (const std::string& method : options.methods) {
         if (options.progress)
@@ -122,12 +126,16 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
                                .count();
         ++runs[method];
         FlowErrorStats& stats = table[method][angle];
+        FlowErrorStats& unmatched_stats = unmatched_table[method][angle];
         for (int y = 0; y < pair.valid.rows; ++y)
           for (int x = 0; x < pair.valid.cols; ++x) {
             if (!pair.gt_weight.at<uint8_t>(y, x)) continue;
             const cv::Vec2f d =
                 r.flow.at<cv::Vec2f>(y, x) - gt.flow.at<cv::Vec2f>(y, x);
-            stats.Add(std::hypot(d[0], d[1]));
+            const double epe = std::hypot(d[0], d[1]);
+            stats.Add(epe);
+            if (!pair.unmatched.empty() && pair.unmatched.at<uint8_t>(y, x))
+              unmatched_stats.Add(epe);
           }
       }
     }
@@ -136,6 +144,10 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
   for (const auto& [method, by_angle] : table)
     for (const auto& [angle, stats] : by_angle)
       result["rows"][method][angle] = stats.ToJson();
+  for (const auto& [method, by_angle] : unmatched_table)
+    for (const auto& [angle, stats] : by_angle)
+      if (stats.count > 0)
+        result["rows_unmatched"][method][angle] = stats.ToJson();
   for (const auto& [method, s] : seconds)
     result["seconds_per_pair"][method] = s / runs[method];
   result["captures"] = captures.size();
@@ -143,9 +155,11 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
   return result;
 }
 
-std::string FormatStereoTable(const nlohmann::json& result) {
+namespace {
+
+std::string FormatRows(const nlohmann::json& rows) {
   std::vector<std::string> angles;
-  for (const auto& [method, by_angle] : result["rows"].items())
+  for (const auto& [method, by_angle] : rows.items())
     for (const auto& [angle, stats] : by_angle.items())
       if (std::find(angles.begin(), angles.end(), angle) == angles.end())
         angles.push_back(angle);
@@ -165,7 +179,7 @@ std::string FormatStereoTable(const nlohmann::json& result) {
     out +=
         fmt::format(" {:^{}}|", col, 9 * static_cast<int>(angles.size()) - 1);
   out += "\n";
-  for (const auto& [method, by_angle] : result["rows"].items()) {
+  for (const auto& [method, by_angle] : rows.items()) {
     out += fmt::format("{:<10}", method);
     for (const char* key : {"avg_err_px", "lt_0.5", "lt_1", "lt_3"}) {
       for (const auto& a : angles)
@@ -176,6 +190,16 @@ std::string FormatStereoTable(const nlohmann::json& result) {
     }
     out += "\n";
   }
+  return out;
+}
+
+}  // namespace
+
+std::string FormatStereoTable(const nlohmann::json& result) {
+  std::string out = FormatRows(result["rows"]);
+  if (result.contains("rows_unmatched"))
+    out += "\npixels without a consistent coarse match:\n" +
+           FormatRows(result["rows_unmatched"]);
   return out;
 }
 

@@ -39,7 +39,9 @@ struct StereoEvalOptions {
   void Check() const;  // Error on no data, no or unknown methods, bad sizes
 };
 
-// {"rows": {method: {angle: stats}}, "seconds_per_pair": {method: s}}.
+// {"rows": {method: {angle: stats}}, "seconds_per_pair": {method: s}}, and
+// with coarse matching "rows_unmatched": the same over the pixels where the
+// coarse stage kept no consistent match in the reference view.
 nlohmann::json EvaluateStereo(const StereoEvalOptions& options);
 
 // The table as text, rows x (AvgErr, <0.5, <1, <3) x angles.

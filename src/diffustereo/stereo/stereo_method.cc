@@ -9,8 +9,11 @@ StereoMethod ParseStereoMethod(const std::string& name) {
   if (name == "classical") return StereoMethod::kClassical;
   if (name == "nodiff") return StereoMethod::kNoDiff;
   if (name == "diffusion") return StereoMethod::kDiffusion;
-  Fail("unknown stereo method '{}' (diffusion, nodiff, classical, coarse)",
-       name);
+  if (name == "costnet") return StereoMethod::kCostNet;
+  Fail(
+      "unknown stereo method '{}' (diffusion, nodiff, costnet, classical, "
+      "coarse)",
+      name);
 }
 
 const char* StereoMethodName(StereoMethod method) {
@@ -23,12 +26,15 @@ const char* StereoMethodName(StereoMethod method) {
       return "nodiff";
     case StereoMethod::kDiffusion:
       return "diffusion";
+    case StereoMethod::kCostNet:
+      return "costnet";
   }
   return "?";
 }
 
 bool UsesModel(StereoMethod method) {
-  return method == StereoMethod::kDiffusion || method == StereoMethod::kNoDiff;
+  return method == StereoMethod::kDiffusion ||
+         method == StereoMethod::kNoDiff || method == StereoMethod::kCostNet;
 }
 
 void CheckModelUse(const char* who, StereoMethod method,
@@ -36,7 +42,7 @@ void CheckModelUse(const char* who, StereoMethod method,
   if (!UsesModel(method) && !model_path.empty())
     Fail(
         "{}: {}: the {} method uses no model (a model is for --method "
-        "diffusion or nodiff)",
+        "diffusion, nodiff or costnet)",
         who, model_path, StereoMethodName(method));
 }
 

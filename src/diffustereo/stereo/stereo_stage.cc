@@ -98,11 +98,9 @@ FusedDepth FuseNeighbours(const std::vector<PairRefinement>& refined,
 std::optional<StereoModel> LoadStereoModel(const StereoStageOptions& options) {
   options.Check();
   std::optional<StereoModel> model;
-  if (options.method == StereoMethod::kDiffusion ||
-      options.method == StereoMethod::kNoDiff) {
+  if (UsesModel(options.method)) {
     model.emplace(StereoModel::Load(options.model_path));
-    const std::string expected =
-        options.method == StereoMethod::kDiffusion ? "diffusion" : "nodiff";
+    const std::string expected = StereoMethodName(options.method);
     if (model->config().method != expected)
       Fail("{}: a '{}' model, but --method {} was asked for",
            options.model_path, model->config().method, expected);
@@ -201,6 +199,16 @@ void RunStereo(const Capture& given, const fs::path& workdir,
     coarse[i] = ReadFloatMap(path);
     images[i] = capture.LoadImage(i);
   }
+  // Where the coarse stage matched (costnet reads it; absent for a coarse
+  // stage without matching: unknown).
+  std::vector<cv::Mat> unmatched(n);
+  if (options.method == StereoMethod::kCostNet)
+    for (int i = 0; i < n; ++i) {
+      const fs::path status =
+          workdir / "mvs" / "status" / (rig.cameras[i].name + ".png");
+      if (fs::exists(status))
+        unmatched[i] = UnmatchedMask(ReadGreyImage(status), coarse[i].size());
+    }
   const fs::path out_dir = StereoDir(workdir, options.method);
   // The summary goes first: it marks the stage as finished.
   std::error_code ec;
@@ -212,6 +220,7 @@ void RunStereo(const Capture& given, const fs::path& workdir,
       {"steps", options.inference.steps},
       {"deterministic", options.inference.deterministic},
       {"seed", options.inference.seed},
+      {"min_confidence", options.inference.min_confidence},
       {"model", options.model_path},
       {"photo_gate",
        PhotoGateSettings(options.photo_gate, options.method, options.gate)}};
@@ -256,9 +265,10 @@ void RunStereo(const Capture& given, const fs::path& workdir,
     std::vector<PhotoGateReport> gates(np);
     auto refine = [&](int64_t k) {
       const CameraPair& pair = view_pairs[k];
-      const PairData data =
+      PairData data =
           MakePairData(rig.cameras[m], rig.cameras[pair.n], images[m],
                        images[pair.n], mask, coarse[m], cv::Mat(), cv::Mat());
+      data.unmatched = unmatched[m];
       switch (options.method) {
         case StereoMethod::kCoarse:
           refined[k] =

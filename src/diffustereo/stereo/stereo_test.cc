@@ -366,6 +366,102 @@ TEST(StereoModel, ZnccPeaksAtTheTrueMatchAndIsZeroOnFlatImages) {
   EXPECT_THROW(config.Check(), Error);
 }
 
+StereoModelConfig TinyCostNetConfig() {
+  StereoModelConfig c = TinyConfig("costnet");
+  c.feature_channels = 0;
+  c.zncc_window = 5;
+  c.cost_radius = 12;
+  c.cost_step_px = 0.5;
+  return c;
+}
+
+// Median |decoded - GT| residual (px) over textured inner pixels.
+double MedianResidualError(const PairData& pair, const PairRefinement& r) {
+  cv::Mat inner;
+  cv::erode(pair.gt_weight, inner, cv::Mat(), cv::Point(-1, -1), 8);
+  std::vector<double> e;
+  for (int y = 0; y < inner.rows; ++y)
+    for (int x = 0; x < inner.cols; ++x)
+      if (inner.at<uint8_t>(y, x))
+        e.push_back(std::abs(r.residual_px.at<float>(y, x) -
+                             pair.gt_residual.at<float>(y, x)));
+  if (e.empty()) return 1e9;
+  std::nth_element(e.begin(), e.begin() + e.size() / 2, e.end());
+  return e[e.size() / 2];
+}
+
+TEST(CostNet, UntrainedItIsTheZnccWinnerAndItSavesAndTiles) {
+  // The logits start as gain x the ZNCC curve, so an untrained costnet is
+  // winner-take-all over the labels with a sub-label mean around the peak.
+  const StereoModelConfig config = TinyCostNetConfig();
+  const StereoModel model = StereoModel::Create(config, 4);
+  const PairData pair = PlanePair(0.06, 0.1, 160, 128);
+  const double coarse = cv::mean(cv::abs(pair.gt_residual), pair.gt_weight)[0];
+  ASSERT_GT(coarse, 2.0);  // measured 2.58 px, inside the +-6 px labels
+  InferenceOptions inference;
+  inference.min_confidence = 0;
+  const PairRefinement r = RefineWithModel(model, pair, inference);
+  ASSERT_FALSE(r.confidence.empty());
+  EXPECT_LT(MedianResidualError(pair, r), 0.2);  // measured 0.056 px
+  // The curve has one channel per label around the coarse flow.
+  EXPECT_EQ(
+      CorrelationMaps(model, pair, cv::Mat::zeros(pair.valid.size(), CV_32F))
+          .size(),
+      25u);
+  // Tiles agree with the whole image, and a saved model gives the same.
+  inference.tile = 64;
+  const PairRefinement tiled = RefineWithModel(model, pair, inference);
+  EXPECT_LT(cv::norm(r.residual_px, tiled.residual_px, cv::NORM_INF), 1e-4);
+  const fs::path path = TestDir("costnet") / "costnet.dsm";
+  model.Save(path);
+  const StereoModel loaded = StereoModel::Load(path);
+  EXPECT_EQ(loaded.config().method, "costnet");
+  EXPECT_EQ(loaded.config().cost_radius, 12);
+  EXPECT_EQ(WeightDistance(model, loaded), 0.0);
+  // A high confidence bar keeps the coarse flow everywhere.
+  inference.min_confidence = 1.0;
+  const PairRefinement none = RefineWithModel(model, pair, inference);
+  EXPECT_EQ(cv::countNonZero(none.residual_px != 0), 0);
+  StereoModelConfig bad = config;
+  bad.feature_channels = 4;
+  EXPECT_THROW(bad.Check(), Error);
+  bad = config;
+  bad.zncc_window = 0;
+  EXPECT_THROW(bad.Check(), Error);
+  bad = config;
+  bad.cost_radius = 0;
+  EXPECT_THROW(bad.Check(), Error);
+}
+
+TEST(CostNet, LearnsWhatTheZnccWinnerGetsWrong) {
+  // Ground truth 2 px (4 labels) from where the images match best: the
+  // untrained net follows the images, training moves it to the labels.
+  PairData pair = PlanePair(0.06, 0.1, 128, 96);
+  pair.gt_residual += 2.0f;
+  StereoModel model = StereoModel::Create(TinyCostNetConfig(), 6);
+  InferenceOptions inference;
+  inference.min_confidence = 0;
+  const double before =
+      MedianResidualError(pair, RefineWithModel(model, pair, inference));
+  TrainOptions options = QuickTrainOptions();
+  StereoTrainer trainer(&model, options);
+  for (int i = 0; i < 160; ++i) trainer.Step({&pair}, 200 + i, i);
+  const double after =
+      MedianResidualError(pair, RefineWithModel(model, pair, inference));
+  // Measured 1.99 -> 0.24 px after 160 steps.
+  EXPECT_GT(before, 1.8);
+  EXPECT_LT(after, 0.5) << "before " << before;
+  // Unmatched pixels weigh more: the same patches with part of the pair
+  // marked unmatched give another loss.
+  PairData marked = pair;
+  marked.serial += 1000000;
+  marked.unmatched = cv::Mat::zeros(marked.valid.size(), CV_8U);
+  marked.unmatched.colRange(0, 64).setTo(255);
+  StereoTrainer a(&model, options), b(&model, options);
+  EXPECT_NE(a.ValidationLoss({&pair}, 9, 4)[0],
+            b.ValidationLoss({&marked}, 9, 4)[0]);
+}
+
 TEST(Training, LearningRateWarmsUpThenDecaysToTheFloor) {
   StereoModel model = StereoModel::Create(TinyConfig(), 1);
   TrainOptions options;
@@ -593,8 +689,9 @@ TEST(StereoStage, FusionAveragesAgreementAndFlagsConflict) {
 }
 
 TEST(StereoMethod, NamesRoundTrip) {
-  for (auto m : {StereoMethod::kCoarse, StereoMethod::kClassical,
-                 StereoMethod::kNoDiff, StereoMethod::kDiffusion})
+  for (auto m :
+       {StereoMethod::kCoarse, StereoMethod::kClassical, StereoMethod::kNoDiff,
+        StereoMethod::kDiffusion, StereoMethod::kCostNet})
     EXPECT_EQ(ParseStereoMethod(StereoMethodName(m)), m);
   EXPECT_THROW(ParseStereoMethod("raft"), Error);
 }

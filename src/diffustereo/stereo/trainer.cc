@@ -29,8 +29,9 @@ struct StereoTrainer::Impl {
     uint64_t serial = 0;
     FullTensors full;
     GlobalInputs global;
-    torch::Tensor target, weight;    // 1 x H x W, normalised target
-    std::vector<cv::Point> samples;  // pixels with supervision
+    torch::Tensor target, weight;      // 1 x H x W, normalised target
+    std::vector<cv::Point> samples;    // pixels with supervision
+    std::vector<cv::Point> unmatched;  // ... and no consistent coarse match
   };
   std::unordered_map<const PairData*, Cache> cache;
 
@@ -49,14 +50,25 @@ struct StereoTrainer::Impl {
     Cache c;
     c.serial = pair->serial;
     c.full = MakeFull(*pair);
-    c.global = MakeGlobalInputs(NetsOf(*model), *pair);
     const StereoModelConfig& cfg = model->config();
-    const double limit = cfg.max_residual_px / cfg.residual_scale_px;
-    c.target = MatTensor(pair->gt_residual)
-                   .div(cfg.residual_scale_px)
-                   .clamp(-limit, limit);
+    if (cfg.IsCostNet()) {
+      c.full.grey_n = GreyImage(c.full.image_n);
+      c.target = MatTensor(pair->gt_residual);  // pixels
+    } else {
+      c.global = MakeGlobalInputs(NetsOf(*model), *pair);
+      const double limit = cfg.max_residual_px / cfg.residual_scale_px;
+      c.target = MatTensor(pair->gt_residual)
+                     .div(cfg.residual_scale_px)
+                     .clamp(-limit, limit);
+    }
     cv::Mat w;
     pair->gt_weight.convertTo(w, CV_32F, 1.0 / 255);
+    if (cfg.IsCostNet() && !pair->unmatched.empty()) {
+      cv::Mat u;
+      pair->unmatched.convertTo(u, CV_32F, options.unmatched_weight / 255.0);
+      w = w.mul(1 + u);
+      cv::findNonZero(pair->unmatched & pair->gt_weight, c.unmatched);
+    }
     if (options.hard_weight > 0) {
       cv::Mat hard = cv::abs(pair->gt_residual) > options.hard_threshold_px;
       hard.convertTo(hard, CV_32F, options.hard_weight / 255.0);
@@ -77,8 +89,60 @@ struct StereoTrainer::Impl {
 
   // The losses of `batch` random patches under the networks of `m`; with
   // `band` >= 0 every t is drawn from that time band.
+  // costnet: cross-entropy of the label logits against the ground-truth
+  // residual split between its two nearest labels; half the patches centre
+  // on a pixel without a consistent coarse match.
+  Batch ForwardCostNet(const StereoNets& m,
+                       const std::vector<const PairData*>& pairs, uint64_t seed,
+                       int batch) {
+    const int P = options.patch;
+    const StereoModelConfig& cfg = m.config;
+    const int labels = cfg.NumOffsets();
+    Random rng(seed);
+    std::vector<torch::Tensor> inputs, targets, weights;
+    Batch out;
+    for (int b = 0; b < batch; ++b) {
+      const PairData* pair = pairs[rng.Index(static_cast<int>(pairs.size()))];
+      Cache& c = Get(pair);
+      const std::vector<cv::Point>& from =
+          !c.unmatched.empty() && rng.Bernoulli(0.5) ? c.unmatched : c.samples;
+      const cv::Point centre = from[rng.Index(static_cast<int>(from.size()))];
+      const int W = pair->valid.cols, H = pair->valid.rows;
+      const int x0 = std::clamp(centre.x - P / 2, 0, std::max(0, W - P));
+      const int y0 = std::clamp(centre.y - P / 2, 0, std::max(0, H - P));
+      const RegionTensors region =
+          MakeRegion(c.full, c.global, torch::Tensor(), x0, y0, P, P);
+      {
+        torch::NoGradGuard no_grad;
+        inputs.push_back(CostNetInput(m, region));
+      }
+      targets.push_back(CropPad(c.target, x0, y0, P, P));
+      weights.push_back(CropPad(c.weight, x0, y0, P, P));
+      out.times.push_back(1);
+    }
+    const torch::Tensor logp =
+        torch::log_softmax(CostNetLogits(m, torch::stack(inputs)), 1);
+    // Label coordinate of the target; outside the labels: no loss.
+    const torch::Tensor u =
+        torch::stack(targets) / cfg.cost_step_px + cfg.cost_radius;
+    const torch::Tensor inside =
+        ((u >= 0) & (u <= labels - 1)).to(torch::kFloat);
+    const torch::Tensor uc = u.clamp(0, labels - 1);
+    const torch::Tensor lo = uc.floor().clamp(0, labels - 2);
+    const torch::Tensor frac = uc - lo;
+    const torch::Tensor li = lo.to(torch::kLong);
+    const torch::Tensor nll =
+        -((1 - frac) * logp.gather(1, li) + frac * logp.gather(1, li + 1));
+    const torch::Tensor weight = torch::stack(weights) * inside;
+    const torch::Tensor err = nll * weight;
+    out.patch_loss = err.sum({1, 2, 3}) / weight.sum({1, 2, 3}).clamp_min(1.0);
+    out.loss = err.sum() / weight.sum().clamp_min(1.0);
+    return out;
+  }
+
   Batch Forward(const StereoNets& m, const std::vector<const PairData*>& pairs,
                 uint64_t seed, int batch, int band) {
+    if (m.config.IsCostNet()) return ForwardCostNet(m, pairs, seed, batch);
     const int P = options.patch;
     Random rng(seed);
     torch::Generator gen = at::detail::createCPUGenerator(seed);
@@ -167,7 +231,8 @@ void TrainOptions::Check() const {
     Fail("train: final learning-rate fraction must be within [0, 1]");
   if (!(ema_decay >= 0 && ema_decay < 1))
     Fail("train: EMA decay must be within [0, 1), got {}", ema_decay);
-  if (!(global_weight >= 0 && hard_weight >= 0 && hard_threshold_px >= 0))
+  if (!(global_weight >= 0 && hard_weight >= 0 && hard_threshold_px >= 0 &&
+        unmatched_weight >= 0))
     Fail("train: loss weights and the hard-pixel threshold must be >= 0");
   if (num_threads < 0) Fail("train: threads must not be negative");
 }

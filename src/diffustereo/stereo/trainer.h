@@ -33,6 +33,9 @@ struct TrainOptions {
   // right, and an unweighted L1 is least by predicting no correction.
   double hard_weight = 0;
   double hard_threshold_px = 1.0;
+  // costnet: pixels without a consistent coarse match (PairData::unmatched)
+  // weigh 1 + unmatched_weight; they are where matching did not decide.
+  double unmatched_weight = 2.0;
   int num_threads = 0;
   // Micro-batches of `batch` patches per step, their gradients averaged: one
   // process with accumulate = N steps exactly like N ranks with 1.

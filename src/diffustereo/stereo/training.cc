@@ -27,8 +27,12 @@ namespace fs = std::filesystem;
 void TrainingOptions::Check() const {
   if (data.empty()) Fail("train: no --data directory");
   if (model_path.empty()) Fail("train: no output model (-o)");
-  if (method != "diffusion" && method != "nodiff")
-    Fail("train: --method must be diffusion or nodiff, got '{}'", method);
+  if (method != "diffusion" && method != "nodiff" && method != "costnet")
+    Fail("train: --method must be diffusion, nodiff or costnet, got '{}'",
+         method);
+  if (method == "costnet" && coarse != "mvs")
+    Fail(
+        "train: a costnet learns where matching failed: it needs --coarse mvs");
   if (steps < 1) Fail("train: --steps must be positive");
   if (pool < 1 || refresh_every < 1 || checkpoint_every < 1)
     Fail("train: pool, refresh and checkpoint intervals must be positive");
@@ -105,31 +109,55 @@ std::vector<fs::path> FindTrainingCaptures(const std::vector<fs::path>& data) {
 
 namespace {
 
+bool IsRingCamera(const Camera& camera) {
+  return camera.name.rfind("extra", 0) != 0;
+}
+
 // Coarse depth of every view (all cameras, extras included) from the coarse
-// mesh of the ring cameras, cached per capture.
+// mesh of the ring cameras, cached per capture. `unmatched` (optional, mvs):
+// the ring views' UnmatchedMask (empty for the extra cameras); a cache
+// without them is made again.
 std::vector<cv::Mat> CoarseDepths(const Capture& capture, const Rig& rig,
                                   const fs::path& cache,
-                                  const TrainingOptions& options) {
+                                  const TrainingOptions& options,
+                                  std::vector<cv::Mat>* unmatched = nullptr) {
   const int n = static_cast<int>(rig.cameras.size());
   std::vector<cv::Mat> depth(n);
   const fs::path dir = cache / options.coarse;
+  const fs::path status_dir = cache / (options.coarse + "_unmatched");
+  const bool with_status = unmatched && options.coarse == "mvs";
+  auto status_path = [&](int i) {
+    return status_dir / (rig.cameras[i].name + ".png");
+  };
   bool cached = true;
   for (int i = 0; i < n && cached; ++i)
-    cached = fs::exists(dir / (rig.cameras[i].name + ".tiff"));
+    cached = fs::exists(dir / (rig.cameras[i].name + ".tiff")) &&
+             (!with_status || !IsRingCamera(rig.cameras[i]) ||
+              fs::exists(status_path(i)));
+  if (unmatched) unmatched->assign(n, cv::Mat());
   if (cached) {
-    for (int i = 0; i < n; ++i)
+    for (int i = 0; i < n; ++i) {
       depth[i] = ReadFloatMap(dir / (rig.cameras[i].name + ".tiff"));
+      if (with_status && IsRingCamera(rig.cameras[i]))
+        (*unmatched)[i] = ReadMaskImage(status_path(i));
+    }
     return depth;
   }
   CoarseOptions coarse;
   coarse.method = ParseCoarseMethod(options.coarse);
   coarse.hull.voxel_m = options.hull_voxel_m;
-  const RayCaster caster(RingCoarseMesh(capture, coarse));
+  std::vector<cv::Mat> status;
+  const RayCaster caster(
+      RingCoarseMesh(capture, coarse, with_status ? &status : nullptr));
   RenderOptions render;
   render.normals = render.ids = false;
   for (int i = 0; i < n; ++i) {
     depth[i] = caster.Render(rig.cameras[i], render).depth_m;
     WriteImageAtomic(dir / (rig.cameras[i].name + ".tiff"), depth[i]);
+    if (with_status && !status[i].empty()) {
+      WriteImageAtomic(status_path(i), status[i]);
+      (*unmatched)[i] = status[i];
+    }
   }
   return depth;
 }
@@ -167,11 +195,22 @@ struct PairSource {
               angle <= options->max_angle_deg)
             candidates.push_back({static_cast<int>(a), static_cast<int>(b)});
         }
+      // A costnet's pairs start from ring views, whose matching it knows.
+      const bool costnet = options->method == "costnet";
+      if (costnet)
+        candidates.erase(
+            std::remove_if(candidates.begin(), candidates.end(),
+                           [&](const std::pair<int, int>& p) {
+                             return !IsRingCamera(rig.cameras[p.first]);
+                           }),
+            candidates.end());
       if (candidates.empty()) continue;
       const auto [m, n] =
           candidates[rng.Index(static_cast<int>(candidates.size()))];
+      std::vector<cv::Mat> unmatched;
       const std::vector<cv::Mat> coarse =
-          CoarseDepths(capture, rig, cache / dir.filename(), *options);
+          CoarseDepths(capture, rig, cache / dir.filename(), *options,
+                       costnet ? &unmatched : nullptr);
       cv::Mat perturbed = coarse[m].clone();
       // Half the pairs keep the coarse stage's own errors.
       if (options->coarse_perturbation_m > 0 && rng.Bernoulli(0.5)) {
@@ -189,6 +228,7 @@ struct PairSource {
       PairData pair = MakePairData(
           rig.cameras[m], rig.cameras[n], image_m, image_n, capture.LoadMask(m),
           perturbed, capture.LoadGtDepth(m), capture.LoadGtDepth(n));
+      if (costnet) pair.unmatched = unmatched[m];
       if (cv::countNonZero(pair.gt_weight) > 1000) return pair;
     }
     Fail(
@@ -203,6 +243,7 @@ struct ValidationPair {
   std::string name;
   PairData pair;
   cv::Mat gt_flow;
+  cv::Mat unmatched;  // CV_8U, may be empty (then not scored apart)
 };
 
 // Pair i of the validation captures: cam00 against extra<angle> (20, 30,
@@ -221,14 +262,18 @@ std::vector<ValidationPair> MakeValidationPairs(const TrainingOptions& options,
     const int m = rig.Find("cam00") >= 0 ? rig.Find("cam00") : 0;
     int n = rig.Find(angles[i % 3]);
     if (n < 0) n = (m + 1) % static_cast<int>(rig.cameras.size());
-    const std::vector<cv::Mat> coarse = CoarseDepths(
-        capture, rig, cache / ("val_" + dir.filename().string()), options);
+    std::vector<cv::Mat> unmatched;
+    const std::vector<cv::Mat> coarse =
+        CoarseDepths(capture, rig, cache / ("val_" + dir.filename().string()),
+                     options, &unmatched);
     ValidationPair v;
     v.name = dir.filename().string() + ":" + rig.cameras[n].name;
     const cv::Mat gt_m = capture.LoadGtDepth(m);
     v.pair = MakePairData(rig.cameras[m], rig.cameras[n], capture.LoadImage(m),
                           capture.LoadImage(n), capture.LoadMask(m), coarse[m],
                           gt_m, capture.LoadGtDepth(n));
+    if (options.method == "costnet") v.pair.unmatched = unmatched[m];
+    v.unmatched = unmatched[m];
     v.gt_flow = ComputePairMaps(rig.cameras[m], rig.cameras[n], gt_m).flow;
     out.push_back(std::move(v));
   }
@@ -237,6 +282,7 @@ std::vector<ValidationPair> MakeValidationPairs(const TrainingOptions& options,
 
 struct ValidationScore {
   double avg_err_px = 0, below_1px = 0;
+  double unmatched_avg_err_px = 0;  // where the coarse stage did not match
 };
 
 // AvgErr and < 1 px share of the flow at 10 steps over all supervised pixels.
@@ -244,7 +290,7 @@ struct ValidationScore {
 ValidationScore ScoreValidation(const StereoModel* model,
                                 const std::vector<ValidationPair>& pairs,
                                 int num_threads) {
-  double sum = 0, below = 0, count = 0;
+  double sum = 0, below = 0, count = 0, sum_u = 0, count_u = 0;
   for (const ValidationPair& v : pairs) {
     ThrowIfInterrupted();
     PairRefinement r;
@@ -266,6 +312,10 @@ ValidationScore ScoreValidation(const StereoModel* model,
         sum += e;
         below += e < 1.0;
         ++count;
+        if (!v.unmatched.empty() && v.unmatched.at<uint8_t>(y, x)) {
+          sum_u += e;
+          ++count_u;
+        }
       }
   }
   ValidationScore s;
@@ -273,6 +323,7 @@ ValidationScore ScoreValidation(const StereoModel* model,
     s.avg_err_px = sum / count;
     s.below_1px = below / count;
   }
+  if (count_u > 0) s.unmatched_avg_err_px = sum_u / count_u;
   return s;
 }
 
@@ -453,20 +504,26 @@ class TrainingRun {
     if (validation_.empty()) return;
     const ValidationScore coarse =
         ScoreValidation(nullptr, validation_, options_.train.num_threads);
-    Say(fmt::format(
-        "validation: {} pairs; the coarse flow: AvgErr {:.3f} px, "
-        "{:.1f} % < 1 px",
-        validation_.size(), coarse.avg_err_px, 100 * coarse.below_1px));
-    log_["validation_coarse"] = {{"avg_err_px", coarse.avg_err_px},
-                                 {"below_1px", coarse.below_1px}};
+    Say(
+        fmt::format("validation: {} pairs; the coarse flow: AvgErr {:.3f} px, "
+                    "{:.1f} % < 1 px, unmatched AvgErr {:.3f} px",
+                    validation_.size(), coarse.avg_err_px,
+                    100 * coarse.below_1px, coarse.unmatched_avg_err_px));
+    log_["validation_coarse"] = {
+        {"avg_err_px", coarse.avg_err_px},
+        {"below_1px", coarse.below_1px},
+        {"unmatched_avg_err_px", coarse.unmatched_avg_err_px}};
   }
 
   void FillCoarseCaches() {
     for (size_t i = 0; i < source_.captures.size(); ++i) {
       ThrowIfInterrupted();
       const Capture capture = ReadCapture(source_.captures[i]);
+      // A costnet's cache holds where the coarse stage matched, too.
+      std::vector<cv::Mat> unmatched;
       CoarseDepths(capture, capture.UndistortedRig(),
-                   source_.cache / source_.captures[i].filename(), options_);
+                   source_.cache / source_.captures[i].filename(), options_,
+                   options_.method == "costnet" ? &unmatched : nullptr);
       Say(fmt::format("coarse cache {}/{}", i + 1, source_.captures.size()));
     }
   }
@@ -507,13 +564,16 @@ class TrainingRun {
     const bool improved = score.avg_err_px < best_;
     Say(fmt::format(
         "validation at step {}: loss per t band {:.4f} {:.4f} {:.4f}, "
-        "AvgErr {:.3f} px, {:.1f} % < 1 px{}",
+        "AvgErr {:.3f} px, {:.1f} % < 1 px, unmatched {:.3f} px{}",
         step_, bands[0], bands[1], bands[2], score.avg_err_px,
-        100 * score.below_1px, improved ? " (best)" : ""));
-    log_["validation"].push_back({{"step", step_},
-                                  {"loss_bands", bands},
-                                  {"avg_err_px", score.avg_err_px},
-                                  {"below_1px", score.below_1px}});
+        100 * score.below_1px, score.unmatched_avg_err_px,
+        improved ? " (best)" : ""));
+    log_["validation"].push_back(
+        {{"step", step_},
+         {"loss_bands", bands},
+         {"avg_err_px", score.avg_err_px},
+         {"below_1px", score.below_1px},
+         {"unmatched_avg_err_px", score.unmatched_avg_err_px}});
     if (improved) {
       best_ = score.avg_err_px;
       model_->mutable_config().train_steps = step_;
