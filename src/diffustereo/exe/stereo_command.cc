@@ -53,6 +53,9 @@ void RegisterStereoCommand(CLI::App& app) {
   cmd->add_option("--method", o->method,
                   "diffusion | nodiff | costnet | classical | coarse")
       ->capture_default_str();
+  cmd->add_flag("!--costnet-alone", o->stage.costnet_keeps_classical,
+                "costnet: the net's labels everywhere (default: the classical "
+                "matcher's strong matches where it has them)");
   cmd->add_option("--min-confidence", o->stage.inference.min_confidence,
                   "costnet: pixels whose label holds less probability keep "
                   "the coarse depth")
@@ -117,6 +120,9 @@ void RegisterEvalStereoCommand(CLI::App& app) {
                   "nodiff model (default models/nodiff.dsm)");
   cmd->add_option("--costnet-model", o->costnet_model,
                   "costnet model (default models/costnet.dsm)");
+  cmd->add_flag("!--costnet-alone", o->eval.costnet_keeps_classical,
+                "costnet: the net's labels everywhere (default: the classical "
+                "matcher's strong matches where it has them)");
   cmd->add_option("--min-confidence", o->eval.inference.min_confidence,
                   "costnet: pixels whose label holds less probability keep "
                   "the coarse flow")

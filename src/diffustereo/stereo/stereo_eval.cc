@@ -12,6 +12,7 @@
 #include "diffustereo/render/ray_caster.h"
 #include "diffustereo/stereo/classical.h"
 #include "diffustereo/stereo/stereo_method.h"
+#include "diffustereo/stereo/stereo_stage.h"
 #include "diffustereo/stereo/training.h"
 #include "diffustereo/util/error.h"
 
@@ -70,6 +71,11 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
   }
   std::map<std::string, std::map<std::string, FlowErrorStats>> table,
       unmatched_table;
+  // Unmatched pixels by the coarse flow's own error (px): where a method
+  // gains, sharpening near-right pixels or finding far-off ones.
+  const double bands[] = {0, 1, 3, 12};
+  const char* band_names[] = {"0-1", "1-3", "3-12", "12+"};
+  std::map<std::string, std::map<std::string, FlowErrorStats>> by_band;
   std::map<std::string, double> seconds;
   std::map<std::string, int> runs;
   for (const fs::path& dir : captures) {
@@ -109,18 +115,13 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
           options.progress(fmt::format("{}: {} {}°", dir.filename().string(),
                                        method, angle));
         const auto start = std::chrono::steady_clock::now();
-        PairRefinement r;
-        switch (ParseStereoMethod(method)) {
-          case StereoMethod::kCoarse:
-            r = FinishRefinement(pair,
-                                 cv::Mat::zeros(pair.valid.size(), CV_32F));
-            break;
-          case StereoMethod::kClassical:
-            r = RefineClassical(pair, ClassicalOptions{});
-            break;
-          default:
-            r = RefineWithModel(*models[method], pair, options.inference);
-        }
+        StereoStageOptions stage;
+        stage.method = ParseStereoMethod(method);
+        stage.inference = options.inference;
+        stage.costnet_keeps_classical = options.costnet_keeps_classical;
+        const auto model = models.find(method);
+        const PairRefinement r = RefinePair(
+            pair, model != models.end() ? &*model->second : nullptr, stage);
         seconds[method] += std::chrono::duration<double>(
                                std::chrono::steady_clock::now() - start)
                                .count();
@@ -134,8 +135,15 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
                 r.flow.at<cv::Vec2f>(y, x) - gt.flow.at<cv::Vec2f>(y, x);
             const double epe = std::hypot(d[0], d[1]);
             stats.Add(epe);
-            if (!pair.unmatched.empty() && pair.unmatched.at<uint8_t>(y, x))
+            if (!pair.unmatched.empty() && pair.unmatched.at<uint8_t>(y, x)) {
               unmatched_stats.Add(epe);
+              const cv::Vec2f c =
+                  pair.flow.at<cv::Vec2f>(y, x) - gt.flow.at<cv::Vec2f>(y, x);
+              const double coarse_epe = std::hypot(c[0], c[1]);
+              int b = 3;
+              while (b > 0 && coarse_epe < bands[b]) --b;
+              by_band[method][band_names[b]].Add(epe);
+            }
           }
       }
     }
@@ -148,6 +156,9 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
     for (const auto& [angle, stats] : by_angle)
       if (stats.count > 0)
         result["rows_unmatched"][method][angle] = stats.ToJson();
+  for (const auto& [method, by] : by_band)
+    for (const auto& [band, stats] : by)
+      result["unmatched_by_coarse_error_px"][method][band] = stats.ToJson();
   for (const auto& [method, s] : seconds)
     result["seconds_per_pair"][method] = s / runs[method];
   result["captures"] = captures.size();

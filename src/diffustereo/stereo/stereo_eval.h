@@ -29,6 +29,7 @@ struct StereoEvalOptions {
                                       "diffusion"};
   std::map<std::string, std::string> models;  // method -> model file
   InferenceOptions inference;
+  bool costnet_keeps_classical = true;  // see StereoStageOptions
   double hull_voxel_m = 0.004;
   // The coarse surface is the pipeline's coarse stage on the ring cameras:
   // the visual hull refined by multi-view matching (false: the hull only).
@@ -41,7 +42,9 @@ struct StereoEvalOptions {
 
 // {"rows": {method: {angle: stats}}, "seconds_per_pair": {method: s}}, and
 // with coarse matching "rows_unmatched": the same over the pixels where the
-// coarse stage kept no consistent match in the reference view.
+// coarse stage kept no consistent match in the reference view, and
+// "unmatched_by_coarse_error_px": those pixels over all angles, by the
+// coarse flow's error ("0-1", "1-3", "3-12", "12+" px).
 nlohmann::json EvaluateStereo(const StereoEvalOptions& options);
 
 // The table as text, rows x (AvgErr, <0.5, <1, <3) x angles.

@@ -28,6 +28,32 @@ void StereoStageOptions::Check() const {
   gate.Check();
 }
 
+PairRefinement RefinePair(const PairData& pair, const StereoModel* model,
+                          const StereoStageOptions& options) {
+  switch (options.method) {
+    case StereoMethod::kCoarse:
+      return FinishRefinement(pair, cv::Mat::zeros(pair.valid.size(), CV_32F));
+    case StereoMethod::kClassical:
+      return RefineClassical(pair, options.classical);
+    default:
+      break;
+  }
+  DS_CHECK(model);
+  PairRefinement r = RefineWithModel(*model, pair, options.inference);
+  if (options.method != StereoMethod::kCostNet ||
+      !options.costnet_keeps_classical)
+    return r;
+  cv::Mat matched;
+  const PairRefinement classical =
+      RefineClassical(pair, options.classical, &matched);
+  cv::Mat residual = r.residual_px.clone();
+  classical.residual_px.copyTo(residual, matched);
+  PairRefinement out = FinishRefinement(pair, residual);
+  out.confidence = r.confidence;
+  out.confidence.setTo(1, matched);
+  return out;
+}
+
 fs::path StereoDir(const fs::path& workdir, StereoMethod method) {
   return workdir / "stereo" / StereoMethodName(method);
 }
@@ -221,6 +247,7 @@ void RunStereo(const Capture& given, const fs::path& workdir,
       {"deterministic", options.inference.deterministic},
       {"seed", options.inference.seed},
       {"min_confidence", options.inference.min_confidence},
+      {"costnet_keeps_classical", options.costnet_keeps_classical},
       {"model", options.model_path},
       {"photo_gate",
        PhotoGateSettings(options.photo_gate, options.method, options.gate)}};
@@ -269,17 +296,7 @@ void RunStereo(const Capture& given, const fs::path& workdir,
           MakePairData(rig.cameras[m], rig.cameras[pair.n], images[m],
                        images[pair.n], mask, coarse[m], cv::Mat(), cv::Mat());
       data.unmatched = unmatched[m];
-      switch (options.method) {
-        case StereoMethod::kCoarse:
-          refined[k] =
-              FinishRefinement(data, cv::Mat::zeros(data.valid.size(), CV_32F));
-          break;
-        case StereoMethod::kClassical:
-          refined[k] = RefineClassical(data, options.classical);
-          break;
-        default:
-          refined[k] = RefineWithModel(*model, data, options.inference);
-      }
+      refined[k] = RefinePair(data, model ? &*model : nullptr, options);
       if (PhotoGateApplies(options.photo_gate, options.method))
         gates[k] = GateByPhotoConsistency(data, options.gate, &refined[k]);
       seen[k] = VisibilityMask(rig.cameras[m], coarse[m], rig.cameras[pair.n],

@@ -36,6 +36,9 @@ struct StereoStageOptions {
   // (photo_gate.h); off: every refinement is taken as it is.
   bool photo_gate = true;
   PhotoGateOptions gate;
+  // costnet: where the classical matcher finds a strong match, take it (the
+  // net decides the rest).
+  bool costnet_keeps_classical = true;
   // Two estimates closer than this are averaged; confidence falls off as
   // exp(-|d1 - d2| / agreement_scale_m).
   double agreement_m = 0.01;
@@ -57,6 +60,11 @@ struct FusedDepth {
   cv::Mat depth;       // CV_32F
   cv::Mat confidence;  // CV_32F in [0, 1]
 };
+
+// One pair refined by options.method (`model`: the loaded model of a learned
+// method, else null), without the photo gate.
+PairRefinement RefinePair(const PairData& pair, const StereoModel* model,
+                          const StereoStageOptions& options);
 
 // Fuses the refinements of one view against its neighbours. `seen[k]`
 // (CV_8U) marks where neighbour k sees the view's coarse surface. Only

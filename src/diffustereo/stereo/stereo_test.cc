@@ -462,6 +462,31 @@ TEST(CostNet, LearnsWhatTheZnccWinnerGetsWrong) {
             b.ValidationLoss({&marked}, 9, 4)[0]);
 }
 
+TEST(CostNet, TheStageKeepsTheClassicalMatchesAndTheNetDecidesTheRest) {
+  const StereoModel model = StereoModel::Create(TinyCostNetConfig(), 4);
+  const PairData pair = PlanePair(0.06, 0.1, 160, 128);
+  StereoStageOptions options;
+  options.method = StereoMethod::kCostNet;
+  options.inference.min_confidence = 0;
+  cv::Mat matched;
+  const PairRefinement classical =
+      RefineClassical(pair, options.classical, &matched);
+  const PairRefinement net = RefineWithModel(model, pair, options.inference);
+  const PairRefinement both = RefinePair(pair, &model, options);
+  const cv::Mat rest = pair.valid & ~matched;
+  ASSERT_GT(cv::countNonZero(matched), 1000);
+  ASSERT_GT(cv::countNonZero(rest), 100);
+  EXPECT_EQ(
+      cv::norm(both.residual_px, classical.residual_px, cv::NORM_INF, matched),
+      0.0);
+  EXPECT_EQ(cv::norm(both.residual_px, net.residual_px, cv::NORM_INF, rest),
+            0.0);
+  options.costnet_keeps_classical = false;
+  EXPECT_EQ(cv::norm(RefinePair(pair, &model, options).residual_px,
+                     net.residual_px, cv::NORM_INF),
+            0.0);
+}
+
 TEST(Training, LearningRateWarmsUpThenDecaysToTheFloor) {
   StereoModel model = StereoModel::Create(TinyConfig(), 1);
   TrainOptions options;
