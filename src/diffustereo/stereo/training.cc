@@ -398,6 +398,7 @@ nlohmann::json TrainedOn(const TrainingOptions& options, size_t captures) {
       {"ema_decay", options.train.ema_decay},
       {"hard_weight", options.train.hard_weight},
       {"hard_threshold_px", options.train.hard_threshold_px},
+      {"unmatched_weight", options.train.unmatched_weight},
       {"ranks", options.distributed.world_size},
       {"accumulate", options.train.accumulate}};
 }
