@@ -29,9 +29,10 @@ void RegisterFuseCommand(CLI::App& app) {
   cmd->add_option("workdir", o->workdir, "Work directory (coarse + stereo)")
       ->required();
   cmd->add_option("-o,--output", o->out, "Mesh to write (.ply)")->required();
-  cmd->add_option("--depth", o->source,
-                  "Depth maps: a stereo method's output (diffusion, nodiff, "
-                  "classical, coarse) or 'gt' (the capture's ground truth)")
+  cmd->add_option(
+         "--depth", o->source,
+         "Depth maps: a stereo method's output (diffusion, nodiff, costnet, "
+         "classical, coarse) or 'gt' (the capture's ground truth)")
       ->capture_default_str();
   cmd->add_option("--poisson-depth", o->fuse.poisson_depth,
                   "Poisson octree depth (0 = from the image size)")

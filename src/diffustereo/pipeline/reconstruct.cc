@@ -28,6 +28,9 @@ namespace fs = std::filesystem;
 void ReconstructOptions::Check() const {
   if (steps < 1 || steps > 1000)
     Fail("reconstruct: --steps must be within 1..1000, got {}", steps);
+  if (!(min_confidence >= 0 && min_confidence <= 1))
+    Fail("reconstruct: --min-confidence must be within [0, 1], got {}",
+         min_confidence);
   CheckModelUse("reconstruct", method, model_path);
   fuse.Check();
   gate.Check();

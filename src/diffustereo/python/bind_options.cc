@@ -229,7 +229,8 @@ void BindLowLevel(py::module_& m) {
       .Field("tile", &InferenceOptions::tile)
       .Field("num_threads", &InferenceOptions::num_threads)
       .Field("seed", &InferenceOptions::seed)
-      .Field("deterministic", &InferenceOptions::deterministic);
+      .Field("deterministic", &InferenceOptions::deterministic)
+      .Field("min_confidence", &InferenceOptions::min_confidence);
   OptionsClass<ClassicalOptions>(m, "ClassicalOptions",
                                  "The classical (matching) stereo.")
       .Field("band_m", &ClassicalOptions::band_m)
@@ -292,6 +293,8 @@ void BindStageOptions(py::module_& m) {
       .Field("classical", &StereoStageOptions::classical)
       .Field("photo_gate", &StereoStageOptions::photo_gate)
       .Field("gate", &StereoStageOptions::gate)
+      .Field("costnet_keeps_classical",
+             &StereoStageOptions::costnet_keeps_classical)
       .Field("agreement_m", &StereoStageOptions::agreement_m)
       .Field("agreement_scale_m", &StereoStageOptions::agreement_scale_m)
       .Field("seen_tolerance_m", &StereoStageOptions::seen_tolerance_m)
@@ -310,6 +313,7 @@ void BindStageOptions(py::module_& m) {
           })
       .Field("model_path", &ReconstructOptions::model_path)
       .Field("steps", &ReconstructOptions::steps)
+      .Field("min_confidence", &ReconstructOptions::min_confidence)
       .Field("photo_gate", &ReconstructOptions::photo_gate)
       .Field("gate", &ReconstructOptions::gate)
       .Field("coarse_mesh", &ReconstructOptions::coarse_mesh)

@@ -38,3 +38,12 @@ def test_copies_are_independent():
     b = a.copy()
     b.refine_rounds = 1
     assert a.refine_rounds == 2 and a != b and a == ds.CoarseOptions(refine_rounds=2)
+
+
+def test_costnet_options_are_fields_and_checked():
+    o = ds.ReconstructOptions(method="costnet", min_confidence=0.7)
+    assert o.method == "costnet" and o.min_confidence == 0.7
+    with pytest.raises(ValueError, match="min-confidence"):
+        ds.ReconstructOptions(min_confidence=1.5).check()
+    s = ds.StereoOptions(costnet_keeps_classical=False)
+    assert not s.costnet_keeps_classical
