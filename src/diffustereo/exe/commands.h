@@ -45,6 +45,9 @@ void PrintTextureSummary(const TextureStageResult& result);
 struct PhotoGateOptions;
 // --no-photo-gate and the --gate-* options.
 void AddPhotoGateOptions(CLI::App* cmd, bool* enabled, PhotoGateOptions* gate);
+// --costnet-alone and --min-confidence (stereo, eval-stereo).
+void AddCostNetOptions(CLI::App* cmd, bool* keeps_classical,
+                       double* min_confidence);
 
 struct ReconstructResult;
 // The stage timings, metrics and paths of a reconstruct, on stdout.

@@ -41,6 +41,17 @@ void AddPhotoGateOptions(CLI::App* cmd, bool* enabled, PhotoGateOptions* gate) {
       ->capture_default_str();
 }
 
+void AddCostNetOptions(CLI::App* cmd, bool* keeps_classical,
+                       double* min_confidence) {
+  cmd->add_flag("!--costnet-alone", *keeps_classical,
+                "costnet: the net's labels everywhere (default: the classical "
+                "matcher's strong matches where it has them)");
+  cmd->add_option("--min-confidence", *min_confidence,
+                  "costnet: pixels whose label holds less probability keep "
+                  "the coarse depth")
+      ->capture_default_str();
+}
+
 void RegisterStereoCommand(CLI::App& app) {
   auto o = std::make_shared<StereoCommandOptions>();
   CLI::App* cmd = app.add_subcommand(
@@ -53,13 +64,8 @@ void RegisterStereoCommand(CLI::App& app) {
   cmd->add_option("--method", o->method,
                   "diffusion | nodiff | costnet | classical | coarse")
       ->capture_default_str();
-  cmd->add_flag("!--costnet-alone", o->stage.costnet_keeps_classical,
-                "costnet: the net's labels everywhere (default: the classical "
-                "matcher's strong matches where it has them)");
-  cmd->add_option("--min-confidence", o->stage.inference.min_confidence,
-                  "costnet: pixels whose label holds less probability keep "
-                  "the coarse depth")
-      ->capture_default_str();
+  AddCostNetOptions(cmd, &o->stage.costnet_keeps_classical,
+                    &o->stage.inference.min_confidence);
   cmd->add_option("--model", o->model,
                   "Model file (default: models/<method>.dsm of the install)");
   cmd->add_flag("--deterministic", o->stage.inference.deterministic,
@@ -120,13 +126,8 @@ void RegisterEvalStereoCommand(CLI::App& app) {
                   "nodiff model (default models/nodiff.dsm)");
   cmd->add_option("--costnet-model", o->costnet_model,
                   "costnet model (default models/costnet.dsm)");
-  cmd->add_flag("!--costnet-alone", o->eval.costnet_keeps_classical,
-                "costnet: the net's labels everywhere (default: the classical "
-                "matcher's strong matches where it has them)");
-  cmd->add_option("--min-confidence", o->eval.inference.min_confidence,
-                  "costnet: pixels whose label holds less probability keep "
-                  "the coarse flow")
-      ->capture_default_str();
+  AddCostNetOptions(cmd, &o->eval.costnet_keeps_classical,
+                    &o->eval.inference.min_confidence);
   cmd->add_option("--methods", o->methods, "Rows to compute")
       ->capture_default_str();
   cmd->add_flag("--deterministic", o->eval.inference.deterministic,
