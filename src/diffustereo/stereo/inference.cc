@@ -150,9 +150,12 @@ PairRefinement RefineWithCostNet(const StereoModel& model, const PairData& pair,
 }  // namespace
 
 void InferenceOptions::Check(int T) const {
-  if (steps < 1 || steps > T)
+  if (T > 0 && (steps < 1 || steps > T))
     Fail("stereo: --steps must be within 1..{} (the model's T), got {}", T,
          steps);
+  if (!(min_confidence >= 0 && min_confidence <= 1))
+    Fail("stereo: --min-confidence must be within [0, 1], got {}",
+         min_confidence);
   if (tile != 0 && tile < 32)
     Fail("stereo: tile must be 0 or >= 32, got {}", tile);
 }
@@ -175,10 +178,8 @@ cv::Mat PredictY0(const StereoModel& model, const PairData& pair,
 
 PairRefinement RefineWithModel(const StereoModel& model, const PairData& pair,
                                const InferenceOptions& options) {
-  if (!model.config().IsCostNet()) options.Check(model.config().T);
-  if (!(options.min_confidence >= 0 && options.min_confidence <= 1))
-    Fail("stereo: --min-confidence must be within [0, 1], got {}",
-         options.min_confidence);
+  // A costnet takes no reverse steps.
+  options.Check(model.config().IsCostNet() ? 0 : model.config().T);
   if (cv::countNonZero(pair.valid) == 0)
     return FinishRefinement(pair, cv::Mat::zeros(pair.valid.size(), CV_32F));
   torch::NoGradGuard no_grad;

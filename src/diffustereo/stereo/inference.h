@@ -24,7 +24,7 @@ struct InferenceOptions {
   double min_confidence = 0.5;
   // Called after each reverse step with (steps done, steps in all).
   std::function<void(int, int)> on_step;
-  void Check(int T) const;
+  void Check(int T) const;  // T: the model's steps; 0 for a one-pass model
 };
 
 // The method comes from the model: diffusion, nodiff (both `steps` reverse

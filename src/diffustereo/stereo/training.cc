@@ -185,25 +185,18 @@ struct PairSource {
       const Capture capture = ReadCapture(dir);
       const Rig rig = capture.UndistortedRig();
       const auto layout = ComputeRingLayout(rig);
+      // A costnet's pairs start from ring views, whose matching it knows.
+      const bool costnet = options->method == "costnet";
       std::vector<std::pair<int, int>> candidates;
       for (size_t a = 0; a < rig.cameras.size(); ++a)
         for (size_t b = 0; b < rig.cameras.size(); ++b) {
-          if (a == b) continue;
+          if (a == b || (costnet && !IsRingCamera(rig.cameras[a]))) continue;
           const double angle = AngleBetweenDeg(rig.cameras[a], rig.cameras[b],
                                                layout.subject_center);
           if (angle >= options->min_angle_deg &&
               angle <= options->max_angle_deg)
             candidates.push_back({static_cast<int>(a), static_cast<int>(b)});
         }
-      // A costnet's pairs start from ring views, whose matching it knows.
-      const bool costnet = options->method == "costnet";
-      if (costnet)
-        candidates.erase(
-            std::remove_if(candidates.begin(), candidates.end(),
-                           [&](const std::pair<int, int>& p) {
-                             return !IsRingCamera(rig.cameras[p.first]);
-                           }),
-            candidates.end());
       if (candidates.empty()) continue;
       const auto [m, n] =
           candidates[rng.Index(static_cast<int>(candidates.size()))];
