@@ -42,6 +42,10 @@ void RegisterTrainCommand(CLI::App& app) {
   cmd->add_option("--cost-step", o->training.config.cost_step_px,
                   "costnet: pixels between labels along the epipolar line")
       ->capture_default_str();
+  cmd->add_option("--cost-views", o->training.config.cost_views,
+                  "costnet: 2 adds the matching curve of a third view (the "
+                  "nearest ring camera on the reference's other side)")
+      ->capture_default_str();
   cmd->add_option("--unmatched-weight", o->training.train.unmatched_weight,
                   "costnet: extra loss weight of pixels the coarse stage did "
                   "not match")

@@ -177,4 +177,36 @@ StereoPartners ChooseStereoPartners(const Rig& rig, const RingLayout& layout,
   return out;
 }
 
+int ThirdView(const Rig& rig, const RingLayout& layout, int m, int n,
+              const std::vector<int>& candidates, double min_deg) {
+  const int count = static_cast<int>(rig.cameras.size());
+  DS_CHECK(m >= 0 && m < count && n >= 0 && n < count);
+  DS_CHECK(static_cast<int>(layout.azimuth_deg.size()) == count);
+  // Signed azimuth from m, in (-180, 180].
+  auto side = [&](int k) {
+    double d = std::fmod(layout.azimuth_deg[k] - layout.azimuth_deg[m], 360.0);
+    if (d > 180) d -= 360;
+    if (d <= -180) d += 360;
+    return d;
+  };
+  const double side_n = side(n);
+  int best = -1;
+  double best_angle = 0;
+  for (int k = 0; k < count; ++k) {
+    if (k == m || k == n) continue;
+    if (!candidates.empty() &&
+        std::find(candidates.begin(), candidates.end(), k) == candidates.end())
+      continue;
+    if (side(k) * side_n >= 0) continue;  // n's side (or straight behind)
+    const double angle =
+        AngleBetweenDeg(rig.cameras[m], rig.cameras[k], layout.subject_center);
+    if (angle < min_deg) continue;
+    if (best < 0 || angle < best_angle) {
+      best = k;
+      best_angle = angle;
+    }
+  }
+  return best;
+}
+
 }  // namespace diffustereo

@@ -57,12 +57,19 @@ struct StereoPartners {
 
 // For every camera, on each side of it around the ring (by azimuth), the
 // nearest camera whose angle from it (seen from the subject) lies in
-// [min_deg, max_deg] (within 1 degree): on a regular ring these are its ring neighbours; on a
-// ring with extra cameras close together, the next ones far enough apart;
-// on a rig too sparse for the range, none (the view keeps its coarse
-// depth). The ring neighbours not used are listed as rejected.
+// [min_deg, max_deg] (within 1 degree): on a regular ring these are its ring
+// neighbours; on a ring with extra cameras close together, the next ones far
+// enough apart; on a rig too sparse for the range, none (the view keeps its
+// coarse depth). The ring neighbours not used are listed as rejected.
 StereoPartners ChooseStereoPartners(const Rig& rig, const RingLayout& layout,
                                     double min_deg, double max_deg);
+
+// A third view for the pair (m, n): the camera nearest to m (by angle seen
+// from the subject, at least min_deg) on the other side of m from n around
+// the ring, among `candidates` (camera indices; empty: all). -1 if none.
+// It sees m's surface along another epipolar direction than n does.
+int ThirdView(const Rig& rig, const RingLayout& layout, int m, int n,
+              const std::vector<int>& candidates = {}, double min_deg = 5);
 
 // Angle in degrees between the directions from `subject` to the two centres.
 double AngleBetweenDeg(const Camera& a, const Camera& b,

@@ -66,6 +66,32 @@ TEST(Rig, ExtraCamerasAtGivenAngles) {
   }
 }
 
+TEST(Rig, TheThirdViewIsTheNearestOnTheOtherSide) {
+  RingRigOptions options;  // 8 cameras, 45 degrees apart
+  options.height_m = options.target.y();
+  options.extra_azimuths_deg = {20, 30};  // cam00's side towards cam01
+  const Rig rig = MakeRingRig(options);
+  const RingLayout layout = ComputeRingLayout(rig);
+  const int cam00 = rig.Find("cam00"), cam01 = rig.Find("cam01");
+  const int cam07 = rig.Find("cam07");
+  ASSERT_GE(cam00, 0);
+  const int extra20 = 8, extra30 = 9;
+  // A ring pair: the other ring neighbour (not cam02, 90 degrees away).
+  EXPECT_EQ(ThirdView(rig, layout, cam00, cam01), cam07);
+  EXPECT_EQ(ThirdView(rig, layout, cam00, cam07), extra20);
+  EXPECT_EQ(ThirdView(rig, layout, cam01, cam00), rig.Find("cam02"));
+  // Among the ring cameras only.
+  std::vector<int> ring(8);
+  for (int k = 0; k < 8; ++k) ring[k] = k;
+  EXPECT_EQ(ThirdView(rig, layout, cam00, extra30, ring), cam07);
+  EXPECT_EQ(ThirdView(rig, layout, cam00, cam07, ring), cam01);
+  // A two-camera rig has no third view.
+  options.num_cameras = 2;
+  options.extra_azimuths_deg.clear();
+  const Rig two = MakeRingRig(options);
+  EXPECT_EQ(ThirdView(two, ComputeRingLayout(two), 0, 1), -1);
+}
+
 TEST(StereoPartners, ARegularRingUsesItsRingNeighbours) {
   RingRigOptions options;
   options.height_m = options.target.y();

@@ -112,11 +112,16 @@ StereoNets::StereoNets(const StereoModelConfig& c)
   root = std::make_shared<torch::nn::Module>("StereoModel");
   if (c.IsCostNet()) {
     const int labels = c.NumOffsets();
-    diffusion =
-        UNet(kCostNetBase + labels, labels, c.base_channels, c.levels, 0);
+    const int inputs =
+        kCostNetBase + labels * c.cost_views + (c.cost_views == 2 ? 1 : 0);
+    diffusion = UNet(inputs, labels, c.base_channels, c.levels, 0);
     root->register_module("costnet", diffusion.ptr());
-    // The logits start as the ZNCC curve itself (winner-take-all).
+    // The logits start as the ZNCC curve itself (winner-take-all); o's
+    // curve, where o sees the point, at half weight.
     cost_gain = root->register_parameter("cost_gain", torch::full({1}, 8.0f));
+    if (c.cost_views == 2)
+      cost_gain_o =
+          root->register_parameter("cost_gain_o", torch::full({1}, 4.0f));
     return;
   }
   global = UNet(kGlobalInputs, 1, c.base_channels, c.levels, 0);
@@ -374,18 +379,20 @@ std::vector<double> CorrelationOffsets(const StereoModelConfig& config) {
 namespace {
 
 // `source` (1 x C x H x W, its pixel (0, 0) at (x0, y0) of n) sampled at
-// (qx, qy) + o e for every offset o of the config, one C x H x W at a time.
+// (qx, qy) + o d for every offset o of the config (d: `direction`, 2 x H x
+// W, e for n), one C x H x W at a time.
 template <typename Body>
 void ForEachOffsetSample(
     const StereoNets& model, const torch::Tensor& source, int x0, int y0,
-    const RegionTensors& r, const torch::Tensor& qx, const torch::Tensor& qy,
+    const torch::Tensor& direction, const torch::Tensor& qx,
+    const torch::Tensor& qy,
     torch::nn::functional::GridSampleFuncOptions::padding_mode_t padding,
     Body body) {
   const int64_t w = source.size(3), h = source.size(2);
   const torch::Tensor gx = (qx - x0) * (2.0 / (w - 1)) - 1.0;
   const torch::Tensor gy = (qy - y0) * (2.0 / (h - 1)) - 1.0;
-  const torch::Tensor ex = r.epipolar[0] * (2.0 / (w - 1));
-  const torch::Tensor ey = r.epipolar[1] * (2.0 / (h - 1));
+  const torch::Tensor ex = direction[0] * (2.0 / (w - 1));
+  const torch::Tensor ey = direction[1] * (2.0 / (h - 1));
   for (double o : CorrelationOffsets(model.config)) {
     const torch::Tensor grid =
         torch::stack({gx + ex * o, gy + ey * o}, 2).unsqueeze(0);
@@ -405,8 +412,8 @@ torch::Tensor Correlation(const StereoNets& model, const RegionTensors& r,
   DS_CHECK(r.feat_m.defined() && r.feat_n.defined());
   std::vector<torch::Tensor> out;
   // One offset at a time: memory stays at one F x H x W sample.
-  ForEachOffsetSample(model, r.feat_n, r.feat_n_x0, r.feat_n_y0, r, qx, qy,
-                      torch::kZeros, [&](const torch::Tensor& sampled) {
+  ForEachOffsetSample(model, r.feat_n, r.feat_n_x0, r.feat_n_y0, r.epipolar, qx,
+                      qy, torch::kZeros, [&](const torch::Tensor& sampled) {
                         out.push_back((sampled * r.feat_m).sum(0, true));
                       });
   return torch::cat(out, 0);
@@ -426,23 +433,24 @@ torch::Tensor BoxMean(const torch::Tensor& x, int window) {  // 1 x H x W
       .squeeze(0);
 }
 
-}  // namespace
-
-torch::Tensor Zncc(const StereoNets& model, const RegionTensors& r,
-                   const torch::Tensor& qx, const torch::Tensor& qy) {
+// ZNCC of m's grey windows with `grey` (1 x 1 x H' x W', a whole view)
+// sampled at (qx, qy) + o direction for every offset o: #O x H x W.
+torch::Tensor ZnccAlong(const StereoNets& model, const torch::Tensor& image_m,
+                        const torch::Tensor& grey,
+                        const torch::Tensor& direction, const torch::Tensor& qx,
+                        const torch::Tensor& qy) {
   const int w = model.config.zncc_window;
   DS_CHECK(w > 0);
   // Flat windows (variance below this; images in [-1, 1]) give ~0.
   constexpr double kFlat = 1e-4;
-  const torch::Tensor gm = GreyImage(r.image_m);
+  const torch::Tensor gm = GreyImage(image_m);
   const torch::Tensor mean_m = BoxMean(gm, w);
   const torch::Tensor var_m =
       (BoxMean(gm * gm, w) - mean_m * mean_m).clamp_min(0);
-  // n's grey image once per region, not once per step.
-  const torch::Tensor gn = r.grey_n.defined() ? r.grey_n : GreyImage(r.image_n);
   std::vector<torch::Tensor> out;
   ForEachOffsetSample(
-      model, gn, 0, 0, r, qx, qy, torch::kBorder, [&](const torch::Tensor& s) {
+      model, grey, 0, 0, direction, qx, qy, torch::kBorder,
+      [&](const torch::Tensor& s) {
         const torch::Tensor mean_n = BoxMean(s, w);
         const torch::Tensor var_n =
             (BoxMean(s * s, w) - mean_n * mean_n).clamp_min(0);
@@ -450,6 +458,15 @@ torch::Tensor Zncc(const StereoNets& model, const RegionTensors& r,
         out.push_back(cov / (var_m * var_n + kFlat * kFlat).sqrt());
       });
   return torch::cat(out, 0);
+}
+
+}  // namespace
+
+torch::Tensor Zncc(const StereoNets& model, const RegionTensors& r,
+                   const torch::Tensor& qx, const torch::Tensor& qy) {
+  // n's grey image once per region, not once per step.
+  const torch::Tensor gn = r.grey_n.defined() ? r.grey_n : GreyImage(r.image_n);
+  return ZnccAlong(model, r.image_m, gn, r.epipolar, qx, qy);
 }
 
 std::pair<torch::Tensor, torch::Tensor> SamplePoints(const StereoNets& model,
@@ -496,17 +513,36 @@ torch::Tensor CostNetInput(const StereoNets& model, const RegionTensors& r) {
   const torch::Tensor& v = r.valid;
   const torch::Tensor unmatched =
       r.unmatched.defined() ? r.unmatched : torch::zeros_like(v);
-  return torch::cat(
-      {r.image_m * v, r.epipolar, v, unmatched * v, Zncc(model, r, qx, qy) * v},
-      0);
+  std::vector<torch::Tensor> parts = {
+      r.image_m * v, r.epipolar, v, unmatched * v, Zncc(model, r, qx, qy) * v};
+  if (model.config.cost_views == 2) {
+    const int labels = model.config.NumOffsets();
+    if (r.flow_o.defined()) {
+      const torch::Tensor seen = r.seen_o * v;
+      const torch::Tensor qx_o = qx - r.flow[0] + r.flow_o[0];
+      const torch::Tensor qy_o = qy - r.flow[1] + r.flow_o[1];
+      parts.push_back(
+          ZnccAlong(model, r.image_m, r.grey_o, r.step_o, qx_o, qy_o) * seen);
+      parts.push_back(seen);
+    } else {  // no third view: no evidence from it
+      parts.push_back(torch::zeros({labels + 1, r.height, r.width}));
+    }
+  }
+  return torch::cat(parts, 0);
 }
 
 torch::Tensor CostNetLogits(const StereoNets& model,
                             const torch::Tensor& input) {
   const int labels = model.config.NumOffsets();
   const torch::Tensor cost = input.narrow(1, kCostNetBase, labels);
-  return model.diffusion->forward(input, torch::Tensor()).first +
-         model.cost_gain * cost;
+  torch::Tensor logits =
+      model.diffusion->forward(input, torch::Tensor()).first +
+      model.cost_gain * cost;
+  // o's curve is already 0 where o does not see the point.
+  if (model.config.cost_views == 2)
+    logits = logits +
+             model.cost_gain_o * input.narrow(1, kCostNetBase + labels, labels);
+  return logits;
 }
 
 std::pair<torch::Tensor, torch::Tensor> DecodeCostNet(
@@ -559,6 +595,14 @@ FullTensors MakeFull(const PairData& pair) {
     cv::Mat u;
     pair.unmatched.convertTo(u, CV_32F, 1.0 / 255);
     f.unmatched = MatTensor(u);
+  }
+  if (!pair.flow_o.empty()) {
+    f.flow_o = MatTensor(pair.flow_o);
+    f.step_o = MatTensor(pair.step_o);
+    cv::Mat seen;
+    pair.seen_o.convertTo(seen, CV_32F, 1.0 / 255);
+    f.seen_o = MatTensor(seen);
+    f.grey_o = GreyImage(ImageTensor(pair.image_o).unsqueeze(0));
   }
   return f;
 }
@@ -624,6 +668,12 @@ RegionTensors MakeRegion(const FullTensors& full, const GlobalInputs& global,
   r.grey_n = full.grey_n;
   if (full.unmatched.defined())
     r.unmatched = CropPad(full.unmatched, x0, y0, w, h);
+  if (full.flow_o.defined()) {
+    r.flow_o = CropPad(full.flow_o, x0, y0, w, h);
+    r.step_o = CropPad(full.step_o, x0, y0, w, h);
+    r.seen_o = CropPad(full.seen_o, x0, y0, w, h);
+    r.grey_o = full.grey_o;
+  }
   if (global_low_res.defined())
     r.global = GlobalOverRegion(global, global_low_res, x0, y0, w, h);
   if (full.feat_m.defined()) {
@@ -650,6 +700,11 @@ RegionTensors SliceRegion(const RegionTensors& r, int dx, int dy, int w,
   out.valid = s(r.valid);
   if (r.global.defined()) out.global = s(r.global);
   if (r.unmatched.defined()) out.unmatched = s(r.unmatched);
+  if (r.flow_o.defined()) {
+    out.flow_o = s(r.flow_o);
+    out.step_o = s(r.step_o);
+    out.seen_o = s(r.seen_o);
+  }
   if (r.feat_m.defined()) out.feat_m = s(r.feat_m);
   return out;
 }

@@ -20,6 +20,8 @@ void StereoModelConfig::Check() const {
       Fail("model: cost_radius {} out of range 1..64", cost_radius);
     if (!(cost_step_px > 0 && cost_step_px <= 4))
       Fail("model: cost_step_px {} out of range (0, 4]", cost_step_px);
+    if (cost_views != 1 && cost_views != 2)
+      Fail("model: cost_views must be 1 or 2, got {}", cost_views);
   }
   if (base_channels < 2 || base_channels > 256)
     Fail("model: base_channels {} out of range", base_channels);
@@ -68,6 +70,7 @@ nlohmann::json StereoModelConfig::ToJson() const {
           {"zncc_window", zncc_window},
           {"cost_radius", cost_radius},
           {"cost_step_px", cost_step_px},
+          {"cost_views", cost_views},
           {"trained_on", trained_on},
           {"train_steps", train_steps}};
 }
@@ -95,6 +98,7 @@ StereoModelConfig StereoModelConfig::FromJson(const nlohmann::json& j,
     c.zncc_window = j.value("zncc_window", 0);
     c.cost_radius = j.value("cost_radius", 24);
     c.cost_step_px = j.value("cost_step_px", 0.5);
+    c.cost_views = j.value("cost_views", 1);
     c.trained_on = j.value("trained_on", nlohmann::json::object());
     c.train_steps = j.value("train_steps", int64_t{0});
   } catch (const nlohmann::json::exception& e) {

@@ -48,6 +48,9 @@ struct StereoModelConfig {
   // e, k = -cost_radius..cost_radius, one label each.
   int cost_radius = 24;
   double cost_step_px = 0.5;
+  // 2: also the curve of a third view o at the depths of those labels
+  // (PairData::AddThirdView), and where o sees the surface.
+  int cost_views = 1;
   bool IsCostNet() const { return method == "costnet"; }
   int NumOffsets() const {
     if (IsCostNet()) return 2 * cost_radius + 1;

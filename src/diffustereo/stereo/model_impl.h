@@ -74,6 +74,7 @@ struct StereoNets {
   // costnet: `diffusion` is the cost net (no global level, no time), and the
   // logits are its output + cost_gain * the ZNCC curve.
   torch::Tensor cost_gain;
+  torch::Tensor cost_gain_o;  // cost_views 2: the same for o's curve
   std::shared_ptr<torch::nn::Module> root;  // every module, named, for saving
 
   explicit StereoNets(const StereoModelConfig& c);
@@ -96,6 +97,9 @@ struct RegionTensors {
   torch::Tensor grey_n;     // 1 x 1 x Hn x Wn, its grey (ZNCC; may be empty)
   torch::Tensor unmatched;  // 1 x H x W: no consistent coarse match (may be
                             // undefined: unknown, read as 0)
+  // A third view (PairData::AddThirdView; undefined: none): flow_o and
+  // step_o 2 x H x W, seen_o 1 x H x W, grey_o 1 x 1 x Ho x Wo.
+  torch::Tensor flow_o, step_o, seen_o, grey_o;
   // With matching evidence: m's features over the region (F x H x W) and
   // n's over a window of n whose pixel (0, 0) is n's (feat_n_x0, feat_n_y0).
   torch::Tensor feat_m;  // F x H x W
@@ -116,7 +120,9 @@ torch::Tensor Correlation(const StereoNets& model, const RegionTensors& r,
 torch::Tensor GreyImage(const torch::Tensor& image);
 
 // costnet: the input over a region, kCostNetBase + labels channels
-// (Im, e, valid, unmatched, then the ZNCC curve at the coarse flow).
+// (Im, e, valid, unmatched, then the ZNCC curve at the coarse flow); with
+// cost_views 2 then labels + 1 more: o's curve at the same depths (0 where
+// o does not see the surface) and seen_o.
 torch::Tensor CostNetInput(const StereoNets& model, const RegionTensors& r);
 // #B x labels x H x W logits from #B x channels x H x W inputs.
 torch::Tensor CostNetLogits(const StereoNets& model,
@@ -170,8 +176,9 @@ torch::Tensor DiffusionInput(const StereoNets& model, const RegionTensors& r,
 // A whole pair as tensors (#C x H x W of m; image_n 1 x 3 x Hn x Wn).
 struct FullTensors {
   torch::Tensor image_m, flow, epipolar, valid, image_n;
-  torch::Tensor unmatched;       // from PairData::unmatched (may be undefined)
-  torch::Tensor grey_n;          // inference with ZNCC evidence
+  torch::Tensor unmatched;  // from PairData::unmatched (may be undefined)
+  torch::Tensor flow_o, step_o, seen_o, grey_o;  // as in RegionTensors
+  torch::Tensor grey_n;                          // inference with ZNCC evidence
   torch::Tensor feat_m, feat_n;  // inference with matching evidence
 };
 FullTensors MakeFull(const PairData& pair);

@@ -49,6 +49,51 @@ PairData MakePairData(const Camera& m, const Camera& n, const cv::Mat& image_m,
   return pair;
 }
 
+void AddThirdView(const Camera& o, const cv::Mat& image_o,
+                  const cv::Mat& coarse_depth_o, PairData* pair,
+                  double visibility_tolerance_m) {
+  DS_CHECK(image_o.type() == CV_8UC3 && image_o.cols == o.width &&
+           image_o.rows == o.height);
+  DS_CHECK(coarse_depth_o.type() == CV_32F &&
+           coarse_depth_o.size() == image_o.size());
+  const Camera& m = pair->m;
+  pair->o = o;
+  pair->image_o = image_o;
+  pair->flow_o = cv::Mat::zeros(m.height, m.width, CV_32FC2);
+  pair->step_o = cv::Mat::zeros(m.height, m.width, CV_32FC2);
+  pair->seen_o = VisibilityMask(m, pair->coarse_depth, o, coarse_depth_o,
+                                visibility_tolerance_m) &
+                 pair->valid;
+  // The depths of residuals -+kSpan px along e, by triangulation with n.
+  constexpr double kSpan = 8;
+  ParallelFor(m.height, [&](int64_t y) {
+    for (int x = 0; x < m.width; ++x) {
+      if (!pair->valid.at<uint8_t>(y, x)) continue;
+      const Eigen::Vector2d p(x, y);
+      const cv::Vec2f f = pair->flow.at<cv::Vec2f>(y, x);
+      const cv::Vec2f e = pair->epipolar.at<cv::Vec2f>(y, x);
+      const Eigen::Vector2d q(x + f[0], y + f[1]), ev(e[0], e[1]);
+      const double near =
+          DepthFromCorrespondence(m, pair->n, p, q - kSpan * ev);
+      const double far = DepthFromCorrespondence(m, pair->n, p, q + kSpan * ev);
+      const double depth = pair->coarse_depth.at<float>(y, x);
+      if (!(near > 0 && far > 0 && depth > 0)) {
+        pair->seen_o.at<uint8_t>(y, x) = 0;
+        continue;
+      }
+      const Eigen::Vector2d fo = FlowAt(m, o, p, depth);
+      const Eigen::Vector2d step =
+          (FlowAt(m, o, p, far) - FlowAt(m, o, p, near)) / (2 * kSpan);
+      if (!fo.allFinite() || !step.allFinite()) {
+        pair->seen_o.at<uint8_t>(y, x) = 0;
+        continue;
+      }
+      pair->flow_o.at<cv::Vec2f>(y, x) = cv::Vec2f(fo.x(), fo.y());
+      pair->step_o.at<cv::Vec2f>(y, x) = cv::Vec2f(step.x(), step.y());
+    }
+  });
+}
+
 PairRefinement FinishRefinement(const PairData& pair,
                                 const cv::Mat& residual_px) {
   DS_CHECK(residual_px.type() == CV_32F &&

@@ -22,6 +22,14 @@ struct PairData {
   // CV_8U, 255 where the coarse stage found no consistent match in m (may
   // be empty: unknown). Set by the caller; costnet reads it.
   cv::Mat unmatched;
+  // A third view o (AddThirdView; empty: none). Where the depth of each
+  // residual r along e puts the point in o: flow_o + r step_o (pixels of o;
+  // linear in r to within 0.01 px over +-12 px on a ring at 2-3 m).
+  Camera o;
+  cv::Mat image_o;  // BGR8 at o's size
+  cv::Mat flow_o;   // CV_32FC2 coarse flow into o
+  cv::Mat step_o;   // CV_32FC2 d(point in o) / d(residual px along e)
+  cv::Mat seen_o;   // CV_8U 255 where the coarse surfaces say o sees it
   // Supervision, for training and evaluation (may be empty):
   cv::Mat gt_residual;  // CV_32F: (x_gt - x_c) . e, pixels
   cv::Mat gt_weight;    // CV_8U: GT visible in n and valid
@@ -35,6 +43,12 @@ PairData MakePairData(const Camera& m, const Camera& n, const cv::Mat& image_m,
                       const cv::Mat& coarse_depth_m, const cv::Mat& gt_depth_m,
                       const cv::Mat& gt_depth_n, double beta_m = kEpipolarBetaM,
                       double visibility_tolerance_m = kVisibilityToleranceM);
+
+// Adds view o to `pair`: the coarse depths of m (pair->coarse_depth) and o
+// (CV_32F at o's size) decide where o sees the surface.
+void AddThirdView(const Camera& o, const cv::Mat& image_o,
+                  const cv::Mat& coarse_depth_o, PairData* pair,
+                  double visibility_tolerance_m = kVisibilityToleranceM);
 
 // A refined pair (all H x W of view m).
 struct PairRefinement {

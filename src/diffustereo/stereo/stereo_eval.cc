@@ -98,8 +98,16 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
     RenderOptions render;
     render.normals = render.ids = false;
     const cv::Mat coarse_m = caster.Render(rig.cameras[m], render).depth_m;
+    auto coarse_mesh_depth = [&](int k) {
+      return caster.Render(rig.cameras[k], render).depth_m;
+    };
     const cv::Mat image_m = capture.LoadImage(m), mask_m = capture.LoadMask(m);
     const cv::Mat gt_m = capture.LoadGtDepth(m);
+    // costnet's third view: the nearest ring camera on m's other side.
+    const RingLayout layout = ComputeRingLayout(rig);
+    std::vector<int> ring;
+    for (int k = 0; k < static_cast<int>(rig.cameras.size()); ++k)
+      if (rig.cameras[k].name.rfind("extra", 0) != 0) ring.push_back(k);
     for (size_t n = 0; n < rig.cameras.size(); ++n) {
       const std::string& name = rig.cameras[n].name;
       if (name.rfind("extra", 0) != 0) continue;
@@ -109,6 +117,10 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
                        capture.LoadImage(static_cast<int>(n)), mask_m, coarse_m,
                        gt_m, capture.LoadGtDepth(static_cast<int>(n)));
       if (!unmatched.empty()) pair.unmatched = unmatched[m];
+      const int o = ThirdView(rig, layout, m, static_cast<int>(n), ring);
+      if (o >= 0)
+        AddThirdView(rig.cameras[o], capture.LoadImage(o), coarse_mesh_depth(o),
+                     &pair);
       const PairMaps gt = ComputePairMaps(rig.cameras[m], rig.cameras[n], gt_m);
       for (const std::string& method : options.methods) {
         if (options.progress)

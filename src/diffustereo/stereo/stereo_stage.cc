@@ -253,6 +253,7 @@ void RunStereo(const Capture& given, const fs::path& workdir,
        PhotoGateSettings(options.photo_gate, options.method, options.gate)}};
   nlohmann::json info = StereoSummary(rig, partners, options, min_deg, max_deg,
                                       settings["photo_gate"]);
+  const RingLayout layout = ComputeRingLayout(rig);
   for (int m = 0; m < n; ++m) {
     const std::string& name = rig.cameras[m].name;
     if (!options.views.empty() &&
@@ -296,6 +297,11 @@ void RunStereo(const Capture& given, const fs::path& workdir,
           MakePairData(rig.cameras[m], rig.cameras[pair.n], images[m],
                        images[pair.n], mask, coarse[m], cv::Mat(), cv::Mat());
       data.unmatched = unmatched[m];
+      if (options.method == StereoMethod::kCostNet) {
+        // Its third view: the nearest camera on m's other side.
+        const int o = ThirdView(rig, layout, m, pair.n);
+        if (o >= 0) AddThirdView(rig.cameras[o], images[o], coarse[o], &data);
+      }
       refined[k] = RefinePair(data, model ? &*model : nullptr, options);
       if (PhotoGateApplies(options.photo_gate, options.method))
         gates[k] = GateByPhotoConsistency(data, options.gate, &refined[k]);

@@ -31,8 +31,11 @@ namespace {
 
 // A textured plane seen by two cameras 20 degrees apart; the coarse depth is
 // a second plane `offset` metres nearer, tilted by `tilt`.
+// A textured plane seen by m and its neighbour n 20 degrees away, with a
+// coarse plane `offset` m off and tilted; `third_view`: also the camera 20
+// degrees on m's other side, added as the pair's third view.
 PairData PlanePair(double offset, double tilt, int width = 160,
-                   int height = 128) {
+                   int height = 128, bool third_view = false) {
   RingRigOptions ring;
   ring.num_cameras = 18;  // 20 degrees apart
   ring.width = width;
@@ -51,7 +54,10 @@ PairData PlanePair(double offset, double tilt, int width = 160,
   TestSceneOptions scene_options;
   scene_options.texture_scale_m = 0.03;
   scene_options.light = normal;
-  const TestScene scene = RenderTestScene({{m, n}}, plane, scene_options);
+  const Camera& o = rig.cameras[17];
+  const TestScene scene =
+      third_view ? RenderTestScene({{m, n, o}}, plane, scene_options)
+                 : RenderTestScene({{m, n}}, plane, scene_options);
   RenderOptions render;
   render.normals = render.ids = false;
   const Eigen::Vector3d tilted =
@@ -61,9 +67,15 @@ PairData PlanePair(double offset, double tilt, int width = 160,
       Eigen::Vector3d::UnitY().cross(tilted).normalized(),
       tilted.cross(Eigen::Vector3d::UnitY().cross(tilted).normalized()), 1.6,
       1.6);
-  const cv::Mat coarse = RayCaster(coarse_plane).Render(m, render).depth_m;
-  return MakePairData(m, n, scene.images[0], scene.images[1], cv::Mat(), coarse,
-                      scene.depth_m[0], scene.depth_m[1]);
+  const RayCaster coarse_caster(coarse_plane);
+  const cv::Mat coarse = coarse_caster.Render(m, render).depth_m;
+  PairData pair =
+      MakePairData(m, n, scene.images[0], scene.images[1], cv::Mat(), coarse,
+                   scene.depth_m[0], scene.depth_m[1]);
+  if (third_view)
+    AddThirdView(o, scene.images[2], coarse_caster.Render(o, render).depth_m,
+                 &pair);
+  return pair;
 }
 
 StereoModelConfig TinyConfig(const std::string& method = "diffusion") {
@@ -431,6 +443,58 @@ TEST(CostNet, UntrainedItIsTheZnccWinnerAndItSavesAndTiles) {
   bad = config;
   bad.cost_radius = 0;
   EXPECT_THROW(bad.Check(), Error);
+}
+
+TEST(CostNet, AThirdViewDecidesWhereTheNeighbourCannot) {
+  PairData pair = PlanePair(0.06, 0.1, 160, 128, /*third_view=*/true);
+  // Where o sees the point for a residual r along e in n: flow_o + r step_o,
+  // against o's flow of the true depth.
+  const PairMaps gt_o = ComputePairMaps(
+      pair.m, pair.o, FinishRefinement(pair, pair.gt_residual).depth);
+  cv::Mat inner;
+  cv::erode(pair.gt_weight & pair.seen_o, inner, cv::Mat(), cv::Point(-1, -1),
+            8);
+  ASSERT_GT(cv::countNonZero(inner), 2000);
+  double worst = 0;
+  for (int y = 0; y < inner.rows; ++y)
+    for (int x = 0; x < inner.cols; ++x) {
+      if (!inner.at<uint8_t>(y, x)) continue;
+      const cv::Vec2f q =
+          pair.flow_o.at<cv::Vec2f>(y, x) +
+          pair.gt_residual.at<float>(y, x) * pair.step_o.at<cv::Vec2f>(y, x);
+      const cv::Vec2f d = q - gt_o.flow.at<cv::Vec2f>(y, x);
+      worst = std::max(worst, std::hypot<double>(d[0], d[1]));
+    }
+  EXPECT_LT(worst, 0.02);  // measured 0.004 px: o's labels are linear in r
+  // n shows nothing (flat): a one-view costnet keeps about the coarse flow,
+  // a two-view one finds the depth in o.
+  pair.image_n.setTo(cv::Scalar(90, 90, 90));
+  StereoModelConfig config = TinyCostNetConfig();
+  InferenceOptions inference;
+  inference.min_confidence = 0;
+  const double one = MedianResidualError(
+      pair, RefineWithModel(StereoModel::Create(config, 4), pair, inference));
+  config.cost_views = 2;
+  const StereoModel two = StereoModel::Create(config, 4);
+  const double both =
+      MedianResidualError(pair, RefineWithModel(two, pair, inference));
+  EXPECT_GT(one, 1.0);   // measured 5.19 px
+  EXPECT_LT(both, 0.2);  // measured 0.065 px
+  // Where the coarse surfaces say o does not see the point, its curve is
+  // not used; a pair without a third view reads no evidence from it.
+  PairData unseen = pair;
+  unseen.seen_o = cv::Mat::zeros(pair.valid.size(), CV_8U);
+  EXPECT_GT(
+      MedianResidualError(unseen, RefineWithModel(two, unseen, inference)),
+      1.0);  // measured 5.19 px
+  // The file keeps the setting.
+  const fs::path path = TestDir("costnet_two") / "costnet.dsm";
+  two.Save(path);
+  const StereoModel loaded = StereoModel::Load(path);
+  EXPECT_EQ(loaded.config().cost_views, 2);
+  EXPECT_EQ(WeightDistance(two, loaded), 0.0);
+  config.cost_views = 3;
+  EXPECT_THROW(config.Check(), Error);
 }
 
 TEST(CostNet, LearnsWhatTheZnccWinnerGetsWrong) {

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -162,6 +163,22 @@ std::vector<cv::Mat> CoarseDepths(const Capture& capture, const Rig& rig,
   return depth;
 }
 
+// costnet's third view of the pair (m, n): the nearest ring camera on m's
+// other side (ThirdView), with its coarse depth; none on a rig without one.
+void AddRingThirdView(const Capture& capture, const Rig& rig,
+                      const RingLayout& layout, int m, int n,
+                      const std::vector<cv::Mat>& coarse, PairData* pair,
+                      const std::function<cv::Mat(cv::Mat)>& change = {}) {
+  std::vector<int> ring;
+  for (int k = 0; k < static_cast<int>(rig.cameras.size()); ++k)
+    if (IsRingCamera(rig.cameras[k])) ring.push_back(k);
+  const int o = ThirdView(rig, layout, m, n, ring);
+  if (o < 0) return;
+  cv::Mat image_o = capture.LoadImage(o);
+  if (change) image_o = change(image_o);
+  AddThirdView(rig.cameras[o], image_o, coarse[o], pair);
+}
+
 // A smooth random offset field (metres) over an image.
 cv::Mat SmoothNoise(cv::Size size, double amplitude, Random& rng) {
   cv::Mat small(6, 6, CV_32F);
@@ -221,7 +238,14 @@ struct PairSource {
       PairData pair = MakePairData(
           rig.cameras[m], rig.cameras[n], image_m, image_n, capture.LoadMask(m),
           perturbed, capture.LoadGtDepth(m), capture.LoadGtDepth(n));
-      if (costnet) pair.unmatched = unmatched[m];
+      if (costnet) {
+        pair.unmatched = unmatched[m];
+        // The labels of o follow the pair's (perhaps perturbed) coarse depth.
+        AddRingThirdView(
+            capture, rig, layout, m, n, coarse, &pair, [&](cv::Mat image) {
+              return options->augment ? AugmentImage(image, rng.Next()) : image;
+            });
+      }
       if (cv::countNonZero(pair.gt_weight) > 1000) return pair;
     }
     Fail(
@@ -265,7 +289,11 @@ std::vector<ValidationPair> MakeValidationPairs(const TrainingOptions& options,
     v.pair = MakePairData(rig.cameras[m], rig.cameras[n], capture.LoadImage(m),
                           capture.LoadImage(n), capture.LoadMask(m), coarse[m],
                           gt_m, capture.LoadGtDepth(n));
-    if (options.method == "costnet") v.pair.unmatched = unmatched[m];
+    if (options.method == "costnet") {
+      v.pair.unmatched = unmatched[m];
+      AddRingThirdView(capture, rig, ComputeRingLayout(rig), m, n, coarse,
+                       &v.pair);
+    }
     v.unmatched = unmatched[m];
     v.gt_flow = ComputePairMaps(rig.cameras[m], rig.cameras[n], gt_m).flow;
     out.push_back(std::move(v));
