@@ -20,8 +20,9 @@ struct InferenceOptions {
   // deterministic DDIM step (eta = 0) from the same start noise.
   bool deterministic = false;
   // costnet: pixels whose decoded label holds less probability keep the
-  // coarse flow.
-  double min_confidence = 0.5;
+  // coarse flow. 0: on the validation people every bar above it sent pixels
+  // back to a coarse flow that was worse than the net's (docs/results.md).
+  double min_confidence = 0;
   // Called after each reverse step with (steps done, steps in all).
   std::function<void(int, int)> on_step;
   void Check(int T) const;  // T: the model's steps; 0 for a one-pass model
