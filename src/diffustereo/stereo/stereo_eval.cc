@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <optional>
 
@@ -69,6 +70,9 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
       models[method].emplace(StereoModel::Load(it->second));
     }
   }
+  const bool scores_costnet =
+      std::find(options.methods.begin(), options.methods.end(), "costnet") !=
+      options.methods.end();
   std::map<std::string, std::map<std::string, FlowErrorStats>> table,
       unmatched_table;
   // Unmatched pixels by the coarse flow's own error (px): where a method
@@ -98,16 +102,13 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
     RenderOptions render;
     render.normals = render.ids = false;
     const cv::Mat coarse_m = caster.Render(rig.cameras[m], render).depth_m;
-    auto coarse_mesh_depth = [&](int k) {
-      return caster.Render(rig.cameras[k], render).depth_m;
-    };
     const cv::Mat image_m = capture.LoadImage(m), mask_m = capture.LoadMask(m);
     const cv::Mat gt_m = capture.LoadGtDepth(m);
-    // costnet's third view: the nearest ring camera on m's other side.
+    // costnet's third view, loaded once per view: the extra cameras all
+    // stand on one side of m.
     const RingLayout layout = ComputeRingLayout(rig);
-    std::vector<int> ring;
-    for (int k = 0; k < static_cast<int>(rig.cameras.size()); ++k)
-      if (rig.cameras[k].name.rfind("extra", 0) != 0) ring.push_back(k);
+    int loaded_o = -1;
+    cv::Mat image_o, coarse_o;
     for (size_t n = 0; n < rig.cameras.size(); ++n) {
       const std::string& name = rig.cameras[n].name;
       if (name.rfind("extra", 0) != 0) continue;
@@ -117,10 +118,17 @@ nlohmann::json EvaluateStereo(const StereoEvalOptions& options) {
                        capture.LoadImage(static_cast<int>(n)), mask_m, coarse_m,
                        gt_m, capture.LoadGtDepth(static_cast<int>(n)));
       if (!unmatched.empty()) pair.unmatched = unmatched[m];
-      const int o = ThirdView(rig, layout, m, static_cast<int>(n), ring);
-      if (o >= 0)
-        AddThirdView(rig.cameras[o], capture.LoadImage(o), coarse_mesh_depth(o),
-                     &pair);
+      const int o = scores_costnet
+                        ? RingThirdView(rig, layout, m, static_cast<int>(n))
+                        : -1;
+      if (o >= 0) {
+        if (o != loaded_o) {
+          image_o = capture.LoadImage(o);
+          coarse_o = caster.Render(rig.cameras[o], render).depth_m;
+          loaded_o = o;
+        }
+        AddThirdView(rig.cameras[o], image_o, coarse_o, &pair);
+      }
       const PairMaps gt = ComputePairMaps(rig.cameras[m], rig.cameras[n], gt_m);
       for (const std::string& method : options.methods) {
         if (options.progress)

@@ -163,16 +163,24 @@ std::vector<cv::Mat> CoarseDepths(const Capture& capture, const Rig& rig,
   return depth;
 }
 
-// costnet's third view of the pair (m, n): the nearest ring camera on m's
-// other side (ThirdView), with its coarse depth; none on a rig without one.
+}  // namespace
+
+int RingThirdView(const Rig& rig, const RingLayout& layout, int m, int n) {
+  std::vector<int> ring;
+  for (int k = 0; k < static_cast<int>(rig.cameras.size()); ++k)
+    if (IsRingCamera(rig.cameras[k])) ring.push_back(k);
+  return ThirdView(rig, layout, m, n, ring);
+}
+
+namespace {
+
+// Adds RingThirdView with its coarse depth to `pair`; none on a rig without
+// one. `change` (optional) alters o's image (augmentation).
 void AddRingThirdView(const Capture& capture, const Rig& rig,
                       const RingLayout& layout, int m, int n,
                       const std::vector<cv::Mat>& coarse, PairData* pair,
                       const std::function<cv::Mat(cv::Mat)>& change = {}) {
-  std::vector<int> ring;
-  for (int k = 0; k < static_cast<int>(rig.cameras.size()); ++k)
-    if (IsRingCamera(rig.cameras[k])) ring.push_back(k);
-  const int o = ThirdView(rig, layout, m, n, ring);
+  const int o = RingThirdView(rig, layout, m, n);
   if (o < 0) return;
   cv::Mat image_o = capture.LoadImage(o);
   if (change) image_o = change(image_o);

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "diffustereo/geometry/rig.h"
 #include "diffustereo/stereo/distributed.h"
 #include "diffustereo/stereo/model_file.h"
 #include "diffustereo/stereo/trainer.h"
@@ -59,6 +60,10 @@ struct TrainingOptions {
 // Random photometric change of an 8-bit BGR image, as between real cameras:
 // gain and white balance, offset, gamma, blur, sensor noise.
 cv::Mat AugmentImage(const cv::Mat& bgr, uint64_t seed);
+
+// costnet's third view of the pair (m, n) of a training or evaluation capture:
+// ThirdView among its ring cameras (not the "extra<deg>" ones); -1 if none.
+int RingThirdView(const Rig& rig, const RingLayout& layout, int m, int n);
 
 // Captures with cameras.json and gt/depth under the data dirs.
 std::vector<std::filesystem::path> FindTrainingCaptures(
